@@ -371,9 +371,10 @@ pub fn bcm_fuse(data: &[u8]) {
     }
     let prior_var: Vec<f64> = (0..n_outputs).map(|_| b.f64().abs()).collect();
     let prior_mean: Vec<f64> = (0..n_outputs).map(|_| b.f64()).collect();
-    let prior = Prior {
-        mean: (flags & 0x20 != 0).then_some(&prior_mean[..]),
-        var: &prior_var,
+    let prior = if flags & 0x20 != 0 {
+        Prior::new(&prior_mean, &prior_var)
+    } else {
+        Prior::zero_mean(&prior_var)
     };
     let cells = n_queries * n_outputs;
     let comm_mean: Vec<f64> = (0..cells).map(|_| b.f64()).collect();
@@ -414,5 +415,172 @@ pub fn bcm_fuse(data: &[u8]) {
         if let Some(w) = &f.weights {
             assert_finite("batch weights", w);
         }
+    }
+}
+
+// ----------------------------------------------------------------------------------------------
+// model_use
+
+/// What the command line does with a model file: the bytes are decoded as every kind (raw, then
+/// resealed, then as a JSON export when UTF-8), and every model that decodes goes through the
+/// logic of `mpfuse inspect` (its summary), `gmm regress`, `predict` (every rule, with and
+/// without the band, and a task of the wrong length), `tpgmm reproduce` (frames from command-line
+/// values) and `check` (waypoints and a short feasibility check), and every trajectory through
+/// the CSV, JSON and RAPID writers and back through the trajectory reader. Invariants: no panic;
+/// a trajectory the facade returned is valid, writes a rectangular CSV whose header names every
+/// field, reads back with the same columns and steps, and gives waypoints.
+pub fn model_use(data: &[u8]) {
+    use_all(data);
+    if let Some(sealed) = reseal(data) {
+        use_all(&sealed);
+    }
+}
+
+fn use_all(bytes: &[u8]) {
+    let text = std::str::from_utf8(bytes).ok();
+    decode_as::<GmmModel>(bytes, text, cli_gmm);
+    decode_as::<GpModel>(bytes, text, cli_gp);
+    decode_as::<LibraryModel>(bytes, text, cli_library);
+    decode_as::<TpGmmModel>(bytes, text, cli_tpgmm);
+}
+
+/// `mpfuse inspect`: the summary of any decoded model serialises.
+fn inspect(summary: &impl std::fmt::Display) {
+    assert!(!summary.to_string().is_empty(), "empty inspect summary");
+}
+
+/// `mpfuse gmm regress` over the model's own range and over a given one.
+fn cli_gmm(m: &GmmModel) {
+    inspect(&m.summary());
+    if m.gmm.dim() > 16 {
+        return;
+    }
+    for (from, to, steps) in [(None, None, 3), (Some(0.0), Some(1.0), 1)] {
+        if let Ok(traj) = m.regress(from, to, steps) {
+            assert_eq!(traj.t.len(), steps, "gmr trajectory length");
+            assert_eq!(traj.columns, m.columns[1..], "gmr trajectory columns");
+            use_trajectory(&traj);
+        }
+    }
+    assert!(m.regress(None, None, 0).is_err(), "0 steps accepted");
+}
+
+/// `mpfuse inspect` on a GP model (no other command reads one).
+fn cli_gp(m: &GpModel) {
+    inspect(&m.summary());
+}
+
+/// `mpfuse predict` with every rule, the band once, and a task of the wrong length.
+fn cli_library(m: &LibraryModel) {
+    inspect(&m.summary());
+    let dims = m.library.dims();
+    if dims.task_dim > 64 || m.library.n_experts() > 64 || dims.dim > 16 {
+        return;
+    }
+    let task = vec![0.0; dims.task_dim];
+    for (i, rule) in FusionRule::ALL.into_iter().enumerate() {
+        let mut opts = PredictOptions::new(rule);
+        opts.times = TimeGrid::Uniform { n_steps: 3 };
+        if i == 0 {
+            opts.band = Some(mpfuse::framework::BandMethod::SigmaPoints);
+        }
+        if let Ok((pred, traj)) = m.predict_trajectory(&task, &opts) {
+            assert_finite("library theta", pred.theta.iter());
+            assert_eq!(traj.columns, m.meta.columns[1..], "predicted columns");
+            use_trajectory(&traj);
+        }
+    }
+    let long = vec![0.0; dims.task_dim + 1];
+    assert!(
+        m.predict_trajectory(&long, &PredictOptions::default())
+            .is_err(),
+        "a task of the wrong length accepted"
+    );
+}
+
+/// `mpfuse tpgmm reproduce` with frames from command-line values.
+fn cli_tpgmm(m: &TpGmmModel) {
+    inspect(&m.summary());
+    let (dim, p) = (m.model.dim(), m.model.n_frames());
+    if dim > 16 || p > 16 {
+        return;
+    }
+    let values: &[f64] = match dim {
+        3 => &[0.1, -0.2, 0.3],
+        _ => &[0.1, -0.2, 0.05, 1.0, 0.0, 0.0, 0.0],
+    };
+    let Ok(frame) = m.frame(values) else {
+        assert!(dim != 3 && dim != 4, "a valid frame rejected");
+        return;
+    };
+    assert!(
+        m.frame(&[f64::NAN, 0.0, 0.0]).is_err(),
+        "NaN frame accepted"
+    );
+    let frames = vec![frame; p];
+    if let Ok(traj) = m.reproduce_trajectory(&frames, 3) {
+        assert_eq!(traj.columns, m.columns[1..], "reproduced columns");
+        use_trajectory(&traj);
+    }
+}
+
+/// One YuMi model for every call (loading the URDF is slow).
+fn yumi() -> Option<&'static mpfuse::yumi::Yumi> {
+    static YUMI: std::sync::OnceLock<Option<mpfuse::yumi::Yumi>> = std::sync::OnceLock::new();
+    YUMI.get_or_init(|| mpfuse::yumi::Yumi::new().ok()).as_ref()
+}
+
+/// A trajectory returned by the facade: the writers and readers of `predict`/`regress`/
+/// `reproduce` output and `check`.
+fn use_trajectory(traj: &io::Trajectory) {
+    if let Err(e) = traj.validate() {
+        panic!("the facade returned an invalid trajectory: {e}");
+    }
+    let csv = traj.to_csv().expect("a valid trajectory writes CSV");
+    let mut lines = csv.lines();
+    let n_fields = lines.next().expect("CSV header").split(',').count();
+    for (i, line) in lines.enumerate() {
+        assert_eq!(
+            line.split(',').count(),
+            n_fields,
+            "CSV row {i} does not match its header"
+        );
+    }
+    let file = TempFile::new(csv.as_bytes(), "csv");
+    let back = io::read_trajectory(&file.0);
+    // `check` reads CSV positions by name (`x`, `y`[, `z`]); other names are a typed error.
+    if traj.columns == ["x", "y"] || traj.columns == ["x", "y", "z"] {
+        let back = back.expect("a written CSV trajectory reads back");
+        assert_eq!(back.columns, traj.columns, "CSV round trip columns");
+        assert_eq!(back.t, traj.t, "CSV round trip times");
+        assert_eq!(back.mean, traj.mean, "CSV round trip means");
+    }
+    let file = TempFile::new(traj.to_json().as_bytes(), "json");
+    let back = io::read_trajectory(&file.0).expect("a written JSON trajectory reads back");
+    assert_eq!(&back, traj, "JSON round trip");
+    if traj.columns.len() > 3 {
+        assert!(io::rapid_module(traj, &io::RapidOptions::default()).is_err());
+        return;
+    }
+    io::rapid_module(traj, &io::RapidOptions::default())
+        .expect("a valid 2-D/3-D trajectory writes RAPID");
+    let q = traj.orientation.unwrap_or(io::quat_from_yaw(0.0));
+    let waypoints = mpfuse::models::waypoints(traj, 0.0, Some(q))
+        .expect("a valid 2-D/3-D trajectory gives waypoints");
+    assert_eq!(waypoints.len(), traj.t.len());
+    let Some(yumi) = yumi() else { return };
+    // `check` itself, kept short: two waypoints, few IK iterations and restarts.
+    let mut opts = mpfuse::yumi::CheckOptions::default();
+    opts.ik.max_iter = 20;
+    opts.ik.n_restarts = 1;
+    let n = waypoints.len().min(2);
+    if let Ok(r) = yumi.check_trajectory(
+        mpfuse::yumi::Arm::Right,
+        &waypoints[..n],
+        &mpfuse::yumi::Scene::default_cell(),
+        &opts,
+    ) {
+        assert_eq!(r.n_waypoints, n);
+        assert!(r.n_reached <= n);
     }
 }

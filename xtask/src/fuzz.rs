@@ -17,8 +17,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// The fuzz targets, in the order they run.
-pub(crate) const TARGETS: [&str; 6] = [
+pub(crate) const TARGETS: [&str; 7] = [
     "model_decode",
+    "model_use",
     "manifest_parse",
     "csv_load",
     "npy_load",
@@ -26,7 +27,7 @@ pub(crate) const TARGETS: [&str; 6] = [
     "bcm_fuse",
 ];
 
-const USAGE: &str = "usage: cargo xtask fuzz --seconds N [--target NAME]\n\ntargets: model_decode, manifest_parse, csv_load, npy_load, urdf_load, bcm_fuse";
+const USAGE: &str = "usage: cargo xtask fuzz --seconds N [--target NAME]\n\ntargets: model_decode, model_use, manifest_parse, csv_load, npy_load, urdf_load, bcm_fuse";
 
 /// What libFuzzer reported at the end of one run.
 #[derive(Debug, Clone, Default, PartialEq)]

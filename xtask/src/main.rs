@@ -3,7 +3,10 @@
 //! Tasks:
 //! - `reproduce-fig7` — the paper's section 5.1 experiment (Figs. 3–7) on the embedded default
 //!   configuration; `reproduce-rivets`, `reproduce-nutplates`, `reproduce-all` for the others.
-//!   Builds `mp-bench` in release mode and writes to `target/reproduce/` (or `--out DIR`).
+//!   Builds `mp-bench` in release mode and writes to `target/reproduce/` (or `--out DIR`);
+//!   `reproduce-all` then also runs `accuracy`.
+//! - `accuracy` — the accuracy harness of issue 12 (every scenario × every framework
+//!   configuration, TP-GMM, leave-one-out, PASS/MISS per target) → `target/accuracy/`.
 //! - `bench` — runs the divan benchmarks of `mp-bench` and summarises them in one Markdown table.
 //! - `fuzz --seconds N` — runs every cargo-fuzz target for N seconds each (needs cargo-fuzz and a
 //!   stable toolchain with `RUSTC_BOOTSTRAP=1`, which the task sets; not part of CI).
@@ -12,6 +15,7 @@
 //! The xtask deliberately depends on nothing of ours: it drives cargo as a subprocess, so it stays
 //! quick to build.
 
+mod accuracy;
 mod bench;
 mod fuzz;
 mod reproduce;
@@ -25,7 +29,9 @@ tasks:
   reproduce-fig7       section 5.1 experiment (Figs. 3-7) -> target/reproduce/ [--out DIR]
   reproduce-rivets     rivet picking (Figs. 11, 13)
   reproduce-nutplates  nutplate picking (Table 1, Figs. 14-16)
-  reproduce-all        all of the above
+  reproduce-all        all of the above, then accuracy
+  accuracy             accuracy harness: every scenario x configuration, TP-GMM, LOO,
+                       PASS/MISS per target -> target/accuracy/ [--quick] [--no-loo]
   bench                run the divan benchmarks and write one Markdown table
   fuzz --seconds N     run every fuzz target N seconds (needs cargo-fuzz)
   tidy                 project-hygiene checks";
@@ -41,6 +47,7 @@ fn main() -> ExitCode {
         "reproduce-fig7" | "reproduce-rivets" | "reproduce-nutplates" | "reproduce-all" => {
             reproduce::run(&args)
         }
+        "accuracy" => accuracy::run(rest),
         "bench" => bench::run(rest),
         "fuzz" => fuzz::run(rest),
         "tidy" => tidy::run(),

@@ -3,7 +3,8 @@
 //! release mode and runs it on its embedded default configuration (no input files), writing
 //! figures, tables and `results.md` to `target/reproduce/` (or `--out`). Every flag after the task
 //! name is passed through to the binary; the commit (`git rev-parse`, read-only) is passed with
-//! `--commit` so that `results.md` records what made it.
+//! `--commit` so that `results.md` records what made it. `reproduce-all` then runs the accuracy
+//! harness ([`crate::accuracy`]) with its default output, `target/accuracy/`.
 
 use std::path::Path;
 use std::process::Command;
@@ -20,7 +21,7 @@ fn scenario_of(task: &str) -> Option<&'static str> {
 }
 
 /// The current commit, `-dirty` when the work tree has changes; `unknown` without git.
-fn commit(root: &Path) -> String {
+pub(crate) fn commit(root: &Path) -> String {
     let out = |args: &[&str]| {
         Command::new("git")
             .args(args)
@@ -46,27 +47,31 @@ fn cargo_args(args: &[String], root: &Path, sha: &str) -> Result<Vec<String>, St
         Some(s) => (s, &args[1..]),
         None => ("sec51", args),
     };
-    let mut v: Vec<String> = [
-        "run",
-        "--release",
-        "-p",
-        "mp-bench",
-        "--bin",
-        "reproduce",
-        "--",
-        scenario,
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
+    Ok(bench_bin_args("reproduce", &[scenario], rest, root, sha))
+}
+
+/// `cargo run --release -p mp-bench --bin <bin> -- <first…> [--out target/<bin>] <rest…>
+/// --commit <sha>`: the default output folder is added unless `rest` names one.
+pub(crate) fn bench_bin_args(
+    bin: &str,
+    first: &[&str],
+    rest: &[String],
+    root: &Path,
+    sha: &str,
+) -> Vec<String> {
+    let mut v: Vec<String> = ["run", "--release", "-p", "mp-bench", "--bin", bin, "--"]
+        .iter()
+        .chain(first)
+        .map(|s| s.to_string())
+        .collect();
     if !rest.iter().any(|a| a == "--out") {
         v.push("--out".into());
-        v.push(root.join("target").join("reproduce").display().to_string());
+        v.push(root.join("target").join(bin).display().to_string());
     }
     v.extend(rest.iter().cloned());
     v.push("--commit".into());
     v.push(sha.to_string());
-    Ok(v)
+    v
 }
 
 /// Runs the reproduction task named by `args[0]` (default `reproduce-fig7`) with the remaining
@@ -85,11 +90,31 @@ pub fn run(args: &[String]) -> Result<(), String> {
         .current_dir(&root)
         .status()
         .map_err(|e| format!("cannot run cargo: {e}"))?;
-    if status.success() {
-        Ok(())
-    } else {
-        Err(format!("reproduce failed: {status}"))
+    if !status.success() {
+        return Err(format!("reproduce failed: {status}"));
     }
+    if args.first().is_some_and(|a| a == "reproduce-all") {
+        crate::accuracy::run(&accuracy_flags(&args[1..]))?;
+    }
+    Ok(())
+}
+
+/// The flags of a `reproduce-all` run that the accuracy harness understands too (`--quick`,
+/// `--seed N`); the others (`--out`, `--no-yumi`, …) are the reproduction's own.
+fn accuracy_flags(rest: &[String]) -> Vec<String> {
+    let mut v = Vec::new();
+    let mut it = rest.iter();
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "--quick" => v.push(a.clone()),
+            "--seed" => {
+                v.push(a.clone());
+                v.extend(it.next().cloned());
+            }
+            _ => {}
+        }
+    }
+    v
 }
 
 #[cfg(test)]
@@ -129,6 +154,10 @@ mod tests {
         assert_eq!(
             cargo_args(&s(&["reproduce-all"]), root, "abc").unwrap()[7],
             "all"
+        );
+        assert_eq!(
+            accuracy_flags(&s(&["--out", "x", "--seed", "3", "--no-yumi", "--quick"])),
+            s(&["--seed", "3", "--quick"])
         );
     }
 }

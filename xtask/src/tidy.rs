@@ -5,8 +5,10 @@
 //! - every crate root starts with a module doc (`//!`);
 //! - library crates never print (`println!`, `eprintln!`, `print!`, `eprint!`, `dbg!`);
 //! - no unseeded randomness anywhere (`thread_rng`, `rand::rng()`, `from_entropy`, `OsRng`, …);
+//! - no RNG without a value-stable stream (`StdRng`, `SmallRng`): seeded code uses `ChaCha8Rng`;
 //! - no `#[ignore]`d tests;
-//! - member manifests take every third-party version from `[workspace.dependencies]`.
+//! - member manifests take every third-party version from `[workspace.dependencies]` (the root's, or
+//!   for the separately built Python bindings their own workspace's).
 
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -33,6 +35,9 @@ pub const ALLOWED_EDGES: &[(&str, &[&str])] = &[
         ],
     ),
     ("mpfuse-cli", &["mpfuse"]),
+    // Excluded from the workspace (its own, built by maturin): `cargo metadata` does not see it,
+    // so this edge is declared for the allow-list and ARCHITECTURE.md, not checked.
+    ("mpfuse-py", &["mpfuse"]),
     (
         "mp-bench",
         &[
@@ -70,6 +75,10 @@ const UNSEEDED: &[&str] = &[
     "rand::random",
     "ThreadRng",
 ];
+
+/// RNGs whose stream may change with a `rand` release (`StdRng` is documented as not
+/// value-stable); a `cargo update` would silently change every seeded result.
+const UNSTABLE_RNG: &[&str] = &["StdRng", "SmallRng"];
 
 /// Runs every check and prints the problems found.
 pub fn run() -> Result<(), String> {
@@ -252,6 +261,15 @@ fn check_sources(root: &Path) -> Vec<String> {
                         ));
                     }
                 }
+                for pat in UNSTABLE_RNG {
+                    if code.contains(pat) && !relp.ends_with("xtask/src/tidy.rs") {
+                        problems.push(format!(
+                            "{relp}:{}: `{pat}` has no value-stable stream across rand releases: \
+                             use chacha20::ChaCha8Rng",
+                            i + 1
+                        ));
+                    }
+                }
                 if code.trim_start().starts_with("#[ignore") {
                     problems.push(format!("{relp}:{}: no #[ignore]d tests", i + 1));
                 }
@@ -281,7 +299,9 @@ fn check_member_manifests(root: &Path) -> Vec<String> {
         for (i, line) in text.lines().enumerate() {
             let t = line.trim();
             if t.starts_with('[') {
-                in_deps = t.ends_with("dependencies]");
+                // A crate that is its own workspace (mpfuse-py) declares versions once in its own
+                // `[workspace.dependencies]`, like the root.
+                in_deps = t.ends_with("dependencies]") && t != "[workspace.dependencies]";
                 continue;
             }
             if in_deps && !t.is_empty() && !t.starts_with('#') && !t.contains("workspace = true") {

@@ -47,11 +47,7 @@ fn main() {
         let e = ExpertPredictions::new(&mean, &var, m, nq, no).unwrap();
         for rule in [FusionRule::Gpoe, FusionRule::Bcm, FusionRule::Rbcm] {
             for parallel in [false, true] {
-                let b = Bcm::new(BcmParams {
-                    parallel,
-                    ..BcmParams::new(rule)
-                })
-                .unwrap();
+                let b = Bcm::new(BcmParams::new(rule).parallel(parallel)).unwrap();
                 let s = time(5, || {
                     b.fuse_batch(&e, &Prior::zero_mean(&prior), None, false)
                         .unwrap()

@@ -67,6 +67,7 @@ impl FusionRule {
 
 /// Parameters of the fusion.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub struct BcmParams {
     /// The rule to run. Default [`FusionRule::Bcm`], as in the paper.
     pub rule: FusionRule,
@@ -102,6 +103,30 @@ impl BcmParams {
         }
     }
 
+    /// Sets [`BcmParams::rule`].
+    pub fn rule(mut self, v: FusionRule) -> Self {
+        self.rule = v;
+        self
+    }
+
+    /// Sets [`BcmParams::fallback`].
+    pub fn fallback(mut self, v: FusionRule) -> Self {
+        self.fallback = v;
+        self
+    }
+
+    /// Sets [`BcmParams::min_precision_ratio`].
+    pub fn min_precision_ratio(mut self, v: f64) -> Self {
+        self.min_precision_ratio = v;
+        self
+    }
+
+    /// Sets [`BcmParams::parallel`].
+    pub fn parallel(mut self, v: bool) -> Self {
+        self.parallel = v;
+        self
+    }
+
     /// Checks the parameters.
     ///
     /// # Errors
@@ -125,6 +150,7 @@ impl BcmParams {
 
 /// The prior `p(f_*) = N(μ_**, σ_**²)` per output, shared by all experts (and all queries).
 #[derive(Debug, Clone, Copy)]
+#[non_exhaustive]
 pub struct Prior<'a> {
     /// Prior mean per output; `None` means zero (the GP convention, used by Eq. (20)).
     pub mean: Option<&'a [f64]>,
@@ -136,6 +162,14 @@ impl<'a> Prior<'a> {
     /// A zero-mean prior with variance `var[o]` for output `o`.
     pub fn zero_mean(var: &'a [f64]) -> Self {
         Self { mean: None, var }
+    }
+
+    /// A prior with mean `mean[o]` and variance `var[o]` for output `o`.
+    pub fn new(mean: &'a [f64], var: &'a [f64]) -> Self {
+        Self {
+            mean: Some(mean),
+            var,
+        }
     }
 
     /// Number of outputs.
@@ -219,6 +253,7 @@ fn check_len(what: &'static str, expected: usize, got: usize) -> Result<(), BcmE
 
 /// The fusion of one query point (all outputs), with what the paper's Fig. 6 plots.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub struct Fused {
     /// Fused mean per output, Eq. (20).
     pub mean: Vec<f64>,
@@ -269,6 +304,7 @@ impl Fused {
 
 /// The fusion of many query points; buffers are query-major (`q · n_outputs + o`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub struct FusedBatch {
     /// Fused means, `n_queries · n_outputs`.
     pub mean: Vec<f64>,
@@ -291,6 +327,34 @@ pub struct FusedBatch {
     pub n_queries: usize,
     /// Number of outputs per query.
     pub n_outputs: usize,
+}
+
+impl FusedBatch {
+    /// A batch from single-query fusions of `n_outputs` outputs each, in query order (for
+    /// callers whose prior differs per query, e.g. a GP with a linear basis). No per-expert
+    /// weights are kept.
+    pub fn from_queries(rule: FusionRule, n_outputs: usize, fused: &[Fused]) -> Self {
+        let mut b = FusedBatch {
+            mean: Vec::with_capacity(fused.len() * n_outputs),
+            var: Vec::with_capacity(fused.len() * n_outputs),
+            weights: None,
+            fallback: Vec::with_capacity(fused.len() * n_outputs),
+            n_fallback: 0,
+            n_clamped_beta: 0,
+            rule,
+            fallback_rule: fused.first().map_or(rule, |f| f.fallback_rule),
+            n_queries: fused.len(),
+            n_outputs,
+        };
+        for f in fused {
+            b.mean.extend_from_slice(&f.mean);
+            b.var.extend_from_slice(&f.var);
+            b.fallback.extend_from_slice(&f.fallback);
+            b.n_fallback += f.n_fallback();
+            b.n_clamped_beta += f.n_clamped_beta;
+        }
+        b
+    }
 }
 
 /// The fusion engine: validated parameters; stateless otherwise.

@@ -10,17 +10,141 @@ fn close(a: f64, b: f64, tol: f64) -> bool {
     (a - b).abs() <= tol * (1.0 + a.abs().max(b.abs()))
 }
 
-/// Fuses with a zero-mean prior and, for GRBCM, a communication expert equal to the prior.
+/// The communication expert the tests give GRBCM, per output `o` of `prior_var`: mean
+/// `0.3 + 0.1 o`, variance `0.45 σ_**²`. It differs from the prior in both moments, so a GRBCM
+/// that used the prior as its base (i.e. ran rBCM) fails every GRBCM check below.
+fn comm_for(prior_var: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    (
+        (0..prior_var.len()).map(|o| 0.3 + 0.1 * o as f64).collect(),
+        prior_var.iter().map(|v| 0.45 * v).collect(),
+    )
+}
+
+/// Fuses with a zero-mean prior and, for GRBCM, the communication expert of [`comm_for`].
 fn fuse(rule: FusionRule, mean: &[f64], var: &[f64], prior_var: &[f64]) -> Fused {
-    let comm_mean = vec![0.0; prior_var.len()];
+    let (cm, cv) = comm_for(prior_var);
     bcm(rule)
-        .fuse(
-            mean,
-            var,
-            &Prior::zero_mean(prior_var),
-            Some((&comm_mean, prior_var)),
-        )
+        .fuse(mean, var, &Prior::zero_mean(prior_var), Some((&cm, &cv)))
         .unwrap()
+}
+
+/// The paper's formulas written out independently of the implementation, for the inputs of
+/// [`fuse`] (zero-mean prior, [`comm_for`]): per output, the fused mean and variance, each
+/// expert's weight `β_k σ_k⁻² σ_*²` (at `k · n_outputs + o`) and the base's weight. For inputs
+/// whose fused precision is positive (no fallback).
+struct Reference {
+    mean: Vec<f64>,
+    var: Vec<f64>,
+    weights: Vec<f64>,
+    base_weight: Vec<f64>,
+}
+
+fn reference(rule: FusionRule, mean: &[f64], var: &[f64], prior_var: &[f64]) -> Reference {
+    let no = prior_var.len();
+    let m = mean.len() / no;
+    let (cm, cv) = comm_for(prior_var);
+    let mut r = Reference {
+        mean: vec![0.0; no],
+        var: vec![0.0; no],
+        weights: vec![0.0; m * no],
+        base_weight: vec![0.0; no],
+    };
+    for o in 0..no {
+        // Base: the prior N(0, σ_**²), or the communication expert for GRBCM.
+        let (bm, bv) = if rule == FusionRule::Grbcm {
+            (cm[o], cv[o])
+        } else {
+            (0.0, prior_var[o])
+        };
+        let beta: Vec<f64> = (0..m)
+            .map(|k| {
+                let v = var[k * no + o];
+                match rule {
+                    FusionRule::Poe | FusionRule::Bcm => 1.0,
+                    FusionRule::Gpoe => 1.0 / m as f64,
+                    // Eq. (22) of the paper / Deisenroth & Ng 2015, clamped at 0.
+                    FusionRule::Rbcm | FusionRule::Grbcm => (0.5 * (bv / v).ln()).max(0.0),
+                }
+            })
+            .collect();
+        // Weight of the base in the precision: −(M − 1) for BCM, 1 − Σβ for (G)rBCM.
+        let base_beta = match rule {
+            FusionRule::Poe | FusionRule::Gpoe => 0.0,
+            FusionRule::Bcm => 1.0 - m as f64,
+            FusionRule::Rbcm | FusionRule::Grbcm => 1.0 - beta.iter().sum::<f64>(),
+        };
+        let mut prec = base_beta / bv;
+        let mut eta = base_beta / bv * bm;
+        for k in 0..m {
+            prec += beta[k] / var[k * no + o];
+            eta += beta[k] / var[k * no + o] * mean[k * no + o];
+        }
+        r.var[o] = 1.0 / prec;
+        r.mean[o] = eta / prec;
+        for k in 0..m {
+            r.weights[k * no + o] = beta[k] / var[k * no + o] / prec;
+        }
+        r.base_weight[o] = base_beta / bv / prec;
+    }
+    r
+}
+
+/// Asserts that a fusion matches [`reference`] in every moment and weight.
+fn assert_matches_reference(rule: FusionRule, mean: &[f64], var: &[f64], prior_var: &[f64]) {
+    let f = fuse(rule, mean, var, prior_var);
+    let r = reference(rule, mean, var, prior_var);
+    let no = prior_var.len();
+    for o in 0..no {
+        assert!(!f.fallback[o], "{rule:?}: output {o} fell back");
+        assert!(
+            close(f.mean[o], r.mean[o], 1e-10),
+            "{rule:?} mean {o}: {} vs {}",
+            f.mean[o],
+            r.mean[o]
+        );
+        assert!(
+            close(f.var[o], r.var[o], 1e-10),
+            "{rule:?} var {o}: {} vs {}",
+            f.var[o],
+            r.var[o]
+        );
+        assert!(
+            close(f.base_weight[o], r.base_weight[o], 1e-10),
+            "{rule:?} base weight {o}: {} vs {}",
+            f.base_weight[o],
+            r.base_weight[o]
+        );
+    }
+    for (i, (a, b)) in f.weights.iter().zip(&r.weights).enumerate() {
+        assert!(close(*a, *b, 1e-10), "{rule:?} weight {i}: {a} vs {b}");
+    }
+    // The aggregated weight of expert k: its share w_k / Σ_j w_j, averaged over the outputs.
+    // Outputs to which no expert contributes (every β clamped to 0) are skipped.
+    let m = mean.len() / no;
+    let totals: Vec<f64> = (0..no)
+        .map(|o| (0..m).map(|j| r.weights[j * no + o]).sum())
+        .collect();
+    let counted = totals.iter().filter(|t| **t > 0.0).count().max(1) as f64;
+    for k in 0..m {
+        let share: f64 = (0..no)
+            .filter(|&o| totals[o] > 0.0)
+            .map(|o| r.weights[k * no + o] / totals[o])
+            .sum::<f64>()
+            / counted;
+        assert!(
+            close(f.expert_weight[k], share, 1e-10),
+            "{rule:?} expert weight {k}"
+        );
+    }
+}
+
+#[test]
+fn every_rule_matches_the_formulas_written_out() {
+    let mean = [1.0, -0.5, 2.0, 0.25, -1.5, 0.75];
+    let var = [0.1, 0.3, 0.2, 0.05, 0.35, 0.15];
+    for rule in FusionRule::ALL {
+        assert_matches_reference(rule, &mean, &var, &[1.0, 0.8]);
+    }
 }
 
 #[test]
@@ -32,10 +156,25 @@ fn single_expert_is_returned_by_every_rule() {
             // rBCM/GRBCM: β = ½ log(σ_**²/σ²) and the prior gets 1 − β, so one expert is only
             // returned exactly when β = 1; check the other rules exactly and rBCM by formula.
             if matches!(rule, FusionRule::Rbcm | FusionRule::Grbcm) {
-                let b = 0.5 * (prior[o] / var[o]).ln();
-                let prec = b / var[o] + (1.0 - b) / prior[o];
+                // The base is the prior N(0, σ_**²) for rBCM, the communication expert for
+                // GRBCM; β is clamped at 0 when the expert is less certain than the base.
+                let (cm, cv) = comm_for(&prior);
+                let (bm, bv) = if rule == FusionRule::Grbcm {
+                    (cm[o], cv[o])
+                } else {
+                    (0.0, prior[o])
+                };
+                let b = (0.5 * (bv / var[o]).ln()).max(0.0);
+                let prec = b / var[o] + (1.0 - b) / bv;
                 assert!(close(f.var[o], 1.0 / prec, 1e-12), "{rule:?}");
-                assert!(close(f.mean[o], b / var[o] * mean[o] / prec, 1e-12));
+                assert!(
+                    close(
+                        f.mean[o],
+                        (b / var[o] * mean[o] + (1.0 - b) / bv * bm) / prec,
+                        1e-12
+                    ),
+                    "{rule:?}"
+                );
             } else {
                 assert!(close(f.mean[o], mean[o], 1e-12), "{rule:?} mean");
                 assert!(close(f.var[o], var[o], 1e-12), "{rule:?} var");
@@ -71,12 +210,24 @@ fn identical_experts_closed_forms() {
     let prec = mf / s2 - (mf - 1.0) / p2;
     assert!(close(bcm.var[0], 1.0 / prec, 1e-12));
     assert!(close(bcm.mean[0], mf / s2 * mu / prec, 1e-12));
-    let b = 0.5 * (p2 / s2).ln();
-    let prec = mf * b / s2 + (1.0 - mf * b) / p2;
-    for rule in [FusionRule::Rbcm, FusionRule::Grbcm] {
+    // rBCM against the prior N(0, p2); GRBCM against the communication expert N(cm, cv).
+    let (cm, cv) = comm_for(&[p2]);
+    for (rule, bm, bv) in [
+        (FusionRule::Rbcm, 0.0, p2),
+        (FusionRule::Grbcm, cm[0], cv[0]),
+    ] {
+        let b = 0.5 * (bv / s2).ln();
+        let prec = mf * b / s2 + (1.0 - mf * b) / bv;
         let r = fuse(rule, &mean, &var, &[p2]);
-        assert!(close(r.var[0], 1.0 / prec, 1e-12));
-        assert!(close(r.mean[0], mf * b / s2 * mu / prec, 1e-12));
+        assert!(close(r.var[0], 1.0 / prec, 1e-12), "{rule:?}");
+        assert!(
+            close(
+                r.mean[0],
+                (mf * b / s2 * mu + (1.0 - mf * b) / bv * bm) / prec,
+                1e-12
+            ),
+            "{rule:?}"
+        );
         for k in 0..m {
             assert!(close(r.expert_weight[k], 1.0 / mf, 1e-12));
         }
@@ -275,8 +426,14 @@ fn batch_matches_single_and_is_independent_of_parallelism() {
     let (m, nq, no) = (7, 100, 3);
     let (mean, var) = batch_input(m, nq, no);
     let prior = [1.0, 0.8, 1.2];
-    let comm_m = vec![0.1; nq * no];
-    let comm_v = vec![0.9; nq * no];
+    // A communication expert that differs per query and output, so that a batch indexing the
+    // base by output only (or by the wrong query) differs from the single-query fusion.
+    let comm_m: Vec<f64> = (0..nq * no)
+        .map(|i| ((i * 29 % 31) as f64 - 15.0) / 10.0)
+        .collect();
+    let comm_v: Vec<f64> = (0..nq * no)
+        .map(|i| 0.4 + (i * 11 % 23) as f64 / 20.0)
+        .collect();
     let experts = ExpertPredictions::new(&mean, &var, m, nq, no).unwrap();
     for rule in FusionRule::ALL {
         let par = Bcm::new(BcmParams::new(rule)).unwrap();
@@ -293,25 +450,68 @@ fn batch_matches_single_and_is_independent_of_parallelism() {
             .fuse_batch(&experts, &Prior::zero_mean(&prior), comm, true)
             .unwrap();
         assert_eq!(a, b, "{rule:?}");
-        // Query 57 on its own.
-        let q = 57;
-        let (mut qm, mut qv) = (Vec::new(), Vec::new());
-        for k in 0..m {
-            let off = (k * nq + q) * no;
-            qm.extend_from_slice(&mean[off..off + no]);
-            qv.extend_from_slice(&var[off..off + no]);
+        // Every query on its own.
+        for q in 0..nq {
+            let (mut qm, mut qv) = (Vec::new(), Vec::new());
+            for k in 0..m {
+                let off = (k * nq + q) * no;
+                qm.extend_from_slice(&mean[off..off + no]);
+                qv.extend_from_slice(&var[off..off + no]);
+            }
+            let single = par
+                .fuse(
+                    &qm,
+                    &qv,
+                    &Prior::zero_mean(&prior),
+                    Some((&comm_m[q * no..(q + 1) * no], &comm_v[q * no..(q + 1) * no])),
+                )
+                .unwrap();
+            assert_eq!(&a.mean[q * no..(q + 1) * no], &single.mean[..]);
+            assert_eq!(&a.var[q * no..(q + 1) * no], &single.var[..]);
+            assert_eq!(&a.fallback[q * no..(q + 1) * no], &single.fallback[..]);
+            // The per-expert weights of the batch are the single query's.
+            let w = a.weights.as_ref().unwrap();
+            for k in 0..m {
+                assert_eq!(
+                    &w[(k * nq + q) * no..(k * nq + q + 1) * no],
+                    &single.weights[k * no..(k + 1) * no],
+                    "{rule:?} query {q} expert {k}"
+                );
+            }
         }
-        let single = par
-            .fuse(
-                &qm,
-                &qv,
-                &Prior::zero_mean(&prior),
-                Some((&comm_m[q * no..(q + 1) * no], &comm_v[q * no..(q + 1) * no])),
-            )
-            .unwrap();
-        assert_eq!(&a.mean[q * no..(q + 1) * no], &single.mean[..]);
-        assert_eq!(&a.var[q * no..(q + 1) * no], &single.var[..]);
-        assert_eq!(&a.fallback[q * no..(q + 1) * no], &single.fallback[..]);
+    }
+}
+
+/// Several invalid predictions in different parallel chunks: the error names the first in
+/// expert-major order, the same with and without rayon, whatever the thread count.
+#[test]
+fn the_reported_invalid_prediction_is_the_lowest_index() {
+    let (m, nq, no) = (4, 5000, 2);
+    let (mut mean, mut var) = batch_input(m, nq, no);
+    // Expert 2 / query 4000 and expert 1 / query 4500 (both late chunks), expert 3 / query 3.
+    var[(2 * nq + 4000) * no + 1] = 0.0;
+    mean[(nq + 4500) * no] = f64::NAN;
+    mean[(3 * nq + 3) * no] = f64::INFINITY;
+    let experts = ExpertPredictions::new(&mean, &var, m, nq, no).unwrap();
+    for parallel in [true, false] {
+        let mut p = BcmParams::new(FusionRule::Bcm);
+        p.parallel = parallel;
+        let err = Bcm::new(p)
+            .unwrap()
+            .fuse_batch(&experts, &Prior::zero_mean(&[1.0, 1.0]), None, false)
+            .unwrap_err();
+        assert!(
+            matches!(
+                err,
+                BcmError::InvalidPrediction {
+                    expert: 1,
+                    query: 4500,
+                    output: 0,
+                    ..
+                }
+            ),
+            "parallel {parallel}: {err:?}"
+        );
     }
 }
 
@@ -361,25 +561,14 @@ proptest! {
         }
     }
 
+    /// Every rule against the formulas written out (means, variances, every weight), on random
+    /// experts less certain than neither the prior nor the communication expert allows a
+    /// fallback. Replaces a check that the weights sum to 1, which held by construction.
     #[test]
-    fn weights_reproduce_the_mean_and_sum_to_one(e in experts_strategy(2)) {
+    fn every_rule_matches_its_formulas(e in experts_strategy(2)) {
         let (m, v) = flatten(&e);
-        let n = e.len();
         for rule in FusionRule::ALL {
-            let f = fuse(rule, &m, &v, &[1.0; 2]);
-            for o in 0..2 {
-                let mut s = f.base_weight[o];
-                let mut mu = 0.0;
-                for k in 0..n {
-                    s += f.weights[k * 2 + o];
-                    mu += f.weights[k * 2 + o] * m[k * 2 + o];
-                }
-                prop_assert!(close(s, 1.0, 1e-9), "{rule:?} sum {s}");
-                prop_assert!(close(mu, f.mean[o], 1e-9), "{rule:?}");
-                prop_assert!(f.var[o] > 0.0);
-            }
-            let total: f64 = f.expert_weight.iter().sum();
-            prop_assert!(close(total, 1.0, 1e-9));
+            assert_matches_reference(rule, &m, &v, &[1.0, 1.3]);
         }
     }
 

@@ -11,11 +11,11 @@ mod sizes;
 
 use std::fmt;
 
+use chacha20::ChaCha8Rng;
 use divan::Bencher;
 use mpfuse::bcm::{Bcm, BcmParams, ExpertPredictions, FusionRule, Prior};
 use mpfuse::framework::{Dataset, Demonstration, Library, LibraryParams, PredictOptions, TimeGrid};
 use mpfuse::nalgebra::DMatrix;
-use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 
 fn main() {
@@ -158,7 +158,7 @@ fn fuse_batch(bencher: Bencher, c: &Case) {
 /// `m` datasets of `n` demonstrations `[t, x, y]`, task parameter = goal (2-D), each dataset
 /// covering one region of task space.
 fn library_data(m: usize, n: usize) -> Vec<Dataset> {
-    let mut rng = StdRng::seed_from_u64(1);
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
     let ns = sizes::FRAMEWORK_SAMPLES;
     (0..m)
         .map(|k| {
@@ -187,14 +187,27 @@ fn library_data(m: usize, n: usize) -> Vec<Dataset> {
         .collect()
 }
 
-/// Training a library of `m` datasets of `n` demonstrations (EM per demo, GP fit with
-/// hyperparameters per expert), on a pool of 1 or 2 threads.
+/// Training a library of `m` datasets of `n` demonstrations with the default configuration
+/// (EM per demo, one GP per Θ entry, hyperparameters shared by the library and fitted on at most
+/// 64 experts, linear basis), on a pool of 1 or 2 threads.
 #[divan::bench(args = train_cases(), sample_count = 1, sample_size = 1)]
 fn train(bencher: Bencher, c: &Case) {
     let data = library_data(c.m, c.n);
     let params = LibraryParams {
         n_threads: c.threads,
         ..LibraryParams::new(3)
+    };
+    bencher.bench_local(|| Library::train(&params, &data).unwrap());
+}
+
+/// Training as [`train`] with the paper preset (one GP per expert for all of Θ, per-expert
+/// hyperparameters).
+#[divan::bench(args = train_cases(), sample_count = 1, sample_size = 1)]
+fn train_paper(bencher: Bencher, c: &Case) {
+    let data = library_data(c.m, c.n);
+    let params = LibraryParams {
+        n_threads: c.threads,
+        ..LibraryParams::paper(3)
     };
     bencher.bench_local(|| Library::train(&params, &data).unwrap());
 }

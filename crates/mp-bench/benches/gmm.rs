@@ -10,11 +10,11 @@ mod sizes;
 
 use std::fmt;
 
+use chacha20::ChaCha8Rng;
 use divan::Bencher;
 use mpfuse::gmm::{Gaussian, Gmm, GmmParams, GmrBatch, Init};
 use mpfuse::nalgebra::{DMatrix, dmatrix, dvector};
 use rand::SeedableRng;
-use rand::rngs::StdRng;
 
 fn main() {
     divan::main();
@@ -33,7 +33,7 @@ fn trajectory_data(n: usize, k: usize) -> DMatrix<f64> {
         })
         .collect();
     let gmm = Gmm::new(vec![1.0 / k as f64; k], comps).expect("valid mixture");
-    gmm.sample(&mut StdRng::seed_from_u64(1), n)
+    gmm.sample(&mut ChaCha8Rng::seed_from_u64(1), n)
 }
 
 #[derive(Clone, Copy)]

@@ -1,5 +1,6 @@
 //! mp-gp benchmarks: LML+gradient and fit time over n (d = 3, p = 1 and 30), a library of 1,000
-//! small experts (n = 4, the paper's size), and prediction throughput.
+//! small experts (n = 4, the paper's size), shared-hyperparameter fits (Eq. (14)) with and without
+//! the linear basis, and prediction throughput.
 //!
 //! Run: `cargo bench -p mp-bench --bench gp`.
 #![allow(missing_docs)]
@@ -7,11 +8,17 @@
 #[path = "common/sizes.rs"]
 mod sizes;
 
-use mpfuse::gp::{Gp, GpParams, Hyperparameters, Kernel, log_marginal_likelihood_and_gradient};
+use chacha20::ChaCha8Rng;
+use mpfuse::gp::{
+    Basis, Gp, GpParams, Hyperparameters, Kernel, Tuning, log_marginal_likelihood_and_gradient,
+    pooled_standardization,
+};
 use mpfuse::nalgebra::DMatrix;
-use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
-use sizes::{GP_D, GP_FIT_N, GP_LML_N, GP_N_EXPERTS, GP_N_QUERIES};
+use sizes::{
+    GP_D, GP_FIT_N, GP_LML_N, GP_N_EXPERTS, GP_N_QUERIES, GP_SHARED_D, GP_SHARED_EXPERTS,
+    GP_SHARED_N,
+};
 
 fn main() {
     divan::main();
@@ -19,7 +26,7 @@ fn main() {
 
 /// Inputs uniform in [0, 1]^d, outputs smooth functions of them plus a little noise.
 fn data(n: usize, p: usize, seed: u64) -> (DMatrix<f64>, DMatrix<f64>) {
-    let mut rng = StdRng::seed_from_u64(seed);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let x = DMatrix::from_fn(n, GP_D, |_, _| rng.random_range(0.0..1.0));
     let y = DMatrix::from_fn(n, p, |i, c| {
         let s: f64 = x
@@ -38,6 +45,8 @@ fn hyp() -> Hyperparameters {
         signal_variance: 1.0,
         length_scales: vec![0.5; GP_D],
         noise_variance: 0.01,
+        bias_variance: 0.0,
+        slope_variance: 0.0,
     }
 }
 
@@ -69,6 +78,59 @@ fn library_1000_experts_n4_p30(bencher: divan::Bencher) {
             .map(|(x, y)| params.fit(x, y).unwrap())
             .collect::<Vec<Gp>>()
     });
+}
+
+/// `experts` datasets of GP_SHARED_N rows, d = GP_SHARED_D, one output: each expert's inputs
+/// scattered (±0.05) around its own centre in [0, 1]^d, outputs a common linear trend plus a
+/// smooth term and noise (one Θ entry of a library).
+fn shared_sets(experts: usize) -> Vec<(DMatrix<f64>, DMatrix<f64>)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(17);
+    (0..experts)
+        .map(|_| {
+            let centre: Vec<f64> = (0..GP_SHARED_D)
+                .map(|_| rng.random_range(0.0..1.0))
+                .collect();
+            let x = DMatrix::from_fn(GP_SHARED_N, GP_SHARED_D, |_, k| {
+                centre[k] + rng.random_range(-0.05..0.05)
+            });
+            let y = DMatrix::from_fn(GP_SHARED_N, 1, |i, _| {
+                let r = x.row(i);
+                0.3 + 1.5 * r[0] - 0.8 * r[1]
+                    + (3.0 * r[2]).sin()
+                    + 0.02 * rng.random_range(-1.0..1.0)
+            });
+            (x, y)
+        })
+        .collect()
+}
+
+fn shared_params(sets: &[(DMatrix<f64>, DMatrix<f64>)], basis: Basis) -> GpParams {
+    let ys: Vec<_> = sets.iter().map(|(_, y)| y).collect();
+    GpParams::default()
+        .output_scaling(pooled_standardization(&ys))
+        .basis(basis)
+}
+
+/// One `fit_shared` (default 2 restarts, one thread) over `experts` experts, zero-mean GP.
+#[divan::bench(args = GP_SHARED_EXPERTS, sample_count = 5, sample_size = 1)]
+fn fit_shared_n4_d4_p1(bencher: divan::Bencher, experts: usize) {
+    let sets = shared_sets(experts);
+    let refs: Vec<_> = sets.iter().map(|(x, y)| (x, y)).collect();
+    let params = shared_params(&sets, Basis::None);
+    bencher.bench(|| params.fit_shared(&refs).unwrap());
+}
+
+/// As `fit_shared_n4_d4_p1` with the linear basis (σ_b², σ_l² optimised too).
+#[divan::bench(args = GP_SHARED_EXPERTS, sample_count = 5, sample_size = 1)]
+fn fit_shared_linear_basis_n4_d4_p1(bencher: divan::Bencher, experts: usize) {
+    let sets = shared_sets(experts);
+    let refs: Vec<_> = sets.iter().map(|(x, y)| (x, y)).collect();
+    let basis = Basis::Linear {
+        bias: Tuning::default(),
+        slope: Tuning::default(),
+    };
+    let params = shared_params(&sets, basis);
+    bencher.bench(|| params.fit_shared(&refs).unwrap());
 }
 
 /// Mean and variances at GP_N_QUERIES points (O(n²) each from the cached factor).

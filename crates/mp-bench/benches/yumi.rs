@@ -9,12 +9,12 @@
 #[path = "common/sizes.rs"]
 mod sizes;
 
+use chacha20::ChaCha8Rng;
 use divan::Bencher;
 use mpfuse::nalgebra::Vector3;
 use mpfuse::yumi::{
     Arm, CheckOptions, IkParams, IkTarget, Scene, Waypoint, Yumi, tcp_pointing_down,
 };
-use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 
 fn main() {
@@ -52,7 +52,7 @@ fn fk_tcp_one_arm(bencher: Bencher) {
 fn ik_cold(bencher: Bencher) {
     let y = yumi();
     let (lo, hi) = (y.lower(Arm::Right), y.upper(Arm::Right));
-    let mut rng = StdRng::seed_from_u64(11);
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
     let targets: Vec<IkTarget> = (0..sizes::YUMI_IK_TARGETS)
         .map(|_| {
             let q: [f64; 7] =

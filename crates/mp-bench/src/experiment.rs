@@ -14,8 +14,8 @@ use serde::{Deserialize, Serialize};
 use crate::BenchError;
 use crate::geom::{Frame, dist};
 use crate::outcome::{
-    ExpertFit, ExpertView, FUSION_RULES, Feasibility, MethodResult, Outcome, QueryResult, TPGMM,
-    Timing, rms_error,
+    ExpertFit, ExpertView, FUSION_RULES, Feasibility, MethodResult, Outcome, PAPER_BCM,
+    QueryResult, TPGMM, Timing, rms_error,
 };
 use crate::scenario::{ArmSide, Scenario, TaskEncoding, Trajectory, Workcell};
 
@@ -203,7 +203,28 @@ pub fn task_params(s: &Scenario, f: &Frame) -> Vec<f64> {
     }
 }
 
-/// The scenario's datasets as the framework's datasets.
+/// The declared map from [`task_params`] to the task frame: origin `(Q₀, Q₁)` (for the
+/// assembly tasks in cm, so scaled by 0.01 to metres; z is 0: the frames only translate), the
+/// yaw from `(Q₂, Q₃) = (cos θ, sin θ)` on section 5.1 and none on the assembly tasks (their
+/// orientation is not learned).
+pub fn task_frame_map(s: &Scenario) -> fw::TaskFrameMap {
+    match s.encoding {
+        TaskEncoding::PlanarPose => {
+            fw::TaskFrameMap::new(vec![0, 1], fw::Orientation::CosSin { cos: 2, sin: 3 })
+        }
+        TaskEncoding::SurfacePosition => {
+            fw::TaskFrameMap::new(vec![0, 1], fw::Orientation::None).with_position_scale(0.01)
+        }
+    }
+}
+
+/// The framework's frame of one of our frames (yaw about the vertical).
+pub fn fw_frame(f: &Frame) -> fw::Frame {
+    fw::Frame::from_yaw(&f.position, f.yaw_rad)
+}
+
+/// The scenario's datasets as the framework's datasets, each demonstration with its start frame
+/// as an explicit frame (the same in every demonstration: a candidate for Θ).
 pub fn framework_datasets(s: &Scenario) -> Vec<fw::Dataset> {
     s.datasets
         .iter()
@@ -212,7 +233,11 @@ pub fn framework_datasets(s: &Scenario) -> Vec<fw::Dataset> {
                 d.demos
                     .iter()
                     .map(|demo| {
-                        fw::Demonstration::new(samples(&demo.traj), task_params(s, &demo.target))
+                        fw::Demonstration::with_frames(
+                            samples(&demo.traj),
+                            task_params(s, &demo.target),
+                            vec![fw_frame(&demo.start)],
+                        )
                     })
                     .collect(),
             )
@@ -280,6 +305,7 @@ pub fn run_framework(
     let datasets = framework_datasets(s);
     let mut params = LibraryParams {
         seed: cfg.seed,
+        task_frame: Some(task_frame_map(s)),
         ..LibraryParams::new(cfg.n_components)
     };
     if let Some(b) = cfg.length_scale_bounds {
@@ -347,6 +373,10 @@ pub fn run_framework(
                     dataset: s.datasets[k].name.clone(),
                     traj,
                     interval: bcm_experts.get(k).map_or(f64::NAN, |e| e.interval_95),
+                    prior_interval: bcm_experts.get(k).map_or(f64::NAN, |e| {
+                        let n = e.prior_variances.len().max(1) as f64;
+                        1.96 * (e.prior_variances.iter().sum::<f64>() / n).sqrt()
+                    }),
                     weight: bcm_experts.get(k).map_or(f64::NAN, |e| e.weight),
                     error,
                 })
@@ -371,7 +401,8 @@ pub fn run_framework(
         .collect();
     let fits = (0..lib.n_experts())
         .map(|k| {
-            let h = lib.expert(k).hyperparameters();
+            // The first GP's (the only one for the paper's joint GP; Θ entry 0 per entry).
+            let h = lib.experts()[k].hyperparameters()[0];
             ExpertFit {
                 dataset: s.datasets[k].name.clone(),
                 length_scales: h.length_scales.clone(),
@@ -387,6 +418,53 @@ pub fn run_framework(
         })
         .collect();
     Ok((out, timings, fits))
+}
+
+/// The paper-faithful preset ([`LibraryParams::paper`], BCM) on every test: the row
+/// kept next to the default configuration's rules in every table.
+///
+/// # Errors
+/// [`BenchError::Method`] when training or a prediction fails.
+pub fn run_paper_bcm(
+    s: &Scenario,
+    cfg: &RunConfig,
+) -> Result<(Vec<MethodResult>, Timing), BenchError> {
+    let datasets = framework_datasets(s);
+    let params = LibraryParams {
+        seed: cfg.seed,
+        task_frame: Some(task_frame_map(s)),
+        ..LibraryParams::paper(cfg.n_components)
+    };
+    let t0 = Instant::now();
+    let lib = Library::train(&params, &datasets).map_err(|e| method_err(PAPER_BCM, s, e))?;
+    let train_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let t1 = Instant::now();
+    let mut out = Vec::with_capacity(s.tests.len());
+    for (i, test) in s.tests.iter().enumerate() {
+        let opts = PredictOptions {
+            rule: FusionRule::Bcm,
+            times: TimeGrid::Given(test.truth.t.clone()),
+            band: None,
+        };
+        let pred = lib
+            .predict(&task_params(s, &test.target), &opts)
+            .map_err(|e| method_err(PAPER_BCM, s, e))?;
+        let (traj, std) = traj_of(&pred.trajectory);
+        let mut m = scored(PAPER_BCM, s, i, traj, std);
+        m.fallback = pred.fusion.n_fallback() > 0;
+        m.weights = pred.experts.iter().map(|e| e.weight).collect();
+        m.weight_identity_err = weight_identity_error(&pred.fusion);
+        out.push(m);
+    }
+    let predict_ms_per_query = t1.elapsed().as_secs_f64() * 1e3 / s.tests.len().max(1) as f64;
+    Ok((
+        out,
+        Timing {
+            method: PAPER_BCM.into(),
+            train_ms,
+            predict_ms_per_query,
+        },
+    ))
 }
 
 /// The work cell as a yumi-kin scene (boxes in `yumi_body`).
@@ -493,17 +571,21 @@ pub fn run(
     let (tp, tp_time) = run_tpgmm(s, cfg)?;
     progress(Step::Trained);
     let (fw, fw_times, expert_fits) = run_framework(s, cfg, progress)?;
+    let (paper, paper_time) = run_paper_bcm(s, cfg)?;
     let mut timings = vec![tp_time];
     timings.extend(fw_times);
+    timings.push(paper_time);
     let mut queries: Vec<QueryResult> = s
         .tests
         .iter()
         .zip(tp)
         .zip(fw)
+        .zip(paper)
         .enumerate()
-        .map(|(i, ((test, tpr), (experts, rules)))| {
+        .map(|(i, (((test, tpr), (experts, rules)), paper))| {
             let mut methods = vec![tpr];
             methods.extend(rules);
+            methods.push(paper);
             QueryResult {
                 test_idx: i,
                 label: test.label.clone(),

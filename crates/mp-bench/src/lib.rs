@@ -4,12 +4,16 @@
 //! The paper's data are not public, so [`scenario`] rebuilds each experiment from a seeded,
 //! documented generator (`docs/experiments.md`): section 5.1's twelve planar datasets and four test
 //! frames (Figs. 3–7), rivet picking on a twelve-hole block (Figs. 11, 13) and nutplate picking from
-//! the camera coordinates of Table 1 (Figs. 14–16). [`experiment`] runs the TP-GMM baseline
+//! the camera coordinates of Table 1 (Figs. 14–16), plus two generators of a different character
+//! (issue 12): clustered approach-and-insert datasets with test frames at and between cluster
+//! centres, and test frames outside every cluster. [`experiment`] runs the TP-GMM baseline
 //! (mp-tpgmm), the framework (mp-framework) with every fusion rule (PoE, gPoE, BCM, rBCM, GRBCM)
 //! and the YuMi check (yumi-kin) into an [`outcome::Outcome`]; [`plot`] draws SVG figures with
 //! plotters (SVG backend only, text as `<text>`, no system fonts), [`table`] writes CSV and
 //! Markdown; [`reproduce::run_and_write`] does all of it for one scenario (the `reproduce` binary
-//! and `cargo xtask reproduce-*` drive it).
+//! and `cargo xtask reproduce-*` drive it). [`accuracy`] is the accuracy harness of issue 12: every
+//! scenario × an ablation of the framework's configurations, TP-GMM on all demonstrations and per
+//! dataset, leave-one-out and PASS/MISS per target (the `accuracy` binary, `cargo xtask accuracy`).
 //!
 //! Deliberately left out: no IO beyond writing the files a caller asks for ([`table::write_all`],
 //! the plot functions), no printing (the `reproduce` binary prints the summary and draws the
@@ -30,6 +34,7 @@
 //! assert!(mp_bench::geom::dist(t.truth.end(), &t.target.position) < 1e-12);
 //! ```
 
+pub mod accuracy;
 pub mod experiment;
 pub mod geom;
 pub mod outcome;

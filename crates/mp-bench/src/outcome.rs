@@ -8,6 +8,8 @@ use crate::scenario::Trajectory;
 pub const FUSION_RULES: [&str; 5] = ["PoE", "gPoE", "BCM", "rBCM", "GRBCM"];
 /// Name of the baseline row.
 pub const TPGMM: &str = "TP-GMM";
+/// Name of the row of the paper-faithful preset (BCM), kept next to the default's rules.
+pub const PAPER_BCM: &str = "BCM (paper preset)";
 
 /// One expert's (dataset's) own prediction for a query, as the paper's Figs. 4 and 6 show it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -19,6 +21,9 @@ pub struct ExpertView {
     /// Its confidence interval: the mean over Θ entries of the 95 % half width `1.96 σ_k`
     /// (in the shared standardised Θ units).
     pub interval: f64,
+    /// The same half width of the expert's prior at the query, `1.96 √(mean prior variance)`
+    /// (σ_f² plus the linear basis term): the interval of an expert that knows nothing there.
+    pub prior_interval: f64,
     /// Its share of the BCM fused mean (Eq. (20)): `w_k = σ_k⁻² / σ_*⁻²` normalised over the
     /// experts and averaged over Θ entries (sums to 1 over the experts).
     pub weight: f64,
@@ -48,7 +53,7 @@ pub struct Feasibility {
 /// One method's answer to one query.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MethodResult {
-    /// Method name: one of [`FUSION_RULES`] or [`TPGMM`].
+    /// Method name: one of [`FUSION_RULES`], [`TPGMM`] or [`PAPER_BCM`].
     pub method: String,
     /// Retrieved mean trajectory (on the ground truth's time grid).
     pub traj: Trajectory,
@@ -81,7 +86,8 @@ pub struct QueryResult {
     pub label: String,
     /// Per-expert predictions.
     pub experts: Vec<ExpertView>,
-    /// One entry per method, in the order TP-GMM, then [`FUSION_RULES`].
+    /// One entry per method, in the order TP-GMM, then [`FUSION_RULES`] (the default
+    /// configuration), then [`PAPER_BCM`].
     pub methods: Vec<MethodResult>,
 }
 

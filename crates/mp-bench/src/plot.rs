@@ -61,6 +61,7 @@ pub fn method_colour(method: &str) -> RGBColor {
         "gPoE" => RGBColor(140, 86, 75),
         "rBCM" => RGBColor(31, 119, 180),
         "GRBCM" => RGBColor(214, 39, 40),
+        crate::outcome::PAPER_BCM => RGBColor(23, 190, 207),
         _ => BLACK,
     }
 }

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::BenchError;
 use crate::experiment::{self, RunConfig, Step};
-use crate::outcome::{FUSION_RULES, Outcome, TPGMM};
+use crate::outcome::{FUSION_RULES, Outcome, PAPER_BCM, TPGMM};
 use crate::plot;
 use crate::scenario::{Scenario, nutplates, rivets, sec51};
 use crate::table::{self, Table};
@@ -60,51 +60,63 @@ pub struct Options {
     pub run: RunConfig,
 }
 
+/// The section 5.1 generator's config of a run (reduced when `opts.quick`).
+pub fn sec51_config(opts: &Options) -> sec51::Sec51Config {
+    let mut c = sec51::Sec51Config::default();
+    if let Some(s) = opts.seed {
+        c.seed = s;
+    }
+    if opts.quick {
+        c.n_datasets = 4;
+        c.n_demos = 3;
+        c.n_steps = 40;
+        c.n_tests = 2;
+    }
+    c
+}
+
+/// The rivet generator's config of a run (reduced when `opts.quick`; [`build`] then also keeps
+/// only the first three holes as queries).
+pub fn rivet_config(opts: &Options) -> rivets::RivetConfig {
+    let mut c = rivets::RivetConfig::default();
+    if let Some(s) = opts.seed {
+        c.seed = s.wrapping_add(1);
+    }
+    if opts.quick {
+        c.n_groups = 4;
+        c.n_demos = 3;
+        c.motion.n_steps = 40;
+    }
+    c
+}
+
+/// The nutplate generator's config of a run (reduced when `opts.quick`).
+pub fn nutplate_config(opts: &Options) -> nutplates::NutplateConfig {
+    let mut c = nutplates::NutplateConfig::default();
+    if let Some(s) = opts.seed {
+        c.seed = s.wrapping_add(2);
+    }
+    if opts.quick {
+        c.n_groups = 3;
+        c.n_demos = 3;
+        c.n_trials = 2;
+        c.motion.n_steps = 40;
+    }
+    c
+}
+
 /// The embedded default configuration of a scenario (reduced when `opts.quick`).
 pub fn build(name: ScenarioName, opts: &Options) -> Scenario {
     match name {
-        ScenarioName::Sec51 => {
-            let mut c = sec51::Sec51Config::default();
-            if let Some(s) = opts.seed {
-                c.seed = s;
-            }
-            if opts.quick {
-                c.n_datasets = 4;
-                c.n_demos = 3;
-                c.n_steps = 40;
-                c.n_tests = 2;
-            }
-            sec51::generate(&c)
-        }
+        ScenarioName::Sec51 => sec51::generate(&sec51_config(opts)),
         ScenarioName::Rivets => {
-            let mut c = rivets::RivetConfig::default();
-            if let Some(s) = opts.seed {
-                c.seed = s.wrapping_add(1);
-            }
-            if opts.quick {
-                c.n_groups = 4;
-                c.n_demos = 3;
-                c.motion.n_steps = 40;
-            }
-            let mut s = rivets::generate(&c);
+            let mut s = rivets::generate(&rivet_config(opts));
             if opts.quick {
                 s.tests.truncate(3);
             }
             s
         }
-        ScenarioName::Nutplates => {
-            let mut c = nutplates::NutplateConfig::default();
-            if let Some(s) = opts.seed {
-                c.seed = s.wrapping_add(2);
-            }
-            if opts.quick {
-                c.n_groups = 3;
-                c.n_demos = 3;
-                c.n_trials = 2;
-                c.motion.n_steps = 40;
-            }
-            nutplates::generate(&c)
-        }
+        ScenarioName::Nutplates => nutplates::generate(&nutplate_config(opts)),
     }
 }
 
@@ -303,8 +315,8 @@ pub fn sensitivity(s: &Scenario, base: &RunConfig, main: &Outcome) -> Result<Tab
     })
 }
 
-/// A short plain-text summary of a run: per query the error of TP-GMM and of every fusion rule,
-/// and where the single datasets stand.
+/// A short plain-text summary of a run: per query the error of TP-GMM, of every fusion rule and of
+/// the paper preset's BCM, and where the single datasets stand.
 pub fn summary(run: &ScenarioRun) -> String {
     use std::fmt::Write as _;
     let o = &run.outcome;
@@ -325,9 +337,11 @@ pub fn summary(run: &ScenarioRun) -> String {
     );
     let mut names = vec![TPGMM];
     names.extend(FUSION_RULES);
+    names.push(PAPER_BCM);
     let _ = write!(s, "{:<14}", "query");
     for n in &names {
-        let _ = write!(s, "{n:>9}");
+        let short = if *n == PAPER_BCM { "BCM paper" } else { n };
+        let _ = write!(s, "{short:>10}");
     }
     let _ = writeln!(s, "{:>16}", "best/median D");
     for q in &o.queries {
@@ -342,7 +356,7 @@ pub fn summary(run: &ScenarioRun) -> String {
             });
             let _ = write!(
                 s,
-                "{:>9}",
+                "{:>10}",
                 v.map_or("—".into(), |v| format!("{:.3}", v * scale))
             );
         }

@@ -2,7 +2,7 @@
 //! figures and tables; checks the invariants the issue asks for.
 
 use mp_bench::experiment::{self, Step};
-use mp_bench::outcome::{FUSION_RULES, Outcome, TPGMM};
+use mp_bench::outcome::{FUSION_RULES, Outcome, PAPER_BCM, TPGMM};
 use mp_bench::reproduce::{Options, ScenarioName, build, run_and_write};
 
 fn quick() -> Options {
@@ -40,7 +40,8 @@ fn every_reduced_scenario_runs_and_keeps_its_invariants() {
         for q in &run.outcome.queries {
             let names: Vec<&str> = q.methods.iter().map(|m| m.method.as_str()).collect();
             assert_eq!(names[0], TPGMM);
-            assert_eq!(&names[1..], &FUSION_RULES[..]);
+            assert_eq!(&names[1..=FUSION_RULES.len()], &FUSION_RULES[..]);
+            assert_eq!(names[FUSION_RULES.len() + 1..], [PAPER_BCM]);
             assert_eq!(q.experts.len(), s.datasets.len());
             for m in &q.methods {
                 assert!(
@@ -90,9 +91,12 @@ fn every_reduced_scenario_runs_and_keeps_its_invariants() {
             }
             for e in &q.experts {
                 assert!(e.error.is_finite() && e.interval.is_finite() && e.weight.is_finite());
+                // Latent variance ≤ prior variance per Θ entry, so the mean is too.
                 assert!(
-                    e.interval > 0.0 && e.interval <= 1.96 + 1e-9,
-                    "interval within the prior's 1.96 σ_f"
+                    e.interval > 0.0 && e.interval <= e.prior_interval * (1.0 + 1e-9),
+                    "interval {} within the prior's {}",
+                    e.interval,
+                    e.prior_interval
                 );
             }
         }

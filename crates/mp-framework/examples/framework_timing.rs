@@ -1,15 +1,15 @@
 //! Training and prediction timings (release: `cargo run --release -p mp-framework --example framework_timing`).
 use std::time::Instant;
 
+use chacha20::ChaCha8Rng;
 use mp_framework::{
     Dataset, Demonstration, FusionRule, Library, LibraryParams, PredictOptions, TimeGrid,
 };
 use nalgebra::DMatrix;
-use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 
 fn datasets(m: usize, n: usize) -> Vec<Dataset> {
-    let mut rng = StdRng::seed_from_u64(1);
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
     (0..m)
         .map(|k| {
             let a = std::f64::consts::TAU * k as f64 / m as f64;
@@ -56,9 +56,10 @@ fn main() {
         let mut lib = None;
         let only: Option<usize> = std::env::var("THREADS").ok().and_then(|s| s.parse().ok());
         for threads in [1, 2].into_iter().filter(|t| only.is_none_or(|o| o == *t)) {
+            let preset = std::env::var("PRESET").unwrap_or_else(|_| "default".into());
             let params = LibraryParams {
                 n_threads: threads,
-                ..LibraryParams::new(3)
+                ..LibraryParams::preset(&preset, 3).expect("PRESET is default or paper")
             };
             let t = Instant::now();
             let l = Library::train(&params, &data).unwrap();

@@ -4,6 +4,7 @@ use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{FrameworkError, Result};
+use crate::frames::Frame;
 
 /// One demonstration: a sampled trajectory and the task parameters it was recorded for.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -14,12 +15,31 @@ pub struct Demonstration {
     /// Task parameters `Q` (e.g. a frame's position and orientation; encode an angle as
     /// `cos, sin`, never raw, so that the GP's stationary kernel sees no wrap-around).
     pub task: Vec<f64>,
+    /// Explicit frames of this demonstration (optional; the same number in the whole library),
+    /// e.g. the manifest's TP-GMM frames. A frame that is the same in every demonstration (a
+    /// fixed start frame) is a candidate for Θ ([`FramePolicy`](crate::FramePolicy)); the task
+    /// frame itself comes from [`LibraryParams::task_frame`](crate::LibraryParams::task_frame).
+    #[serde(default)]
+    pub frames: Vec<Frame>,
 }
 
 impl Demonstration {
     /// A demonstration from its samples (rows `[t, x…]`) and task parameters.
     pub fn new(samples: DMatrix<f64>, task: Vec<f64>) -> Self {
-        Self { samples, task }
+        Self {
+            samples,
+            task,
+            frames: Vec::new(),
+        }
+    }
+
+    /// A demonstration with explicit frames.
+    pub fn with_frames(samples: DMatrix<f64>, task: Vec<f64>, frames: Vec<Frame>) -> Self {
+        Self {
+            samples,
+            task,
+            frames,
+        }
     }
 }
 

@@ -50,13 +50,13 @@ pub enum FrameworkError {
         n_components: usize,
     },
     /// A NaN or infinite value in the input (`what`: "samples", "task", "query", "time grid").
-    #[error("non-finite value {value} in {what} (dataset {dataset}, demo {demo}, index {index})")]
+    #[error("non-finite value {value} in {what} ({})", location(what, *dataset, *demo, *index))]
     NonFinite {
         /// Which input.
         what: &'static str,
-        /// Dataset index (0 for a query).
+        /// Dataset index (0, and not shown, for inputs of no demonstration: a query, a time grid).
         dataset: usize,
-        /// Demonstration index (0 for a query).
+        /// Demonstration index (0, and not shown, for inputs of no demonstration).
         demo: usize,
         /// Flat index of the value (column-major for samples).
         index: usize,
@@ -99,16 +99,65 @@ pub enum FrameworkError {
     Decode(GmmError),
     /// Fitting or querying the GP of an expert failed (`expert` = `usize::MAX` for the
     /// communication expert).
-    #[error("GP of expert {expert}: {source}")]
+    #[error("GP of {}: {source}", expert_label(*expert))]
     Gp {
         /// Expert (dataset) index.
         expert: usize,
         /// The mp-gp error.
         source: GpError,
     },
+    /// A frame or task-frame map is invalid (shape, non-finite, not a rotation, bad index).
+    #[error("invalid frame: {reason}")]
+    InvalidFrame {
+        /// What is wrong.
+        reason: String,
+    },
+    /// A declared cos/sin pair of the task vector is not a unit vector.
+    #[error(
+        "task orientation (cos, sin) = ({cos}, {sin}) is not a unit vector (|cos² + sin² − 1| > {tolerance})"
+    )]
+    NotUnitOrientation {
+        /// The cosine given.
+        cos: f64,
+        /// The sine given.
+        sin: f64,
+        /// The tolerance.
+        tolerance: f64,
+    },
+    /// A stored library is internally inconsistent (edited or crafted model file).
+    #[error("inconsistent library: {reason}")]
+    Inconsistent {
+        /// What does not match.
+        reason: String,
+    },
+    /// An expert index out of range.
+    #[error("no expert {index}: the library has {n_experts}")]
+    NoSuchExpert {
+        /// Index asked for.
+        index: usize,
+        /// Number of experts.
+        n_experts: usize,
+    },
     /// The fusion failed.
     #[error("fusion: {0}")]
     Bcm(#[from] BcmError),
+}
+
+/// Where a non-finite value sits: dataset and demonstration only for a demonstration's data.
+fn location(what: &str, dataset: usize, demo: usize, index: usize) -> String {
+    match what {
+        "samples" | "task" => format!("dataset {dataset}, demo {demo}, index {index}"),
+        _ => format!("index {index}"),
+    }
+}
+
+/// `expert k`, or the communication expert for [`COMMUNICATION_EXPERT`].
+fn expert_label(expert: usize) -> String {
+    if expert == COMMUNICATION_EXPERT {
+        "the communication expert (GRBCM)".into()
+    } else {
+        format!("expert {expert}")
+    }
 }
 
 /// Result alias of this crate.

@@ -38,6 +38,8 @@
 
 mod data;
 mod error;
+mod experts;
+mod frames;
 mod library;
 mod params;
 mod predict;
@@ -47,9 +49,14 @@ mod theta;
 
 pub use data::{Dataset, Demonstration, Dims};
 pub use error::{COMMUNICATION_EXPERT, FrameworkError, Result};
+pub use experts::Expert;
+pub use frames::{Frame, FrameAssignment, FrameChoice, Orientation, TaskFrameMap, UNIT_TOLERANCE};
 pub use library::{Library, TrainReport};
 pub use mp_bcm::{Fused, FusionRule};
-pub use params::{CommunicationParams, GpSettings, HyperMode, LengthScaleBounds, LibraryParams};
+pub use params::{
+    CommunicationParams, FramePolicy, GpSettings, GpStructure, HyperMode, LengthScaleBounds,
+    LibraryParams, MeanFunction, TaskScaling,
+};
 pub use predict::{
     Band, BandMethod, ExpertPrediction, PredictOptions, Prediction, TimeGrid, Trajectory, retrieve,
 };

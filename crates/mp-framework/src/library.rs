@@ -1,17 +1,18 @@
-//! Training: demonstrations → GMMs → Θ → standardisation → GP experts.
+//! Training: demonstrations → GMMs → frames → Θ → standardisation → GP experts.
 
-use mp_gmm::{GmmParams, Init};
-use mp_gp::{Gp, GpParams, Hyperparameters, OutputScaling, Tuning};
+use chacha20::ChaCha8Rng;
+use mp_gmm::{Gaussian, Gmm, GmmParams, Init};
 use nalgebra::DMatrix;
 use rand::SeedableRng;
-use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::data::{Dataset, Dims, validate_dataset};
+use crate::data::{Dataset, Demonstration, Dims, validate_dataset};
 use crate::error::{COMMUNICATION_EXPERT, FrameworkError, Result};
-use crate::params::{HyperMode, LibraryParams};
+use crate::experts::{Expert, Fitter, SharedHyper};
+use crate::frames::{Frame, FrameAssignment, FrameChoice};
+use crate::params::{FramePolicy, LibraryParams, TaskScaling};
 use crate::theta::{Standardisation, ThetaCodec};
 
 /// What training did, per expert and overall.
@@ -21,24 +22,29 @@ pub struct TrainReport {
     pub gmm_iters: Vec<Vec<usize>>,
     /// Demonstrations whose EM stopped at the iteration cap, as (dataset, demo).
     pub gmm_not_converged: Vec<(usize, usize)>,
-    /// Log marginal likelihood (Eq. (12), standardised units) of every expert.
+    /// Log marginal likelihood (Eq. (12), standardised units) of every expert (summed over its
+    /// GPs for [`GpStructure::PerEntry`](crate::GpStructure::PerEntry)).
     pub log_marginal_likelihood: Vec<f64>,
-    /// Jitter added to each expert's `K + σ_ω² I`.
+    /// Largest jitter added to each expert's `K + σ_ω² I`.
     pub gp_jitter: Vec<f64>,
     /// Demonstrations of the communication expert, as (dataset, demo).
     pub communication_demos: Vec<(usize, usize)>,
+    /// With [`LibraryParams::select_k`]: `(K, summed BIC over all demonstrations)` for every
+    /// candidate `K`; the smallest BIC was chosen.
+    #[serde(default)]
+    pub k_selection: Vec<(usize, f64)>,
 }
 
 /// The communication expert of GRBCM and the experts augmented with its data.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub(crate) struct Communication {
     /// GP on the communication subset `D_c`.
-    pub gp: Gp,
+    pub gp: Expert,
     /// Per dataset, a GP on `D_k ∪ D_c`.
-    pub augmented: Vec<Gp>,
+    pub augmented: Vec<Expert>,
     /// `D_c` as (dataset, demo).
     pub members: Vec<(usize, usize)>,
-    /// Task parameters of `D_c` (rows).
+    /// Scaled task parameters of `D_c` (rows).
     #[serde(with = "mp_gmm::serde_matrix::one")]
     pub x: DMatrix<f64>,
     /// Standardised Θ of `D_c` (rows).
@@ -73,28 +79,95 @@ pub(crate) struct Communication {
 /// # Ok::<(), mp_framework::FrameworkError>(())
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "LibraryData", into = "LibraryData")]
 pub struct Library {
     pub(crate) params: LibraryParams,
     pub(crate) dims: Dims,
     pub(crate) codec: ThetaCodec,
     pub(crate) standardisation: Standardisation,
+    /// Scaling of the task parameters ([`TaskScaling`]; identity for `Raw`), frozen.
+    pub(crate) task_scaler: Standardisation,
+    /// Where each component is written into Θ.
+    pub(crate) frames: FrameAssignment,
     pub(crate) time_range: (f64, f64),
-    pub(crate) experts: Vec<Gp>,
-    /// Length-scale bounds per task dimension, resolved once at the first training
+    pub(crate) experts: Vec<Expert>,
+    /// Length-scale bounds per (scaled) task dimension, resolved once at the first training
     /// ([`LengthScaleBounds`](crate::LengthScaleBounds)) and reused for every later fit.
     pub(crate) length_scale_bounds: Vec<(f64, f64)>,
-    /// σ_f² = σ_**² shared by all experts (standardised units).
+    /// σ_f² of the experts (standardised units; per-entry fits: the mean over entries).
     pub(crate) prior_variance: f64,
-    /// The shared hyperparameters ([`HyperMode::Shared`]), reused for added datasets.
-    pub(crate) shared: Option<Hyperparameters>,
+    /// The shared hyperparameters ([`HyperMode::Shared`](crate::HyperMode::Shared)), reused for
+    /// added datasets.
+    pub(crate) shared: Option<SharedHyper>,
     pub(crate) communication: Option<Communication>,
     pub(crate) report: TrainReport,
 }
 
-/// Encoded demonstrations of one dataset: task matrix, raw Θ rows, EM iterations, converged.
-struct Encoded {
-    x: DMatrix<f64>,
-    thetas: Vec<Vec<f64>>,
+/// The stored form of a [`Library`]; decoding goes through [`Library::validate`], so an edited
+/// or crafted model file cannot produce an inconsistent library.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub(crate) struct LibraryData {
+    params: LibraryParams,
+    dims: Dims,
+    codec: ThetaCodec,
+    standardisation: Standardisation,
+    task_scaler: Standardisation,
+    frames: FrameAssignment,
+    time_range: (f64, f64),
+    experts: Vec<Expert>,
+    length_scale_bounds: Vec<(f64, f64)>,
+    prior_variance: f64,
+    shared: Option<SharedHyper>,
+    communication: Option<Communication>,
+    report: TrainReport,
+}
+
+impl TryFrom<LibraryData> for Library {
+    type Error = FrameworkError;
+    fn try_from(d: LibraryData) -> Result<Self> {
+        let lib = Library {
+            params: d.params,
+            dims: d.dims,
+            codec: d.codec,
+            standardisation: d.standardisation,
+            task_scaler: d.task_scaler,
+            frames: d.frames,
+            time_range: d.time_range,
+            experts: d.experts,
+            length_scale_bounds: d.length_scale_bounds,
+            prior_variance: d.prior_variance,
+            shared: d.shared,
+            communication: d.communication,
+            report: d.report,
+        };
+        lib.validate()?;
+        Ok(lib)
+    }
+}
+
+impl From<Library> for LibraryData {
+    fn from(l: Library) -> Self {
+        LibraryData {
+            params: l.params,
+            dims: l.dims,
+            codec: l.codec,
+            standardisation: l.standardisation,
+            task_scaler: l.task_scaler,
+            frames: l.frames,
+            time_range: l.time_range,
+            experts: l.experts,
+            length_scale_bounds: l.length_scale_bounds,
+            prior_variance: l.prior_variance,
+            shared: l.shared,
+            communication: l.communication,
+            report: l.report,
+        }
+    }
+}
+
+/// GMMs of one dataset's demonstrations (base frame, components sorted by time).
+struct Fitted {
+    gmms: Vec<Gmm>,
     iters: Vec<usize>,
     converged: Vec<bool>,
 }
@@ -104,14 +177,19 @@ impl Library {
     ///
     /// 1. Every demonstration gets a `K`-component GMM by EM with time-based initialisation
     ///    (equal time bins, deterministic), components sorted by time mean (mp-gmm), so that
-    ///    component `k` is the same phase in every demonstration of the library.
-    /// 2. Each GMM is encoded as Θ ([`ThetaCodec`]); Θ is standardised with one mean and scale
-    ///    over all demonstrations ([`Standardisation`], frozen afterwards).
-    /// 3. One GP per dataset maps `Q → Θ` ([`HyperMode`]); experts are fitted in parallel with
-    ///    rayon and are identical for any thread count (each fit is independent and seeded
-    ///    with `seed + k`). The length scales are bounded per task dimension by
+    ///    component `k` is the same phase in every demonstration of the library. With
+    ///    [`LibraryParams::select_k`], `K` is the one with the smallest BIC summed over all
+    ///    demonstrations ([`TrainReport::k_selection`]).
+    /// 2. Each component is expressed in its frame ([`FramePolicy`], [`FrameAssignment`]), the
+    ///    GMM encoded as Θ ([`ThetaCodec`]); Θ is standardised with one mean and scale over
+    ///    all demonstrations ([`Standardisation`], frozen afterwards); the task parameters are
+    ///    scaled ([`TaskScaling`], frozen).
+    /// 3. One expert per dataset maps `Q → Θ` ([`GpStructure`](crate::GpStructure),
+    ///    [`HyperMode`](crate::HyperMode), [`MeanFunction`](crate::MeanFunction)); experts are
+    ///    fitted in parallel with rayon and are identical for any thread count (each fit is
+    ///    independent and seeded). The length scales are bounded per task dimension by
     ///    [`GpSettings::length_scale_policy`](crate::GpSettings::length_scale_policy), resolved
-    ///    here once from the task parameters of all datasets and stored
+    ///    here once from the scaled task parameters of all datasets
     ///    ([`Library::length_scale_bounds`]).
     /// 4. With [`LibraryParams::communication`], a communication expert on a seeded random
     ///    subset of all demonstrations and one augmented expert per dataset (`D_k ∪ D_c`).
@@ -120,86 +198,100 @@ impl Library {
     /// [`FrameworkError::EmptyLibrary`], [`FrameworkError::TooFewDemos`],
     /// [`FrameworkError::DimMismatch`], [`FrameworkError::DemoTooSmall`],
     /// [`FrameworkError::NonFinite`], [`FrameworkError::InvalidParam`],
+    /// [`FrameworkError::InvalidFrame`], [`FrameworkError::NotUnitOrientation`],
     /// [`FrameworkError::Gmm`], [`FrameworkError::Gp`].
     pub fn train(params: &LibraryParams, datasets: &[Dataset]) -> Result<Library> {
         params.validate()?;
         if datasets.is_empty() {
             return Err(FrameworkError::EmptyLibrary);
         }
+        let k_min = params.select_k.map_or(params.n_components, |(lo, _)| lo);
         let mut dims = None;
         for (i, d) in datasets.iter().enumerate() {
-            validate_dataset(i, d, &mut dims, params.n_components)?;
+            validate_dataset(i, d, &mut dims, k_min)?;
         }
         let dims = dims.ok_or(FrameworkError::EmptyLibrary)?;
-        let codec = ThetaCodec::new(params.n_components, dims.dim, params.encoding);
-        let tasks: Vec<&[f64]> = datasets
-            .iter()
-            .flat_map(|d| d.demos.iter().map(|q| q.task.as_slice()))
-            .collect();
-        let bounds = params.gp.length_scale_policy.resolve(
-            params.gp.length_scale_bounds,
-            dims.task_dim,
-            &tasks,
-        );
+        let n_out = dims.n_outputs();
+        if let Some(map) = &params.task_frame {
+            map.validate(dims.task_dim, n_out)?;
+        }
+        let demos: Vec<&Demonstration> = datasets.iter().flat_map(|d| &d.demos).collect();
+        check_explicit_frames(datasets, n_out)?;
         in_pool(params.n_threads, || {
-            let encoded = datasets
-                .par_iter()
-                .enumerate()
-                .map(|(i, d)| encode_dataset(params, &codec, i, d))
-                .collect::<Result<Vec<_>>>()?;
-            let all: Vec<Vec<f64>> = encoded.iter().flat_map(|e| e.thetas.clone()).collect();
-            let standardisation = Standardisation::fit(&all);
-            let ys: Vec<DMatrix<f64>> = encoded
-                .iter()
-                .map(|e| theta_matrix(&standardisation, &e.thetas))
-                .collect();
-            let time_range = time_range(datasets);
-            let (experts, shared) = match params.hyper_mode {
-                HyperMode::PerExpert => {
-                    let gps = encoded
-                        .par_iter()
-                        .zip(&ys)
-                        .enumerate()
-                        .map(|(k, (e, y))| fit_gp(params, &bounds, None, k, &e.x, y))
-                        .collect::<Result<Vec<_>>>()?;
-                    (gps, None)
-                }
-                HyperMode::Shared => {
-                    let pairs: Vec<(&DMatrix<f64>, &DMatrix<f64>)> =
-                        encoded.iter().zip(&ys).map(|(e, y)| (&e.x, y)).collect();
-                    let gps = gp_params(params, &bounds, None, params.seed)
-                        .fit_shared(&pairs)
-                        .map_err(|source| FrameworkError::Gp { expert: 0, source })?;
-                    let hyp = gps[0].hyperparameters().clone();
-                    (gps, Some(hyp))
-                }
+            // 1. GMMs (and K).
+            let (k, fitted, k_selection) = match params.select_k {
+                None => (
+                    params.n_components,
+                    fit_gmms(params, params.n_components, datasets)?,
+                    Vec::new(),
+                ),
+                Some((lo, hi)) => select_k(params, lo, hi, datasets)?,
             };
-            let prior_variance = experts[0].prior_variance();
+            let mut params = params.clone();
+            params.n_components = k;
+            let params = &params;
+            let codec = ThetaCodec::new(k, dims.dim, params.encoding);
+            // 2. Frames, Θ, standardisation, task scaling.
+            let task_frames = task_frames(params, &demos, n_out)?;
+            let frames = assign_frames(params, datasets, &fitted, task_frames.as_deref(), n_out);
+            let mut thetas: Vec<Vec<Vec<f64>>> = Vec::with_capacity(datasets.len());
+            let mut at = 0;
+            for f in &fitted {
+                let mut rows = Vec::with_capacity(f.gmms.len());
+                for g in &f.gmms {
+                    let tf = task_frames.as_ref().map(|t| &t[at]);
+                    rows.push(encode_demo(&frames, &codec, g, tf)?);
+                    at += 1;
+                }
+                thetas.push(rows);
+            }
+            let all: Vec<Vec<f64>> = thetas.iter().flatten().cloned().collect();
+            let standardisation = Standardisation::fit(&all);
+            let task_rows: Vec<Vec<f64>> = demos.iter().map(|d| d.task.clone()).collect();
+            let task_scaler = match params.task_scaling {
+                TaskScaling::Raw => Standardisation::identity(dims.task_dim),
+                TaskScaling::Standardise => Standardisation::fit(&task_rows),
+            };
+            let xs: Vec<DMatrix<f64>> = datasets
+                .iter()
+                .map(|d| task_matrix(&task_scaler, &d.demos))
+                .collect();
+            let ys: Vec<DMatrix<f64>> = thetas
+                .iter()
+                .map(|t| theta_matrix(&standardisation, t))
+                .collect();
+            let scaled: Vec<Vec<f64>> = task_rows.iter().map(|q| task_scaler.apply(q)).collect();
+            let scaled_refs: Vec<&[f64]> = scaled.iter().map(Vec::as_slice).collect();
+            let bounds = params.gp.length_scale_policy.resolve(
+                params.gp.length_scale_bounds,
+                dims.task_dim,
+                &scaled_refs,
+            )?;
+            // 3. Experts.
+            let fitter = Fitter {
+                params,
+                bounds: &bounds,
+            };
+            let (experts, shared) = fitter.fit_all(&xs, &ys)?;
+            let prior_variance = mean_signal(&experts[0]);
             let mut lib = Library {
                 params: params.clone(),
                 dims,
                 codec,
                 standardisation,
-                time_range,
+                task_scaler,
+                frames,
+                time_range: time_range(datasets),
                 report: TrainReport {
-                    gmm_iters: encoded.iter().map(|e| e.iters.clone()).collect(),
-                    gmm_not_converged: encoded
-                        .iter()
-                        .enumerate()
-                        .flat_map(|(i, e)| {
-                            e.converged
-                                .iter()
-                                .enumerate()
-                                .filter(|(_, c)| !**c)
-                                .map(move |(j, _)| (i, j))
-                        })
-                        .collect(),
+                    gmm_iters: fitted.iter().map(|f| f.iters.clone()).collect(),
+                    gmm_not_converged: not_converged(&fitted),
                     log_marginal_likelihood: experts
                         .iter()
-                        .map(Gp::log_marginal_likelihood)
+                        .map(Expert::log_marginal_likelihood)
                         .collect(),
-                    gp_jitter: experts.iter().map(|g| g.report().jitter).collect(),
+                    gp_jitter: experts.iter().map(Expert::jitter).collect(),
                     communication_demos: Vec::new(),
+                    k_selection,
                 },
                 experts,
                 length_scale_bounds: bounds,
@@ -207,28 +299,27 @@ impl Library {
                 shared,
                 communication: None,
             };
+            // 4. GRBCM's communication expert.
             if let Some(cp) = &params.communication {
-                let mut members: Vec<(usize, usize)> = encoded
+                let mut members: Vec<(usize, usize)> = xs
                     .iter()
                     .enumerate()
-                    .flat_map(|(i, e)| (0..e.thetas.len()).map(move |j| (i, j)))
+                    .flat_map(|(i, x)| (0..x.nrows()).map(move |j| (i, j)))
                     .collect();
-                members.shuffle(&mut StdRng::seed_from_u64(cp.seed));
+                members.shuffle(&mut ChaCha8Rng::seed_from_u64(cp.seed));
                 members.truncate(cp.n_demos.min(members.len()));
                 members.sort_unstable();
-                let rows = |m: &[(usize, usize)]| {
-                    let x = DMatrix::from_fn(m.len(), dims.task_dim, |r, c| {
-                        encoded[m[r].0].x[(m[r].1, c)]
-                    });
-                    let y = DMatrix::from_fn(m.len(), codec.len(), |r, c| ys[m[r].0][(m[r].1, c)]);
-                    (x, y)
-                };
-                let (cx, cy) = rows(&members);
+                let cx = DMatrix::from_fn(members.len(), dims.task_dim, |r, c| {
+                    xs[members[r].0][(members[r].1, c)]
+                });
+                let cy = DMatrix::from_fn(members.len(), ys[0].ncols(), |r, c| {
+                    ys[members[r].0][(members[r].1, c)]
+                });
                 let gp = lib.fit_expert(COMMUNICATION_EXPERT, &cx, &cy)?;
-                let augmented = (0..encoded.len())
+                let augmented = (0..xs.len())
                     .into_par_iter()
                     .map(|k| {
-                        let (x, y) = augment(&encoded[k].x, &ys[k], &cx, &cy, k, &members);
+                        let (x, y) = augment(&xs[k], &ys[k], &cx, &cy, k, &members);
                         lib.fit_expert(k, &x, &y)
                     })
                     .collect::<Result<Vec<_>>>()?;
@@ -247,15 +338,13 @@ impl Library {
 
     /// Adds one dataset as a new expert without retraining the others.
     ///
-    /// The library-wide standardisation of Θ is *frozen* at the first training: the new
-    /// dataset's Θ are standardised with it (so the shared prior stays valid for all experts),
-    /// and the retrieval time range is not changed. In [`HyperMode::Shared`] the new expert
-    /// reuses the shared hyperparameters (no refit); in [`HyperMode::PerExpert`] it fits its
-    /// own. With a communication expert, the new dataset gets its augmented expert
-    /// (`D_new ∪ D_c`); `D_c` itself is unchanged. The length-scale bounds are those resolved at
-    /// the first training ([`Library::length_scale_bounds`]), not recomputed with the new
-    /// dataset, so every expert of the library is fitted under the same bounds. Returns the new
-    /// expert's index.
+    /// Everything library-wide is *frozen* at the first training and reused: `K`, the frame
+    /// assignment, the Θ standardisation (so the shared prior stays valid for all experts), the
+    /// task scaling, the length-scale bounds and the retrieval time range. In
+    /// [`HyperMode::Shared`](crate::HyperMode::Shared) the new expert reuses the shared
+    /// hyperparameters (no refit); in per-expert mode it fits its own. With a communication
+    /// expert, the new dataset gets its augmented expert (`D_new ∪ D_c`); `D_c` itself is
+    /// unchanged. Returns the new expert's index.
     ///
     /// # Errors
     /// As [`Library::train`] for the one dataset (dimensions must match the library's).
@@ -263,16 +352,30 @@ impl Library {
         let k = self.experts.len();
         let mut dims = Some(self.dims);
         validate_dataset(k, dataset, &mut dims, self.params.n_components)?;
-        let e = encode_dataset(&self.params, &self.codec, k, dataset)?;
-        let y = theta_matrix(&self.standardisation, &e.thetas);
-        let gp = self.fit_expert(k, &e.x, &y)?;
+        check_explicit_frames(std::slice::from_ref(dataset), self.dims.n_outputs())?;
+        let fitted = fit_dataset(&self.params, self.params.n_components, k, dataset)?;
+        let demos: Vec<&Demonstration> = dataset.demos.iter().collect();
+        let task_frames = task_frames(&self.params, &demos, self.dims.n_outputs())?;
+        let thetas = fitted
+            .gmms
+            .iter()
+            .enumerate()
+            .map(|(i, g)| {
+                let tf = task_frames.as_ref().map(|t| &t[i]);
+                encode_demo(&self.frames, &self.codec, g, tf)
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let x = task_matrix(&self.task_scaler, &dataset.demos);
+        let y = theta_matrix(&self.standardisation, &thetas);
+        let gp = self.fit_expert(k, &x, &y)?;
         let augmented = match &self.communication {
-            Some(c) => Some(self.fit_expert(k, &vstack(&e.x, &c.x), &vstack(&y, &c.y))?),
+            Some(c) => Some(self.fit_expert(k, &vstack(&x, &c.x), &vstack(&y, &c.y))?),
             None => None,
         };
-        self.report.gmm_iters.push(e.iters);
+        self.report.gmm_iters.push(fitted.iters.clone());
         self.report.gmm_not_converged.extend(
-            e.converged
+            fitted
+                .converged
                 .iter()
                 .enumerate()
                 .filter(|(_, c)| !**c)
@@ -281,7 +384,7 @@ impl Library {
         self.report
             .log_marginal_likelihood
             .push(gp.log_marginal_likelihood());
-        self.report.gp_jitter.push(gp.report().jitter);
+        self.report.gp_jitter.push(gp.jitter());
         self.experts.push(gp);
         if let (Some(c), Some(a)) = (self.communication.as_mut(), augmented) {
             c.augmented.push(a);
@@ -289,22 +392,112 @@ impl Library {
         Ok(k)
     }
 
-    /// Fits one expert's GP with the library's policy (shared hyperparameters are kept fixed).
-    fn fit_expert(&self, expert: usize, x: &DMatrix<f64>, y: &DMatrix<f64>) -> Result<Gp> {
-        match &self.shared {
-            Some(h) => GpParams::fixed(self.params.gp.kernel, h)
-                .output_scaling(OutputScaling::None)
-                .fit(x, y)
-                .map_err(|source| FrameworkError::Gp { expert, source }),
-            None => fit_gp(
-                &self.params,
-                &self.length_scale_bounds,
-                Some(self.prior_variance),
-                expert,
-                x,
-                y,
-            ),
+    /// Fits one expert with the library's policy (shared hyperparameters are kept fixed).
+    fn fit_expert(&self, expert: usize, x: &DMatrix<f64>, y: &DMatrix<f64>) -> Result<Expert> {
+        Fitter {
+            params: &self.params,
+            bounds: &self.length_scale_bounds,
         }
+        .fit_one(self.shared.as_ref(), expert, x, y)
+    }
+
+    /// Checks every cross-field invariant (run when a library is decoded from a file).
+    ///
+    /// # Errors
+    /// [`FrameworkError::Inconsistent`] naming the first mismatch.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |reason: String| Err(FrameworkError::Inconsistent { reason });
+        let (d, q, p) = (self.dims.dim, self.dims.task_dim, self.theta_len());
+        if d < 2 || q == 0 {
+            return bad(format!("dimensions {d} columns, {q} task parameters"));
+        }
+        if self.codec.dim != d || self.codec.n_components != self.params.n_components {
+            return bad(format!(
+                "Θ codec for K = {}, D = {}; library K = {}, D = {d}",
+                self.codec.n_components, self.codec.dim, self.params.n_components
+            ));
+        }
+        if self.codec.n_components == 0 || p == 0 {
+            return bad("Θ is empty".into());
+        }
+        self.standardisation.check(p, "Θ standardisation")?;
+        self.task_scaler.check(q, "task scaling")?;
+        if self.length_scale_bounds.len() != q
+            || self
+                .length_scale_bounds
+                .iter()
+                .any(|&(lo, hi)| !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi >= lo))
+        {
+            return bad("length-scale bounds".into());
+        }
+        if self.frames.per_component.len() != self.codec.n_components {
+            return bad(format!(
+                "{} frame choices for K = {}",
+                self.frames.per_component.len(),
+                self.codec.n_components
+            ));
+        }
+        for f in &self.frames.constant_frames {
+            f.validate(self.dims.n_outputs())
+                .or_else(|e| bad(format!("constant frame: {e}")))?;
+        }
+        for c in self.frames.per_component.iter().chain(&self.frames.product) {
+            match c {
+                FrameChoice::Task if self.params.task_frame.is_none() => {
+                    return bad("a component in the task frame, but no task-frame map".into());
+                }
+                FrameChoice::Constant(i) if *i >= self.frames.constant_frames.len() => {
+                    return bad(format!("constant frame {i} does not exist"));
+                }
+                _ => {}
+            }
+        }
+        if let Some(map) = &self.params.task_frame {
+            map.validate(q, self.dims.n_outputs())
+                .or_else(|e| bad(format!("task-frame map: {e}")))?;
+        }
+        if !(self.time_range.0.is_finite() && self.time_range.1 >= self.time_range.0) {
+            return bad("time range".into());
+        }
+        if !(self.prior_variance.is_finite() && self.prior_variance > 0.0) {
+            return bad("prior variance".into());
+        }
+        if self.experts.is_empty() {
+            return bad("no experts".into());
+        }
+        for (k, e) in self.experts.iter().enumerate() {
+            e.check(p, q)
+                .or_else(|err| bad(format!("expert {k}: {err}")))?;
+        }
+        if let Some(c) = &self.communication {
+            if c.augmented.len() != self.experts.len() {
+                return bad(format!(
+                    "{} augmented experts for {} experts",
+                    c.augmented.len(),
+                    self.experts.len()
+                ));
+            }
+            c.gp.check(p, q)
+                .or_else(|err| bad(format!("communication expert: {err}")))?;
+            for (k, e) in c.augmented.iter().enumerate() {
+                e.check(p, q)
+                    .or_else(|err| bad(format!("augmented expert {k}: {err}")))?;
+            }
+        }
+        if let Some(SharedHyper::PerEntry(h)) = &self.shared
+            && h.len() != p
+        {
+            return bad(format!(
+                "{} shared hyperparameter sets for {p} Θ entries",
+                h.len()
+            ));
+        }
+        Ok(())
+    }
+
+    /// Length of (standardised) Θ: the codec's length times the number of frame blocks.
+    pub fn theta_len(&self) -> usize {
+        self.codec.len() * self.frames.n_blocks()
     }
 
     /// Number of experts `M` (datasets).
@@ -332,12 +525,24 @@ impl Library {
         &self.standardisation
     }
 
-    /// The GP of expert `k`.
-    ///
-    /// # Panics
-    /// If `k >= n_experts()`.
-    pub fn expert(&self, k: usize) -> &Gp {
-        &self.experts[k]
+    /// Expert `k` (`None` if `k >= n_experts()`).
+    pub fn expert(&self, k: usize) -> Option<&Expert> {
+        self.experts.get(k)
+    }
+
+    /// All experts, in dataset order.
+    pub fn experts(&self) -> &[Expert] {
+        &self.experts
+    }
+
+    /// Where each component is written into Θ (chosen at the first training).
+    pub fn frames(&self) -> &FrameAssignment {
+        &self.frames
+    }
+
+    /// The frozen scaling of the task parameters (identity for [`TaskScaling::Raw`]).
+    pub fn task_scaling(&self) -> &Standardisation {
+        &self.task_scaler
     }
 
     /// The length-scale bounds `(lower, upper)` per task dimension that every expert was fitted
@@ -347,7 +552,10 @@ impl Library {
         &self.length_scale_bounds
     }
 
-    /// The common prior variance σ_**² = σ_f² of every expert, standardised units.
+    /// The experts' σ_f² in standardised units: the common prior variance σ_**² for
+    /// [`GpStructure::Joint`](crate::GpStructure::Joint); the mean over Θ entries for per-entry
+    /// GPs (each entry has its own, common to all experts; with a linear basis the prior at a
+    /// query adds the basis term, see [`ExpertPrediction`](crate::ExpertPrediction)).
     pub fn prior_variance(&self) -> f64 {
         self.prior_variance
     }
@@ -382,23 +590,25 @@ fn in_pool<T: Send>(n_threads: usize, f: impl FnOnce() -> Result<T> + Send) -> R
     }
 }
 
-/// GMMs of every demonstration of dataset `index`, encoded as raw Θ.
-fn encode_dataset(
+/// EM for every demonstration of dataset `index` with `k` components (time-bin
+/// initialisation), components sorted by time mean.
+fn fit_dataset(
     params: &LibraryParams,
-    codec: &ThetaCodec,
+    k: usize,
     index: usize,
     dataset: &Dataset,
-) -> Result<Encoded> {
-    let gmm_params = GmmParams::new(params.n_components)
+) -> Result<Fitted> {
+    let gmm_params = GmmParams::new(k)
         .init(Init::TimeBins { dim: 0 })
         .reg_covar(params.gmm_reg_covar)
         .max_iter(params.gmm_max_iter)
         .tol(params.gmm_tol);
     let n = dataset.demos.len();
-    let mut x = DMatrix::zeros(n, dataset.demos[0].task.len());
-    let mut thetas = Vec::with_capacity(n);
-    let mut iters = Vec::with_capacity(n);
-    let mut converged = Vec::with_capacity(n);
+    let mut out = Fitted {
+        gmms: Vec::with_capacity(n),
+        iters: Vec::with_capacity(n),
+        converged: Vec::with_capacity(n),
+    };
     for (demo, d) in dataset.demos.iter().enumerate() {
         let err = |source| FrameworkError::Gmm {
             dataset: index,
@@ -407,20 +617,263 @@ fn encode_dataset(
         };
         let (mut gmm, report) = gmm_params.fit(&d.samples).map_err(err)?.into_parts();
         gmm.sort_components_by(0).map_err(err)?;
-        thetas.push(codec.encode(&gmm)?);
-        iters.push(report.n_iter);
-        converged.push(report.converged);
-        x.row_mut(demo)
-            .iter_mut()
-            .zip(&d.task)
-            .for_each(|(o, v)| *o = *v);
+        out.gmms.push(gmm);
+        out.iters.push(report.n_iter);
+        out.converged.push(report.converged);
     }
-    Ok(Encoded {
-        x,
-        thetas,
-        iters,
-        converged,
-    })
+    Ok(out)
+}
+
+fn fit_gmms(params: &LibraryParams, k: usize, datasets: &[Dataset]) -> Result<Vec<Fitted>> {
+    datasets
+        .par_iter()
+        .enumerate()
+        .map(|(i, d)| fit_dataset(params, k, i, d))
+        .collect()
+}
+
+/// `K`, the GMMs fitted with it, and the `(K, BIC)` table.
+type KChoice = (usize, Vec<Fitted>, Vec<(usize, f64)>);
+
+/// `K` in `[lo, hi]` with the smallest BIC summed over all demonstrations.
+fn select_k(params: &LibraryParams, lo: usize, hi: usize, datasets: &[Dataset]) -> Result<KChoice> {
+    let mut best: Option<(usize, Vec<Fitted>, f64)> = None;
+    let mut table = Vec::new();
+    let max_k = datasets
+        .iter()
+        .flat_map(|d| &d.demos)
+        .map(|d| d.samples.nrows())
+        .min()
+        .unwrap_or(0);
+    for k in lo..=hi.min(max_k) {
+        let fitted = fit_gmms(params, k, datasets)?;
+        let mut bic = 0.0;
+        for (i, (f, d)) in fitted.iter().zip(datasets).enumerate() {
+            for (j, (g, demo)) in f.gmms.iter().zip(&d.demos).enumerate() {
+                bic += g.bic(&demo.samples).map_err(|source| FrameworkError::Gmm {
+                    dataset: i,
+                    demo: j,
+                    source,
+                })?;
+            }
+        }
+        table.push((k, bic));
+        if best.as_ref().is_none_or(|b| bic < b.2) {
+            best = Some((k, fitted, bic));
+        }
+    }
+    let (k, fitted, _) = best.ok_or(FrameworkError::InvalidParam {
+        name: "select_k",
+        value: lo as f64,
+        reason: "no candidate K fits the shortest demonstration",
+    })?;
+    Ok((k, fitted, table))
+}
+
+fn not_converged(fitted: &[Fitted]) -> Vec<(usize, usize)> {
+    fitted
+        .iter()
+        .enumerate()
+        .flat_map(|(i, f)| {
+            f.converged
+                .iter()
+                .enumerate()
+                .filter(|(_, c)| !**c)
+                .map(move |(j, _)| (i, j))
+        })
+        .collect()
+}
+
+/// Mean σ_f² over an expert's GPs.
+fn mean_signal(e: &Expert) -> f64 {
+    let h = e.hyperparameters();
+    h.iter().map(|h| h.signal_variance).sum::<f64>() / h.len().max(1) as f64
+}
+
+/// Explicit frames: same count in every demonstration, valid rigid frames.
+fn check_explicit_frames(datasets: &[Dataset], n_out: usize) -> Result<()> {
+    let n = datasets
+        .first()
+        .and_then(|d| d.demos.first())
+        .map_or(0, |d| d.frames.len());
+    for d in datasets.iter().flat_map(|d| &d.demos) {
+        if d.frames.len() != n {
+            return Err(FrameworkError::InvalidFrame {
+                reason: format!(
+                    "{} explicit frames in one demonstration, {n} in the first",
+                    d.frames.len()
+                ),
+            });
+        }
+        for f in &d.frames {
+            f.validate(n_out)?;
+        }
+    }
+    Ok(())
+}
+
+/// The task frame of every demonstration (in `demos` order), if the library uses frames.
+fn task_frames(
+    params: &LibraryParams,
+    demos: &[&Demonstration],
+    n_out: usize,
+) -> Result<Option<Vec<Frame>>> {
+    match (&params.task_frame, params.frames) {
+        (Some(map), FramePolicy::PerComponent | FramePolicy::Product) => demos
+            .iter()
+            .map(|d| map.frame(&d.task, n_out))
+            .collect::<Result<Vec<_>>>()
+            .map(Some),
+        _ => Ok(None),
+    }
+}
+
+/// Chooses each component's frame: the candidate in which its local mean varies least.
+fn assign_frames(
+    params: &LibraryParams,
+    datasets: &[Dataset],
+    fitted: &[Fitted],
+    task: Option<&[Frame]>,
+    n_out: usize,
+) -> FrameAssignment {
+    let k = fitted
+        .first()
+        .and_then(|f| f.gmms.first())
+        .map_or(0, Gmm::n_components);
+    if params.frames == FramePolicy::Global {
+        return FrameAssignment::base(k);
+    }
+    let demos: Vec<&Demonstration> = datasets.iter().flat_map(|d| &d.demos).collect();
+    let gmms: Vec<&Gmm> = fitted.iter().flat_map(|f| &f.gmms).collect();
+    // Constant explicit frames.
+    let n_explicit = demos.first().map_or(0, |d| d.frames.len());
+    let constant_frames: Vec<Frame> = (0..n_explicit)
+        .filter(|&j| {
+            demos
+                .iter()
+                .all(|d| d.frames[j].approx_eq(&demos[0].frames[j], 1e-9))
+        })
+        .map(|j| demos[0].frames[j].clone())
+        .collect();
+    let mut fa = FrameAssignment {
+        constant_frames,
+        per_component: Vec::with_capacity(k),
+        spread: Vec::with_capacity(k),
+        product: Vec::new(),
+    };
+    let candidates = fa.candidates(task.is_some());
+    for c in 0..k {
+        let spreads: Vec<f64> = candidates
+            .iter()
+            .map(|&choice| {
+                let locals: Vec<Vec<f64>> = gmms
+                    .iter()
+                    .enumerate()
+                    .map(|(i, g)| {
+                        let x = &g.components()[c].mean().as_slice()[1..];
+                        match fa.resolve(choice, task.map(|t| &t[i])) {
+                            None => x.to_vec(),
+                            Some(f) => f.to_local(x),
+                        }
+                    })
+                    .collect();
+                spread(&locals, n_out)
+            })
+            .collect();
+        let best =
+            spreads.iter().enumerate().fold(
+                0,
+                |b, (i, v)| if *v < spreads[b] * (1.0 - 1e-9) { i } else { b },
+            );
+        fa.per_component.push(candidates[best]);
+        fa.spread.push(spreads);
+    }
+    if params.frames == FramePolicy::Product && candidates.len() > 1 {
+        fa.per_component = vec![FrameChoice::Base; k];
+        fa.product = candidates;
+    }
+    fa
+}
+
+/// Θ of one demonstration: its GMM in each block's frame(s), encoded and concatenated.
+fn encode_demo(
+    fa: &FrameAssignment,
+    codec: &ThetaCodec,
+    gmm: &Gmm,
+    task: Option<&Frame>,
+) -> Result<Vec<f64>> {
+    if fa.product.is_empty() {
+        return codec.encode(&localise(fa, gmm, task)?);
+    }
+    let mut theta = Vec::with_capacity(codec.len() * fa.product.len());
+    for &choice in &fa.product {
+        let one = FrameAssignment {
+            per_component: vec![choice; gmm.n_components()],
+            product: Vec::new(),
+            ..fa.clone()
+        };
+        theta.extend(codec.encode(&localise(&one, gmm, task)?)?);
+    }
+    Ok(theta)
+}
+
+/// Summed population variance of the rows' coordinates.
+fn spread(rows: &[Vec<f64>], n: usize) -> f64 {
+    let m = rows.len().max(1) as f64;
+    (0..n)
+        .map(|j| {
+            let mean = rows.iter().map(|r| r[j]).sum::<f64>() / m;
+            rows.iter().map(|r| (r[j] - mean).powi(2)).sum::<f64>() / m
+        })
+        .sum()
+}
+
+/// `gmm` (base frame) with each component in its assigned frame's local coordinates.
+pub(crate) fn localise(fa: &FrameAssignment, gmm: &Gmm, task: Option<&Frame>) -> Result<Gmm> {
+    move_components(fa, gmm, task, false)
+}
+
+/// `gmm` (local coordinates) with each component mapped to the base frame.
+pub(crate) fn globalise(fa: &FrameAssignment, gmm: &Gmm, task: Option<&Frame>) -> Result<Gmm> {
+    move_components(fa, gmm, task, true)
+}
+
+fn move_components(
+    fa: &FrameAssignment,
+    gmm: &Gmm,
+    task: Option<&Frame>,
+    to_global: bool,
+) -> Result<Gmm> {
+    if !fa.is_relative() {
+        return Ok(gmm.clone());
+    }
+    let mut comps = Vec::with_capacity(gmm.n_components());
+    for (c, comp) in gmm.components().iter().enumerate() {
+        let choice = fa
+            .per_component
+            .get(c)
+            .copied()
+            .unwrap_or(FrameChoice::Base);
+        match fa.resolve(choice, task) {
+            None if choice != FrameChoice::Base => {
+                return Err(FrameworkError::InvalidFrame {
+                    reason: "a component is in the task frame but no task frame is known".into(),
+                });
+            }
+            None => comps.push(comp.clone()),
+            Some(f) => {
+                let (m, s) = f.transform(comp.mean(), comp.cov(), to_global);
+                comps.push(Gaussian::new(m, s).map_err(FrameworkError::Decode)?);
+            }
+        }
+    }
+    Gmm::new(gmm.weights().to_vec(), comps).map_err(FrameworkError::Decode)
+}
+
+/// Scaled task parameters of `demos` as rows.
+fn task_matrix(scaler: &Standardisation, demos: &[Demonstration]) -> DMatrix<f64> {
+    let rows: Vec<Vec<f64>> = demos.iter().map(|d| scaler.apply(&d.task)).collect();
+    DMatrix::from_fn(rows.len(), scaler.mean.len(), |r, c| rows[r][c])
 }
 
 /// Standardised Θ rows as an `n × P` matrix.
@@ -440,45 +893,6 @@ fn time_range(datasets: &[Dataset]) -> (f64, f64) {
         }
     }
     (lo, hi)
-}
-
-/// The GP policy: standardised Θ as outputs (no further scaling); σ_f² fixed to `prior`
-/// (per-expert mode, or given) or optimised (shared mode, `prior = None`).
-/// `bounds` are the length-scale bounds per task dimension.
-fn gp_params(
-    params: &LibraryParams,
-    bounds: &[(f64, f64)],
-    prior: Option<f64>,
-    seed: u64,
-) -> GpParams {
-    let g = &params.gp;
-    let opt = |(lower, upper): (f64, f64)| Tuning::Optimised { lower, upper };
-    let signal = match (params.hyper_mode, prior) {
-        (_, Some(p)) => Tuning::Fixed(p),
-        (HyperMode::PerExpert, None) => Tuning::Fixed(params.prior_variance),
-        (HyperMode::Shared, None) => opt(g.signal_bounds),
-    };
-    GpParams::new(g.kernel)
-        .signal_variance(signal)
-        .length_scales(bounds.iter().copied().map(opt).collect())
-        .noise_variance(opt(g.noise_bounds))
-        .output_scaling(OutputScaling::None)
-        .n_restarts(g.n_restarts)
-        .max_iters(g.max_iters)
-        .seed(seed)
-}
-
-fn fit_gp(
-    params: &LibraryParams,
-    bounds: &[(f64, f64)],
-    prior: Option<f64>,
-    k: usize,
-    x: &DMatrix<f64>,
-    y: &DMatrix<f64>,
-) -> Result<Gp> {
-    gp_params(params, bounds, prior, params.seed.wrapping_add(k as u64))
-        .fit(x, y)
-        .map_err(|source| FrameworkError::Gp { expert: k, source })
 }
 
 /// `D_k ∪ D_c` without the demonstrations of dataset `k` that are already in `D_c`.

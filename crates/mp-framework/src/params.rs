@@ -4,7 +4,67 @@ use mp_gp::Kernel;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{FrameworkError, Result};
+use crate::frames::TaskFrameMap;
 use crate::theta::CovarianceEncoding;
+
+/// Where the GMM components are written into Θ.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum FramePolicy {
+    /// Every component in the base frame: raw Θ, as in the paper.
+    Global,
+    /// Each component in the frame where its local mean varies least across the library's
+    /// demonstrations: the base frame, the task frame ([`LibraryParams::task_frame`]) or a frame
+    /// shared by all demonstrations ([`Demonstration::frames`](crate::Demonstration::frames)).
+    /// Without any frame to choose from it is [`FramePolicy::Global`]. The default.
+    #[default]
+    PerComponent,
+    /// Every component in every candidate frame (base, task, constant frames): Θ holds one GMM
+    /// block per frame. At `Q*` each frame's prediction of a component is mapped to the base
+    /// frame with its covariance widened by the committee's uncertainty about the component's
+    /// local mean (fused latent variance plus the GP's noise variance: how much the local mean
+    /// varies across demonstrations in that frame), and the frames are combined by a product of
+    /// Gaussians — TP-GMM's rule (Calinon 2016), with GP-predicted local models instead of one
+    /// library-wide average. Without a frame besides the base it is [`FramePolicy::Global`].
+    /// Measured worse than [`FramePolicy::PerComponent`] at the end point (section 5.1: 0.60 vs
+    /// 0.15 at K = 3): the base frame's GP is confident about the global end and pulls the
+    /// product off the task frame; kept as an ablation.
+    Product,
+}
+
+/// How the GP experts cover the entries of Θ.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum GpStructure {
+    /// One GP per expert for all Θ entries: one kernel, one noise variance (the paper).
+    Joint,
+    /// One GP per Θ entry (independent outputs, each with its own length scales, signal and
+    /// noise variance). The default.
+    #[default]
+    PerEntry,
+}
+
+/// The GP's prior mean.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum MeanFunction {
+    /// Zero mean in standardised Θ units (the library mean), as in the paper.
+    Zero,
+    /// An explicit linear basis `h(Q) = [1, Q]` with a common zero-mean Gaussian prior on its
+    /// coefficients (Rasmussen & Williams §2.7), marginalised into the kernel; far from an
+    /// expert's data it returns the linear trend, not the library mean. The default.
+    #[default]
+    Linear,
+}
+
+/// How the task parameters are scaled before the GP sees them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum TaskScaling {
+    /// As given (the paper). The kernel's distance then mixes the task dimensions' units.
+    Raw,
+    /// Each dimension centred and divided by its population standard deviation over the
+    /// library's demonstrations (frozen at the first training): a change of unit of one task
+    /// dimension changes no prediction. The default.
+    #[default]
+    Standardise,
+}
 
 /// How the experts' GP hyperparameters are chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -12,7 +72,8 @@ pub enum HyperMode {
     /// Every expert maximises its own log marginal likelihood (Eq. (12); the paper's
     /// contribution 2). The signal variance `σ_f²` is *fixed* to
     /// [`LibraryParams::prior_variance`] so that all experts keep one prior; length scales and
-    /// noise are per expert. The default.
+    /// noise are per expert. The enum's default (the paper's); [`LibraryParams::new`] uses
+    /// [`HyperMode::Shared`].
     #[default]
     PerExpert,
     /// One set of hyperparameters for all experts, maximising the summed log marginal likelihood
@@ -77,18 +138,32 @@ impl LengthScaleBounds {
     /// demonstration, each of length `d`); `fixed` for [`LengthScaleBounds::Fixed`], for no
     /// tasks and for tasks without spread.
     ///
-    /// # Panics
-    /// If a task has fewer than `d` entries.
-    pub fn resolve(&self, fixed: (f64, f64), d: usize, tasks: &[&[f64]]) -> Vec<(f64, f64)> {
+    /// # Errors
+    /// [`FrameworkError::DimMismatch`] if a task has fewer than `d` entries.
+    pub fn resolve(
+        &self,
+        fixed: (f64, f64),
+        d: usize,
+        tasks: &[&[f64]],
+    ) -> Result<Vec<(f64, f64)>> {
+        if let Some((demo, q)) = tasks.iter().enumerate().find(|(_, q)| q.len() < d) {
+            return Err(FrameworkError::DimMismatch {
+                what: "task parameters",
+                dataset: 0,
+                demo,
+                expected: d,
+                got: q.len(),
+            });
+        }
         let Self::LibrarySpread {
             upper_factor,
             lower_factor,
         } = *self
         else {
-            return vec![fixed; d];
+            return Ok(vec![fixed; d]);
         };
         if tasks.is_empty() {
-            return vec![fixed; d];
+            return Ok(vec![fixed; d]);
         }
         let n = tasks.len() as f64;
         let radius2: f64 = (0..d)
@@ -98,11 +173,11 @@ impl LengthScaleBounds {
             })
             .sum();
         let radius = radius2.sqrt();
-        if radius.is_finite() && radius > 0.0 {
+        Ok(if radius.is_finite() && radius > 0.0 {
             vec![(lower_factor * radius, upper_factor * radius); d]
         } else {
             vec![fixed; d]
-        }
+        })
     }
 }
 
@@ -176,7 +251,8 @@ pub struct LibraryParams {
     pub gmm_tol: f64,
     /// GP settings.
     pub gp: GpSettings,
-    /// Per-expert or shared hyperparameters (default [`HyperMode::PerExpert`]).
+    /// Per-expert or shared hyperparameters (default [`HyperMode::Shared`]; the paper's is
+    /// [`HyperMode::PerExpert`]).
     pub hyper_mode: HyperMode,
     /// The GP prior variance σ_f² = σ_**² in standardised Θ units, fixed in
     /// [`HyperMode::PerExpert`] (default 1: Θ is standardised to unit variance over the library).
@@ -184,6 +260,29 @@ pub struct LibraryParams {
     /// Train a communication expert (and augmented experts) so that GRBCM can run
     /// (default `None`).
     pub communication: Option<CommunicationParams>,
+    /// Where components are written into Θ (default [`FramePolicy::PerComponent`]).
+    pub frames: FramePolicy,
+    /// The declared mapping from a task vector to its task frame (default `None`: no task frame;
+    /// the manifest's `task_frame`).
+    pub task_frame: Option<TaskFrameMap>,
+    /// GP structure over Θ (default [`GpStructure::PerEntry`]).
+    pub gp_structure: GpStructure,
+    /// Prior mean of the GPs (default [`MeanFunction::Linear`]).
+    pub mean: MeanFunction,
+    /// Variance of the linear basis' coefficients, `σ_b² = σ_l²`, in standardised Θ units per
+    /// standardised task unit (default 1: a trend as large as the library's spread over one
+    /// standard deviation of the task is a priori typical). Fixed, so every expert keeps the
+    /// same prior.
+    pub basis_variance: f64,
+    /// Scaling of the task parameters (default [`TaskScaling::Standardise`]).
+    pub task_scaling: TaskScaling,
+    /// Choose `K` by BIC over the library's demonstrations in `[min, max]` instead of
+    /// `n_components` (default `None`).
+    pub select_k: Option<(usize, usize)>,
+    /// Experts used to fit shared hyperparameters ([`HyperMode::Shared`]): a seeded,
+    /// deterministic subset of at most this many datasets (default 64; the shared values are a
+    /// library-wide statistic, and this keeps training of 1,000 experts linear in M).
+    pub max_shared_fit_experts: usize,
     /// Seed of every random choice (GP restarts; expert `k` uses `seed + k`). Default 0.
     pub seed: u64,
     /// rayon threads for training (0 = the global pool). Results do not depend on it.
@@ -199,9 +298,17 @@ impl Default for LibraryParams {
             gmm_max_iter: 100,
             gmm_tol: 1e-3,
             gp: GpSettings::default(),
-            hyper_mode: HyperMode::default(),
+            hyper_mode: HyperMode::Shared,
             prior_variance: 1.0,
             communication: None,
+            frames: FramePolicy::default(),
+            task_frame: None,
+            gp_structure: GpStructure::default(),
+            mean: MeanFunction::default(),
+            basis_variance: 1.0,
+            task_scaling: TaskScaling::default(),
+            select_k: None,
+            max_shared_fit_experts: 64,
             seed: 0,
             n_threads: 0,
         }
@@ -214,6 +321,36 @@ impl LibraryParams {
         Self {
             n_components,
             ..Self::default()
+        }
+    }
+
+    /// The paper-faithful configuration with `K = n_components` (Sect. 4 as written): raw Θ in
+    /// the base frame, one GP per expert for all of Θ with zero mean, per-expert
+    /// hyperparameters, task parameters as given; the length-scale bounds from the library's
+    /// task-space radius (our earlier fix, [`LengthScaleBounds::LibrarySpread`]). Kept runnable
+    /// and reported next to the default in every results table (`--preset paper`).
+    pub fn paper(n_components: usize) -> Self {
+        Self {
+            n_components,
+            frames: FramePolicy::Global,
+            gp_structure: GpStructure::Joint,
+            mean: MeanFunction::Zero,
+            task_scaling: TaskScaling::Raw,
+            hyper_mode: HyperMode::PerExpert,
+            gp: GpSettings {
+                length_scale_policy: LengthScaleBounds::default(),
+                ..GpSettings::default()
+            },
+            ..Self::default()
+        }
+    }
+
+    /// A named preset: `"default"` ([`LibraryParams::new`]) or `"paper"` ([`LibraryParams::paper`]).
+    pub fn preset(name: &str, n_components: usize) -> Option<Self> {
+        match name {
+            "default" => Some(Self::new(n_components)),
+            "paper" => Some(Self::paper(n_components)),
+            _ => None,
         }
     }
 
@@ -231,6 +368,21 @@ impl LibraryParams {
         };
         if self.n_components == 0 {
             return bad("n_components", 0.0, "must be at least 1");
+        }
+        if let Some((lo, hi)) = self.select_k
+            && (lo == 0 || hi < lo)
+        {
+            return bad("select_k", hi as f64, "needs 1 <= min <= max components");
+        }
+        if !(self.basis_variance.is_finite() && self.basis_variance > 0.0) {
+            return bad(
+                "basis_variance",
+                self.basis_variance,
+                "must be finite and > 0",
+            );
+        }
+        if self.max_shared_fit_experts == 0 {
+            return bad("max_shared_fit_experts", 0.0, "must be at least 1");
         }
         if !(self.prior_variance.is_finite() && self.prior_variance > 0.0) {
             return bad(

@@ -1,18 +1,19 @@
 //! Prediction: every expert predicts Θ for `Q*`, the committee fuses, Θ decodes to a GMM, GMR
 //! retrieves the trajectory.
 
+use chacha20::ChaCha8Rng;
 use mp_bcm::{Bcm, BcmParams, Fused, FusionRule, Prior};
-use mp_gmm::Gmm;
-use mp_gp::Gp;
+use mp_gmm::{Gaussian, Gmm};
 use nalgebra::{DMatrix, DVector};
 use rand::SeedableRng;
-use rand::rngs::StdRng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::data::check_finite;
 use crate::error::{COMMUNICATION_EXPERT, FrameworkError, Result};
-use crate::library::Library;
+use crate::experts::{Expert, ExpertOut};
+use crate::frames::{Frame, FrameChoice};
+use crate::library::{Library, globalise};
 
 /// Where the trajectory is retrieved.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -29,9 +30,10 @@ pub enum TimeGrid {
 /// How the trajectory band propagates the committee's uncertainty about Θ.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum BandMethod {
-    /// `2P` symmetric sigma points `μ_* ± √P σ_{*,i} e_i` in standardised Θ space, equal
-    /// weights (the unscented transform with κ = 0): exact for the mean and covariance of a
-    /// linear map, deterministic, `2P` decodes.
+    /// `2P` symmetric points `μ_* ± σ_{*,i} e_i` in standardised Θ space; the band's covariance
+    /// adds `½ Σ_i Σ_± (m_{i±} − m)(m_{i±} − m)ᵀ` of their GMR means `m_{i±}` around the fused
+    /// trajectory `m` (central differences: exact for a linear decode + GMR; the points stay at
+    /// 1σ whatever `P`), deterministic, `2P` decodes.
     SigmaPoints,
     /// `n_samples` seeded draws from `N(μ_*, diag σ_*²)`.
     Sampling {
@@ -88,25 +90,33 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
-    /// Root-mean-square distance between the means of two trajectories on the same grid.
-    ///
-    /// # Panics
-    /// If the shapes differ.
-    pub fn rms_distance(&self, other: &DMatrix<f64>) -> f64 {
-        assert_eq!(self.mean.shape(), other.shape(), "trajectory shapes");
+    /// Root-mean-square distance between the means of two trajectories on the same grid
+    /// (`None` if the shapes differ).
+    pub fn rms_distance(&self, other: &DMatrix<f64>) -> Option<f64> {
+        if self.mean.shape() != other.shape() {
+            return None;
+        }
         let n = self.mean.nrows().max(1) as f64;
-        ((&self.mean - other).norm_squared() / n).sqrt()
+        Some(((&self.mean - other).norm_squared() / n).sqrt())
     }
 }
 
 /// One expert's prediction, as the paper's Fig. 6 plots it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ExpertPrediction {
-    /// Predicted Θ, original (unstandardised) units.
+    /// Predicted Θ, original (unstandardised) units, in the components' frames.
     pub theta: Vec<f64>,
-    /// Latent predictive variance (Eq. (11)) in standardised units; the GP shares one kernel
-    /// over the Θ entries, so it is the same for every entry.
+    /// Latent predictive variance (Eq. (11)) in standardised units, mean over the Θ entries
+    /// (for [`GpStructure::Joint`](crate::GpStructure::Joint) the same for every entry).
     pub latent_variance: f64,
+    /// Latent variance per Θ entry (standardised units).
+    pub latent_variances: Vec<f64>,
+    /// The GP prior variance at `Q*` per Θ entry (σ_f² plus the basis term).
+    pub prior_variances: Vec<f64>,
+    /// Mean of latent / prior variance over the Θ entries that vary with `Q` (those whose
+    /// fitted signal variance is at least their noise variance; all entries if none): 1 for an
+    /// expert that knows nothing at `Q*` (it returns its prior), near 0 where it is informed.
+    pub variance_ratio: f64,
     /// Half-width of the 95 % interval, `1.96 √latent_variance`, standardised units.
     pub interval_95: f64,
     /// Aggregated fusion weight ([`Fused::expert_weight`]): the expert's share of the
@@ -119,11 +129,11 @@ pub struct ExpertPrediction {
 pub struct Band {
     /// The method used.
     pub method: BandMethod,
-    /// Mean over the points, `n_steps × n_outputs`.
+    /// The fused trajectory's mean (the band never moves it), `n_steps × n_outputs`.
     #[serde(with = "mp_gmm::serde_matrix::one")]
     pub mean: DMatrix<f64>,
-    /// Total covariance per step: mean of the GMR covariances plus the spread of the GMR
-    /// means across the points (law of total covariance).
+    /// Total covariance per step: the GMR covariance plus the spread of the points' GMR means
+    /// around the fused mean (law of total covariance; see [`BandMethod`]).
     #[serde(with = "mp_gmm::serde_matrix::many")]
     pub cov: Vec<DMatrix<f64>>,
     /// Number of Θ points decoded.
@@ -174,45 +184,45 @@ impl Library {
     pub fn predict(&self, q_star: &[f64], opts: &PredictOptions) -> Result<Prediction> {
         self.check_query(q_star)?;
         let times = self.times(&opts.times)?;
-        let p = self.codec.len();
+        let task = self.task_frame_of(q_star)?;
+        let q = self.task_scaler.apply(q_star);
+        let p = self.theta_len();
         let (experts, comm) = self.committee(opts.rule)?;
-        let floor = MIN_REL_VARIANCE * self.prior_variance;
         let mut n_variance_floored = 0;
-        let mut predict_one = |k: usize, gp: &Gp| -> Result<(Vec<f64>, f64)> {
-            let pr = gp
-                .predict(q_star)
+        let mut predict_one = |k: usize, e: &Expert| -> Result<ExpertOut> {
+            let mut out = e
+                .predict(&q, p)
                 .map_err(|source| FrameworkError::Gp { expert: k, source })?;
-            if pr.latent_variance < floor {
-                n_variance_floored += 1;
+            for (v, pr) in out.var.iter_mut().zip(&out.prior) {
+                let floor = MIN_REL_VARIANCE * pr;
+                if *v < floor {
+                    n_variance_floored += 1;
+                    *v = floor;
+                }
             }
-            Ok((pr.mean, pr.latent_variance.max(floor)))
+            Ok(out)
         };
         let mut mean = Vec::with_capacity(experts.len() * p);
         let mut var = Vec::with_capacity(experts.len() * p);
-        let mut latent = Vec::with_capacity(experts.len());
-        for (k, gp) in experts.iter().enumerate() {
-            let (m, v) = predict_one(k, gp)?;
-            mean.extend_from_slice(&m);
-            var.extend(std::iter::repeat_n(v, p));
-            latent.push(v);
+        let mut outs = Vec::with_capacity(experts.len());
+        for (k, e) in experts.iter().enumerate() {
+            let out = predict_one(k, e)?;
+            mean.extend_from_slice(&out.mean);
+            var.extend_from_slice(&out.var);
+            outs.push(out);
         }
         let comm_pred = comm
-            .map(|gp| predict_one(COMMUNICATION_EXPERT, gp))
+            .map(|e| predict_one(COMMUNICATION_EXPERT, e))
             .transpose()?;
-        let comm_var = comm_pred.as_ref().map(|(_, v)| vec![*v; p]);
-        let prior_var = vec![self.prior_variance; p];
-        let bcm = Bcm::new(BcmParams {
-            parallel: false,
-            ..BcmParams::new(opts.rule)
-        })?;
+        let prior_var = outs[0].prior.clone();
+        let bcm = Bcm::new(BcmParams::new(opts.rule).parallel(false))?;
         let fusion = bcm.fuse(
             &mean,
             &var,
             &Prior::zero_mean(&prior_var),
             comm_pred
                 .as_ref()
-                .zip(comm_var.as_ref())
-                .map(|((m, _), v)| (m.as_slice(), v.as_slice())),
+                .map(|o| (o.mean.as_slice(), o.var.as_slice())),
         )?;
         let s = &self.standardisation;
         let theta = s.invert(&fusion.mean);
@@ -222,29 +232,41 @@ impl Library {
             .zip(&s.scale)
             .map(|(v, sc)| v * sc * sc)
             .collect();
-        let (gmm, n_decode_clamped) = self.codec.decode(&theta)?;
+        let mean_var = self.mean_uncertainty(&fusion.var, experts);
+        let (gmm, n_decode_clamped) = self.decode_theta(&theta, &mean_var, task.as_ref())?;
         let trajectory = retrieve(&gmm, &times)?;
-        let describe = |m: &[f64], v: f64, weight: f64| ExpertPrediction {
-            theta: s.invert(m),
-            latent_variance: v,
-            interval_95: 1.96 * v.sqrt(),
-            weight,
+        let informative = self.informative_entries(experts);
+        let describe = |o: &ExpertOut, weight: f64| {
+            let v = o.var.iter().sum::<f64>() / p as f64;
+            let ratios: Vec<f64> = informative.iter().map(|&e| o.var[e] / o.prior[e]).collect();
+            ExpertPrediction {
+                theta: s.invert(&o.mean),
+                latent_variance: v,
+                latent_variances: o.var.clone(),
+                prior_variances: o.prior.clone(),
+                variance_ratio: ratios.iter().sum::<f64>() / ratios.len().max(1) as f64,
+                interval_95: 1.96 * v.sqrt(),
+                weight,
+            }
         };
-        let experts_out = (0..experts.len())
-            .map(|k| {
-                describe(
-                    &mean[k * p..(k + 1) * p],
-                    latent[k],
-                    fusion.expert_weight[k],
-                )
-            })
+        let experts_out = outs
+            .iter()
+            .enumerate()
+            .map(|(k, o)| describe(o, fusion.expert_weight[k]))
             .collect();
         // The communication expert's weight is the base weight of GRBCM (averaged over Θ).
         let base_share = fusion.base_weight.iter().sum::<f64>() / p as f64;
-        let communication = comm_pred.as_ref().map(|(m, v)| describe(m, *v, base_share));
+        let communication = comm_pred.as_ref().map(|o| describe(o, base_share));
         let band = match &opts.band {
             None => None,
-            Some(method) => Some(self.band(&fusion, &times, method)?),
+            Some(method) => Some(self.band(
+                &fusion,
+                &times,
+                method,
+                task.as_ref(),
+                &trajectory,
+                &mean_var,
+            )?),
         };
         Ok(Prediction {
             theta,
@@ -261,13 +283,13 @@ impl Library {
     }
 
     /// Fused standardised Θ at many task parameters at once (rows of `queries`, `n × task_dim`):
-    /// every expert predicts all queries into its contiguous block of one flat buffer (rayon
-    /// over experts), then one [`Bcm::fuse_batch`] (rayon over queries). No decoding or GMR:
-    /// the result is in standardised Θ units (see [`Library::standardisation`]). Identical for
-    /// any thread count.
+    /// the queries are fused independently in parallel (rayon over queries; each query's
+    /// experts and fusion as in [`Library::predict`], since the prior at a query depends on it
+    /// with a linear basis). No decoding or GMR: the result is in standardised Θ units, in the
+    /// components' frames (see [`Library::standardisation`]). Identical for any thread count.
     ///
     /// # Errors
-    /// As [`Library::predict`].
+    /// As [`Library::predict`]; for several failing queries, the error of the first.
     pub fn fuse_theta_batch(
         &self,
         queries: &DMatrix<f64>,
@@ -275,59 +297,52 @@ impl Library {
     ) -> Result<mp_bcm::FusedBatch> {
         use rayon::prelude::*;
         let nq = queries.nrows();
-        let mut row = Vec::with_capacity(queries.ncols());
-        for i in 0..nq {
-            row.clear();
-            row.extend(queries.row(i).iter().copied());
-            self.check_query(&row)?;
+        let p = self.theta_len();
+        let rows: Vec<Vec<f64>> = (0..nq)
+            .map(|i| queries.row(i).iter().copied().collect())
+            .collect();
+        for r in &rows {
+            self.check_query(r)?;
         }
         let (experts, comm) = self.committee(rule)?;
-        let p = self.codec.len();
-        let block = nq * p;
-        let floor = MIN_REL_VARIANCE * self.prior_variance;
-        // The experts' layout matches mp-gp's row-major `m × p` batch means exactly.
-        let fill = |k: usize, gp: &Gp, mean: &mut [f64], var: &mut [f64]| -> Result<()> {
-            let mut latent = vec![0.0; nq];
-            gp.predict_batch_into(queries, mean, &mut latent)
-                .map_err(|source| FrameworkError::Gp { expert: k, source })?;
-            for (q, v) in latent.iter().enumerate() {
-                var[q * p..(q + 1) * p].fill(v.max(floor));
-            }
-            Ok(())
-        };
-        let mut mean = vec![0.0; experts.len() * block];
-        let mut var = vec![0.0; experts.len() * block];
-        mean.par_chunks_mut(block)
-            .zip(var.par_chunks_mut(block))
-            .enumerate()
-            .try_for_each(|(k, (m, v))| fill(k, &experts[k], m, v))?;
-        let comm_buf = match comm {
-            Some(gp) => {
-                let mut m = vec![0.0; block];
-                let mut v = vec![0.0; block];
-                fill(COMMUNICATION_EXPERT, gp, &mut m, &mut v)?;
-                Some((m, v))
-            }
-            None => None,
-        };
-        let preds = mp_bcm::ExpertPredictions::new(&mean, &var, experts.len(), nq, p)?;
-        let prior_var = vec![self.prior_variance; p];
-        let bcm = Bcm::new(BcmParams::new(rule))?;
-        Ok(bcm.fuse_batch(
-            &preds,
-            &Prior::zero_mean(&prior_var),
-            comm_buf.as_ref().map(|(m, v)| (m.as_slice(), v.as_slice())),
-            false,
-        )?)
+        let bcm = Bcm::new(BcmParams::new(rule).parallel(false))?;
+        let fused = rows
+            .par_iter()
+            .map(|r| {
+                let q = self.task_scaler.apply(r);
+                let one = |k: usize, e: &Expert| -> Result<ExpertOut> {
+                    let mut o = e
+                        .predict(&q, p)
+                        .map_err(|source| FrameworkError::Gp { expert: k, source })?;
+                    for (v, pr) in o.var.iter_mut().zip(&o.prior) {
+                        *v = v.max(MIN_REL_VARIANCE * pr);
+                    }
+                    Ok(o)
+                };
+                let outs = experts
+                    .iter()
+                    .enumerate()
+                    .map(|(k, e)| one(k, e))
+                    .collect::<Result<Vec<_>>>()?;
+                let c = comm.map(|e| one(COMMUNICATION_EXPERT, e)).transpose()?;
+                let mean: Vec<f64> = outs.iter().flat_map(|o| o.mean.iter().copied()).collect();
+                let var: Vec<f64> = outs.iter().flat_map(|o| o.var.iter().copied()).collect();
+                Ok(bcm.fuse(
+                    &mean,
+                    &var,
+                    &Prior::zero_mean(&outs[0].prior),
+                    c.as_ref().map(|o| (o.mean.as_slice(), o.var.as_slice())),
+                )?)
+            })
+            .collect::<Result<Vec<Fused>>>()?;
+        Ok(mp_bcm::FusedBatch::from_queries(rule, p, &fused))
     }
 
     /// Expert `k`'s own retrieval for `q_star` (its predicted Θ decoded; the paper's Fig. 4).
     ///
-    /// # Panics
-    /// If `k >= n_experts()`.
-    ///
     /// # Errors
-    /// As [`Library::predict`].
+    /// [`FrameworkError::NoSuchExpert`] for `k >= n_experts()`; otherwise as
+    /// [`Library::predict`].
     pub fn predict_expert(
         &self,
         k: usize,
@@ -336,13 +351,147 @@ impl Library {
     ) -> Result<(Gmm, Trajectory)> {
         self.check_query(q_star)?;
         let times = self.times(times)?;
-        let pr = self.experts[k]
-            .predict(q_star)
+        let expert = self.experts.get(k).ok_or(FrameworkError::NoSuchExpert {
+            index: k,
+            n_experts: self.experts.len(),
+        })?;
+        let task = self.task_frame_of(q_star)?;
+        let q = self.task_scaler.apply(q_star);
+        let pr = expert
+            .predict(&q, self.theta_len())
             .map_err(|source| FrameworkError::Gp { expert: k, source })?;
         let theta = self.standardisation.invert(&pr.mean);
-        let (gmm, _) = self.codec.decode(&theta)?;
+        let mean_var = self.mean_uncertainty(&pr.var, std::slice::from_ref(expert));
+        let (gmm, _) = self.decode_theta(&theta, &mean_var, task.as_ref())?;
         let traj = retrieve(&gmm, &times)?;
         Ok((gmm, traj))
+    }
+
+    /// The task frame of `q_star` if the library writes components in it.
+    ///
+    /// # Errors
+    /// As [`TaskFrameMap::frame`](crate::TaskFrameMap::frame).
+    pub fn task_frame_of(&self, q_star: &[f64]) -> Result<Option<Frame>> {
+        let uses_task = self.frames.uses_task();
+        match &self.params.task_frame {
+            Some(map) if uses_task => Ok(Some(map.frame(q_star, self.dims.n_outputs())?)),
+            Some(map) => {
+                // Still validate a declared orientation (a non-unit cos/sin is an input error).
+                map.yaw(q_star)?;
+                Ok(None)
+            }
+            None => Ok(None),
+        }
+    }
+
+    /// Decodes a (raw, de-standardised) Θ into a GMM in the base frame, with the task frame
+    /// of the query. With [`FramePolicy::Product`](crate::FramePolicy::Product), `mean_var`
+    /// (original units, per Θ entry) is the uncertainty of each block's local means.
+    fn decode_theta(
+        &self,
+        theta: &[f64],
+        mean_var: &[f64],
+        task: Option<&Frame>,
+    ) -> Result<(Gmm, usize)> {
+        let fa = &self.frames;
+        if fa.product.is_empty() {
+            let (local, n) = self.codec.decode(theta)?;
+            return Ok((globalise(fa, &local, task)?, n));
+        }
+        let (b, d) = (self.codec.len(), self.dims.dim);
+        let k = self.codec.n_components;
+        let block_len = self.codec.block_len();
+        let mut n_clamped = 0;
+        let mut log_w = vec![0.0; k];
+        let mut fused: Vec<Option<Gaussian>> = vec![None; k];
+        for (f, &choice) in fa.product.iter().enumerate() {
+            let (local, n) = self.codec.decode(&theta[f * b..(f + 1) * b])?;
+            n_clamped += n;
+            let frame = fa.resolve(choice, task);
+            if choice != FrameChoice::Base && frame.is_none() {
+                return Err(FrameworkError::InvalidFrame {
+                    reason: "Θ has a task-frame block but no task frame is known".into(),
+                });
+            }
+            for (c, comp) in local.components().iter().enumerate() {
+                log_w[c] +=
+                    local.weights()[c].max(f64::MIN_POSITIVE).ln() / fa.product.len() as f64;
+                let at = f * b + c * block_len + 1;
+                let widen = DMatrix::from_diagonal(&DVector::from_iterator(
+                    d,
+                    mean_var[at..at + d].iter().map(|v| v.max(0.0)),
+                ));
+                let cov = comp.cov() + widen;
+                let (m, s) = match frame {
+                    None => (comp.mean().clone(), cov),
+                    Some(fr) => fr.transform(comp.mean(), &cov, true),
+                };
+                let g = Gaussian::new(m, s).map_err(FrameworkError::Decode)?;
+                fused[c] = Some(match fused[c].take() {
+                    None => g,
+                    Some(prev) => prev.product(&g).map_err(FrameworkError::Decode)?,
+                });
+            }
+        }
+        let top = log_w.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let w: Vec<f64> = log_w.iter().map(|l| (l - top).exp()).collect();
+        let total: f64 = w.iter().sum();
+        let comps: Vec<Gaussian> = fused.into_iter().flatten().collect();
+        let gmm = Gmm::new(w.iter().map(|v| v / total).collect(), comps)
+            .map_err(FrameworkError::Decode)?;
+        Ok((gmm, n_clamped))
+    }
+
+    /// Uncertainty of Θ's entries in original units for the product of frames: the (fused)
+    /// latent variance plus the experts' mean noise variance per entry, times scale².
+    fn mean_uncertainty(&self, latent: &[f64], experts: &[Expert]) -> Vec<f64> {
+        if self.frames.product.is_empty() {
+            return vec![0.0; latent.len()];
+        }
+        let p = latent.len();
+        let mut noise = vec![0.0; p];
+        for e in experts {
+            match e {
+                Expert::Joint(g) => {
+                    let v = g.hyperparameters().noise_variance;
+                    noise.iter_mut().for_each(|n| *n += v);
+                }
+                Expert::PerEntry(gs) => {
+                    for (n, g) in noise.iter_mut().zip(gs) {
+                        *n += g.hyperparameters().noise_variance;
+                    }
+                }
+            }
+        }
+        let m = experts.len().max(1) as f64;
+        latent
+            .iter()
+            .zip(&noise)
+            .zip(&self.standardisation.scale)
+            .map(|((l, n), s)| (l + n / m) * s * s)
+            .collect()
+    }
+
+    /// Θ entries that vary with `Q`: signal variance ≥ noise variance (all if none).
+    fn informative_entries(&self, experts: &[Expert]) -> Vec<usize> {
+        let p = self.theta_len();
+        let idx: Vec<usize> = match experts.first() {
+            Some(Expert::PerEntry(gs)) => gs
+                .iter()
+                .enumerate()
+                .filter(|(_, g)| {
+                    let h = g.hyperparameters();
+                    h.signal_variance >= h.noise_variance
+                })
+                .map(|(e, _)| e)
+                .collect(),
+            _ => (0..p).collect(),
+        };
+        if idx.is_empty() {
+            (0..p).collect()
+        } else {
+            idx
+        }
     }
 
     /// The resolved time grid.
@@ -373,8 +522,8 @@ impl Library {
     }
 
     /// The experts a rule fuses (GRBCM: the augmented ones) and the communication expert.
-    fn committee(&self, rule: FusionRule) -> Result<(&[Gp], Option<&Gp>)> {
-        let (experts, comm): (&[Gp], Option<&Gp>) = match rule {
+    fn committee(&self, rule: FusionRule) -> Result<(&[Expert], Option<&Expert>)> {
+        let (experts, comm): (&[Expert], Option<&Expert>) = match rule {
             FusionRule::Grbcm => {
                 let c = self
                     .communication
@@ -401,12 +550,20 @@ impl Library {
     }
 
     /// The band: Θ points around the fused mean (standardised), decoded, retrieved, combined.
-    fn band(&self, fusion: &Fused, times: &[f64], method: &BandMethod) -> Result<Band> {
-        let p = self.codec.len();
+    fn band(
+        &self,
+        fusion: &Fused,
+        times: &[f64],
+        method: &BandMethod,
+        task: Option<&Frame>,
+        center: &Trajectory,
+        mean_var: &[f64],
+    ) -> Result<Band> {
+        let p = self.theta_len();
         let sd: Vec<f64> = fusion.var.iter().map(|v| v.sqrt()).collect();
         let points: Vec<Vec<f64>> = match method {
             BandMethod::SigmaPoints => {
-                let r = (p as f64).sqrt();
+                let r = 1.0;
                 (0..2 * p)
                     .map(|i| {
                         let mut z = fusion.mean.clone();
@@ -424,7 +581,7 @@ impl Library {
                         reason: "at least 2 samples",
                     });
                 }
-                let mut rng = StdRng::seed_from_u64(*seed);
+                let mut rng = ChaCha8Rng::seed_from_u64(*seed);
                 (0..*n_samples)
                     .map(|_| {
                         fusion
@@ -443,23 +600,35 @@ impl Library {
         let trajs = points
             .iter()
             .map(|z| {
-                let (gmm, _) = self.codec.decode(&self.standardisation.invert(z))?;
+                let (gmm, _) =
+                    self.decode_theta(&self.standardisation.invert(z), mean_var, task)?;
                 retrieve(&gmm, times)
             })
             .collect::<Result<Vec<_>>>()?;
+        // Spread of the points' GMR means around the fused trajectory (whose mean the band keeps).
+        // Sigma points: ±1σ per Θ entry, each pair weighted ½, summed over the entries (a
+        // central-difference propagation: exact for a linear decode+GMR, and it probes the
+        // non-linearity at 1σ, not at √P σ). Samples: the sample second moment about the
+        // fused mean, plus the mean GMR covariance.
+        let (steps, d) = center.mean.shape();
         let n = trajs.len() as f64;
-        let (steps, d) = trajs[0].mean.shape();
-        let mean = trajs
-            .iter()
-            .fold(DMatrix::zeros(steps, d), |acc, t| acc + &t.mean)
-            / n;
+        let mean = center.mean.clone();
         let cov = (0..steps)
             .map(|i| {
                 let mi: DVector<f64> = mean.row(i).transpose();
-                let c = trajs.iter().fold(DMatrix::zeros(d, d), |acc, t| {
+                let spread = trajs.iter().fold(DMatrix::zeros(d, d), |acc, t| {
                     let dm = t.mean.row(i).transpose() - &mi;
-                    acc + &t.cov[i] + &dm * dm.transpose()
-                }) / n;
+                    acc + &dm * dm.transpose()
+                });
+                let c = match method {
+                    BandMethod::SigmaPoints => &center.cov[i] + spread * 0.5,
+                    BandMethod::Sampling { .. } => {
+                        let gmr = trajs
+                            .iter()
+                            .fold(DMatrix::zeros(d, d), |acc, t| acc + &t.cov[i]);
+                        (gmr + spread) / n
+                    }
+                };
                 (&c + c.transpose()) * 0.5
             })
             .collect();

@@ -131,14 +131,16 @@ impl ThetaCodec {
     /// Rebuilds a valid GMM from any finite Θ; also returns how many exponents or eigenvalues
     /// were clamped (0 for a Θ produced by [`ThetaCodec::encode`] of a well-conditioned GMM).
     ///
-    /// # Panics
-    /// If `theta.len() != self.len()`.
-    ///
     /// # Errors
+    /// [`FrameworkError::Inconsistent`] if `theta.len() != self.len()`;
     /// [`FrameworkError::NonFinite`] for a NaN/inf entry; [`FrameworkError::Decode`] only if
     /// mp-gmm rejects the (SPD by construction) result.
     pub fn decode(&self, theta: &[f64]) -> Result<(Gmm, usize)> {
-        assert_eq!(theta.len(), self.len(), "Θ length");
+        if theta.len() != self.len() || self.is_empty() {
+            return Err(FrameworkError::Inconsistent {
+                reason: format!("Θ has {} entries, the codec {}", theta.len(), self.len()),
+            });
+        }
         crate::data::check_finite("theta", 0, 0, theta)?;
         let (d, b) = (self.dim, self.block_len());
         let mut n_clamped = 0usize;
@@ -294,7 +296,41 @@ impl Standardisation {
         Self { mean, scale }
     }
 
-    /// `(θ − mean) / scale`.
+    /// The identity (mean 0, scale 1) for `n` entries.
+    pub fn identity(n: usize) -> Self {
+        Self {
+            mean: vec![0.0; n],
+            scale: vec![1.0; n],
+        }
+    }
+
+    /// Checks `n` entries, finite means and finite positive scales (`what` names it in the
+    /// error).
+    ///
+    /// # Errors
+    /// [`FrameworkError::Inconsistent`].
+    pub fn check(&self, n: usize, what: &str) -> Result<()> {
+        if self.mean.len() != n || self.scale.len() != n {
+            return Err(FrameworkError::Inconsistent {
+                reason: format!(
+                    "{what}: {} means and {} scales for {n} entries",
+                    self.mean.len(),
+                    self.scale.len()
+                ),
+            });
+        }
+        if !(self.mean.iter().all(|v| v.is_finite())
+            && self.scale.iter().all(|v| v.is_finite() && *v > 0.0))
+        {
+            return Err(FrameworkError::Inconsistent {
+                reason: format!("{what}: non-finite mean or non-positive scale"),
+            });
+        }
+        Ok(())
+    }
+
+    /// `(θ − mean) / scale` (entries beyond the standardisation's length are dropped; lengths
+    /// are checked where a standardisation is built or decoded).
     pub fn apply(&self, theta: &[f64]) -> Vec<f64> {
         theta
             .iter()

@@ -3,10 +3,10 @@
 
 use std::time::Instant;
 
+use chacha20::ChaCha8Rng;
 use mp_gmm::{Gaussian, Gmm, GmmParams, Init};
 use nalgebra::{DMatrix, DVector, dmatrix, dvector};
 use rand::SeedableRng;
-use rand::rngs::StdRng;
 
 /// `n` samples of a 3-D trajectory-like mixture with `k` phases (time in column 0).
 fn data(n: usize, k: usize) -> DMatrix<f64> {
@@ -21,7 +21,7 @@ fn data(n: usize, k: usize) -> DMatrix<f64> {
         })
         .collect();
     let gmm = Gmm::new(vec![1.0 / k as f64; k], comps).unwrap();
-    gmm.sample(&mut StdRng::seed_from_u64(1), n)
+    gmm.sample(&mut ChaCha8Rng::seed_from_u64(1), n)
 }
 
 /// CPU time of the calling thread in ns (Linux `schedstat`; 0 elsewhere).

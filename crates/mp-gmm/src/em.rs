@@ -1,7 +1,7 @@
 //! Fitting a [`Gmm`] by expectation–maximisation (Sect. 3.2, Eqs. (4)–(7)).
 
+use chacha20::ChaCha8Rng;
 use nalgebra::{DMatrix, DVector};
-use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 
@@ -60,6 +60,7 @@ pub enum Init {
 /// # Ok::<(), mp_gmm::GmmError>(())
 /// ```
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub struct GmmParams {
     /// Number of components `K` (≥ 1).
     pub n_components: usize,
@@ -86,6 +87,13 @@ pub struct GmmParams {
     pub kmeans_iter: usize,
 }
 
+impl Default for GmmParams {
+    /// One component with the defaults of [`GmmParams::new`] (scikit-learn's default `K = 1`).
+    fn default() -> Self {
+        Self::new(1)
+    }
+}
+
 impl GmmParams {
     /// Parameters for `n_components` components with the defaults listed on [`GmmParams`].
     pub fn new(n_components: usize) -> Self {
@@ -100,6 +108,12 @@ impl GmmParams {
             parallel_threshold: kernel::DEFAULT_PARALLEL_THRESHOLD,
             kmeans_iter: DEFAULT_KMEANS_ITER,
         }
+    }
+
+    /// Sets [`GmmParams::n_components`].
+    pub fn n_components(mut self, v: usize) -> Self {
+        self.n_components = v;
+        self
     }
 
     /// Sets [`GmmParams::reg_covar`].
@@ -326,7 +340,7 @@ impl GmmParams {
                 st.init_from_labels(rows, &labels, global_var)?;
             }
             Init::KMeansPlusPlus => {
-                let mut rng = StdRng::seed_from_u64(self.seed.wrapping_add(run as u64));
+                let mut rng = ChaCha8Rng::seed_from_u64(self.seed.wrapping_add(run as u64));
                 let labels = kmeans_labels(rows, d, k, self.kmeans_iter, &mut rng, parallel);
                 st.init_from_labels(rows, &labels, global_var)?;
             }
@@ -413,6 +427,7 @@ impl FittedGmm {
 
 /// What an EM fit did (of the kept restart, except the `n_init` fields).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub struct FitReport {
     /// Number of samples `N`.
     pub n_samples: usize,
@@ -442,6 +457,7 @@ pub struct FitReport {
 
 /// Jitter added to one covariance's diagonal (on top of `reg_covar`) to make it SPD.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub struct JitterEvent {
     /// EM iteration (0 = initialisation).
     pub iteration: usize,
@@ -454,6 +470,7 @@ pub struct JitterEvent {
 /// A component re-seeded at the worst-explained sample (the lowest
 /// `max_k ln π_k N(x_i; μ_k, Σ_k)`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub struct ReseedEvent {
     /// EM iteration (0 = initialisation).
     pub iteration: usize,
@@ -761,7 +778,7 @@ fn kmeans_labels(
     d: usize,
     k: usize,
     iters: usize,
-    rng: &mut StdRng,
+    rng: &mut ChaCha8Rng,
     parallel: bool,
 ) -> Vec<usize> {
     let n = rows.len() / d;

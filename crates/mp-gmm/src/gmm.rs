@@ -62,7 +62,8 @@ impl Gmm {
     /// Builds a mixture from weights and components.
     ///
     /// The weights must be finite, non-negative and sum to one within 1e-8 (they are then
-    /// renormalised exactly).
+    /// renormalised, unless they already sum to one within rounding: then they are kept bit for
+    /// bit, so that a decoded model equals the one that was encoded).
     ///
     /// # Errors
     /// [`GmmError::EmptyData`] for no components, [`GmmError::DimMismatch`] if the lengths or
@@ -102,7 +103,13 @@ impl Gmm {
                 reason: "weights must sum to one",
             });
         }
-        let weights = weights.into_iter().map(|w| w / sum).collect();
+        // Weights already normalised to rounding are kept bit for bit, so that a stored model
+        // decodes to exactly the model that was written.
+        let weights = if (sum - 1.0).abs() <= 8.0 * f64::EPSILON {
+            weights
+        } else {
+            weights.into_iter().map(|w| w / sum).collect()
+        };
         Ok(Gmm {
             weights,
             components,

@@ -105,6 +105,7 @@ impl From<Gmr> for GmrParts {
 
 /// One GMR prediction: the conditional mixture and its moment-matched Gaussian.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct GmrPrediction {
     /// `ξ̂ = Σ_k h_k ξ̂_k` (Eq. (3)).
     pub mean: DVector<f64>,

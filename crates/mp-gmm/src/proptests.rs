@@ -1,8 +1,8 @@
 //! Property tests of the crate's invariants (well-conditioned generators, so nothing flakes).
 
+use chacha20::ChaCha8Rng;
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
-use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 
 use crate::{Gaussian, Gmm, GmmParams, GmrCovariance, Init};
@@ -20,7 +20,7 @@ fn config() -> ProptestConfig {
 /// A well-conditioned mixture: `K ≤ 3` components of dimension `D ≤ 3`, means ≈ 8 apart along
 /// dim 0, covariances `A Aᵀ + 0.3 I` with `|A_ij| ≤ 0.5`, weights in `[0.2, 1]` normalised.
 fn mixture(k: usize, d: usize, seed: u64) -> Gmm {
-    let mut rng = StdRng::seed_from_u64(seed);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut weights: Vec<f64> = (0..k).map(|_| rng.random_range(0.2..1.0)).collect();
     let s: f64 = weights.iter().sum();
     weights.iter_mut().for_each(|w| *w /= s);
@@ -54,7 +54,7 @@ proptest! {
 
     #[test]
     fn responsibilities_sum_to_one((g, s) in arb_mixture()) {
-        let mut data = g.sample(&mut StdRng::seed_from_u64(s ^ 1), 50);
+        let mut data = g.sample(&mut ChaCha8Rng::seed_from_u64(s ^ 1), 50);
         // Far outliers too: log space keeps them normalised.
         data.row_mut(0).fill(1e4);
         data.row_mut(1).fill(-3e3);
@@ -68,7 +68,7 @@ proptest! {
 
     #[test]
     fn em_likelihood_never_decreases_and_covariances_are_spd((g, s) in arb_mixture()) {
-        let data = g.sample(&mut StdRng::seed_from_u64(s ^ 2), 200 * g.n_components());
+        let data = g.sample(&mut ChaCha8Rng::seed_from_u64(s ^ 2), 200 * g.n_components());
         let fit = GmmParams::new(g.n_components()).seed(s).tol(0.0).max_iter(30).fit(&data).unwrap();
         let r = fit.report();
         let reseeded: Vec<usize> = r.reseeded.iter().map(|e| e.iteration).collect();
@@ -102,10 +102,10 @@ proptest! {
     #[test]
     fn fit_does_not_depend_on_sample_order((g, s) in arb_mixture()) {
         let n = 150 * g.n_components();
-        let data = g.sample(&mut StdRng::seed_from_u64(s ^ 3), n);
+        let data = g.sample(&mut ChaCha8Rng::seed_from_u64(s ^ 3), n);
         // A seeded permutation (Fisher–Yates).
         let mut perm: Vec<usize> = (0..n).collect();
-        let mut rng = StdRng::seed_from_u64(s ^ 4);
+        let mut rng = ChaCha8Rng::seed_from_u64(s ^ 4);
         for i in (1..n).rev() {
             perm.swap(i, rng.random_range(0..=i));
         }
@@ -124,7 +124,7 @@ proptest! {
 
     #[test]
     fn one_and_two_threads_give_the_same_model((g, s) in arb_mixture()) {
-        let data = g.sample(&mut StdRng::seed_from_u64(s ^ 5), 700);
+        let data = g.sample(&mut ChaCha8Rng::seed_from_u64(s ^ 5), 700);
         let params = GmmParams::new(g.n_components()).seed(s).parallel_threshold(0);
         let run = |t| rayon::ThreadPoolBuilder::new().num_threads(t).build().unwrap().install(|| params.fit(&data).unwrap());
         prop_assert_eq!(run(1), run(2));

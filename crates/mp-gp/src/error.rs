@@ -15,6 +15,10 @@ pub enum Hyperparameter {
     },
     /// The white-noise variance `σ_ω²` of Eq. (8).
     NoiseVariance,
+    /// The prior variance `σ_b²` of the explicit basis's constant coefficient.
+    BiasVariance,
+    /// The prior variance `σ_l²` of the explicit basis's slope coefficients.
+    SlopeVariance,
 }
 
 impl fmt::Display for Hyperparameter {
@@ -23,6 +27,8 @@ impl fmt::Display for Hyperparameter {
             Self::SignalVariance => write!(f, "signal variance"),
             Self::LengthScale { dim } => write!(f, "length scale {dim}"),
             Self::NoiseVariance => write!(f, "noise variance"),
+            Self::BiasVariance => write!(f, "bias variance"),
+            Self::SlopeVariance => write!(f, "slope variance"),
         }
     }
 }
@@ -125,7 +131,8 @@ pub enum GpError {
         /// Upper bound given.
         upper: f64,
     },
-    /// A hyperparameter value that is non-finite or non-positive (the noise may be 0).
+    /// A hyperparameter value that is non-finite or non-positive (the noise and basis variances
+    /// may be 0).
     #[error("invalid value {value} for {hyperparameter}")]
     InvalidHyperparameter {
         /// Which hyperparameter.

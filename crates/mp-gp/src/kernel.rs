@@ -58,10 +58,18 @@ impl Kernel {
     }
 }
 
-/// The GP hyperparameters `θ = {σ_f², l_1..l_d, σ_ω²}` of Eq. (9), in natural units.
+/// The GP hyperparameters `θ = {σ_f², l_1..l_d, σ_ω²}` of Eq. (9), in natural units, and the
+/// prior variances `σ_b², σ_l²` of an optional explicit linear basis.
+///
+/// With a basis the covariance is `k(x, x') = σ_f² κ(r) + σ_b² + σ_l² xᵀx'`: the marginal of
+/// `f(x) = g(x) + h(x)ᵀb` with `h(x) = [1, x_1..x_d]` and `b ~ N(0, diag(σ_b², σ_l², …, σ_l²))`
+/// (Rasmussen & Williams §2.7 with `b̄ = 0`), `x` the inputs exactly as the GP is given them.
+/// `σ_b² = σ_l² = 0` (the default when reading data written before the basis existed) is the
+/// paper's zero-mean GP.
 ///
 /// The optimiser works on [`Hyperparameters::to_log`]: `[ln σ_f², ln l_1, …, ln l_d, ln σ_ω²]`
-/// (the same parametrisation as scikit-learn's `C * RBF + WhiteKernel`).
+/// (the same parametrisation as scikit-learn's `C * RBF + WhiteKernel`), followed by
+/// `[ln σ_b², ln σ_l²]` when a basis term is present ([`Hyperparameters::has_basis`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Hyperparameters {
     /// Signal variance `σ_f²` (> 0), in scaled output units.
@@ -70,24 +78,53 @@ pub struct Hyperparameters {
     pub length_scales: Vec<f64>,
     /// White-noise variance `σ_ω²` (≥ 0), in scaled output units.
     pub noise_variance: f64,
+    /// Prior variance `σ_b²` (≥ 0) of the basis's constant coefficient, in scaled output units
+    /// (0: no constant term).
+    #[serde(default)]
+    pub bias_variance: f64,
+    /// Prior variance `σ_l²` (≥ 0) of each slope coefficient, in scaled output units per squared
+    /// input unit (0: no linear term).
+    #[serde(default)]
+    pub slope_variance: f64,
 }
 
 impl Hyperparameters {
-    /// Number of packed values, `d + 2`.
-    pub fn n_packed(&self) -> usize {
-        self.length_scales.len() + 2
+    /// The zero-mean GP's hyperparameters (no basis term).
+    pub fn new(signal_variance: f64, length_scales: Vec<f64>, noise_variance: f64) -> Self {
+        Self {
+            signal_variance,
+            length_scales,
+            noise_variance,
+            bias_variance: 0.0,
+            slope_variance: 0.0,
+        }
     }
 
-    /// Log-space packing `[ln σ_f², ln l_1, …, ln l_d, ln σ_ω²]` (`ln 0 = −∞` for zero noise).
+    /// Whether the explicit linear basis contributes (`σ_b² ≠ 0` or `σ_l² ≠ 0`).
+    pub fn has_basis(&self) -> bool {
+        self.bias_variance != 0.0 || self.slope_variance != 0.0
+    }
+
+    /// Number of packed values: `d + 2`, or `d + 4` with a basis term.
+    pub fn n_packed(&self) -> usize {
+        self.length_scales.len() + if self.has_basis() { 4 } else { 2 }
+    }
+
+    /// Log-space packing `[ln σ_f², ln l_1, …, ln l_d, ln σ_ω²]`, followed by `[ln σ_b², ln σ_l²]`
+    /// if [`Hyperparameters::has_basis`] (`ln 0 = −∞` for a zero variance).
     pub fn to_log(&self) -> Vec<f64> {
         let mut v = Vec::with_capacity(self.n_packed());
         v.push(self.signal_variance.ln());
         v.extend(self.length_scales.iter().map(|l| l.ln()));
         v.push(self.noise_variance.ln());
+        if self.has_basis() {
+            v.push(self.bias_variance.ln());
+            v.push(self.slope_variance.ln());
+        }
         v
     }
 
-    /// Inverse of [`Hyperparameters::to_log`].
+    /// Inverse of [`Hyperparameters::to_log`] without a basis: `d = log.len() − 2`.
     ///
     /// # Panics
     /// If `log.len() < 2`.
@@ -97,26 +134,57 @@ impl Hyperparameters {
             "packed hyperparameters need at least 2 values"
         );
         let m = log.len();
-        Self {
-            signal_variance: log[0].exp(),
-            length_scales: log[1..m - 1].iter().map(|v| v.exp()).collect(),
-            noise_variance: log[m - 1].exp(),
+        Self::new(
+            log[0].exp(),
+            log[1..m - 1].iter().map(|v| v.exp()).collect(),
+            log[m - 1].exp(),
+        )
+    }
+
+    /// Inverse of [`Hyperparameters::to_log`] with a basis: `d = log.len() − 4`, the last two
+    /// values are `ln σ_b², ln σ_l²`.
+    ///
+    /// # Panics
+    /// If `log.len() < 4`.
+    pub fn from_log_with_basis(log: &[f64]) -> Self {
+        assert!(
+            log.len() >= 4,
+            "packed hyperparameters with a basis need at least 4 values"
+        );
+        let m = log.len();
+        let mut h = Self::from_log(&log[..m - 2]);
+        h.bias_variance = log[m - 2].exp();
+        h.slope_variance = log[m - 1].exp();
+        h
+    }
+
+    /// Overwrites every value from a packing of `d + 2` or `d + 4` entries (d = this `Self`'s
+    /// number of length scales); a `d + 2` packing leaves the basis variances as they are.
+    pub(crate) fn assign_log(&mut self, v: &[f64]) {
+        let d = self.length_scales.len();
+        debug_assert!(v.len() == d + 2 || v.len() == d + 4);
+        self.signal_variance = v[0].exp();
+        for (l, &lv) in self.length_scales.iter_mut().zip(&v[1..=d]) {
+            *l = lv.exp();
+        }
+        self.noise_variance = v[d + 1].exp();
+        if v.len() == d + 4 {
+            self.bias_variance = v[d + 2].exp();
+            self.slope_variance = v[d + 3].exp();
         }
     }
 
     /// Name of packed index `i` (for error messages and reports).
     pub fn name_of(&self, i: usize) -> Hyperparameter {
-        let d = self.length_scales.len();
-        if i == 0 {
-            Hyperparameter::SignalVariance
-        } else if i <= d {
-            Hyperparameter::LengthScale { dim: i - 1 }
-        } else {
-            Hyperparameter::NoiseVariance
-        }
+        name_of(self.length_scales.len(), i)
     }
 
-    /// Checks `σ_f² > 0`, `l_d > 0`, `σ_ω² ≥ 0`, all finite, and `d` length scales.
+    /// The explicit basis's prior variance at `x`, `σ_b² + σ_l² |x|²` (0 without a basis).
+    pub(crate) fn basis_variance_at(&self, x: &[f64]) -> f64 {
+        self.bias_variance + self.slope_variance * x.iter().map(|v| v * v).sum::<f64>()
+    }
+
+    /// Checks `σ_f² > 0`, `l_d > 0`, `σ_ω², σ_b², σ_l² ≥ 0`, all finite, and `d` length scales.
     ///
     /// # Errors
     /// [`GpError::InvalidHyperparameter`] or [`GpError::DimensionMismatch`].
@@ -140,9 +208,30 @@ impl Hyperparameters {
                 return Err(bad(Hyperparameter::LengthScale { dim }, l));
             }
         }
-        if !(self.noise_variance.is_finite() && self.noise_variance >= 0.0) {
-            return Err(bad(Hyperparameter::NoiseVariance, self.noise_variance));
+        for (name, value) in [
+            (Hyperparameter::NoiseVariance, self.noise_variance),
+            (Hyperparameter::BiasVariance, self.bias_variance),
+            (Hyperparameter::SlopeVariance, self.slope_variance),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(bad(name, value));
+            }
         }
         Ok(())
+    }
+}
+
+/// Name of packed index `i` for `d` inputs: `[σ_f², l_1..l_d, σ_ω², σ_b², σ_l²]`.
+pub(crate) fn name_of(d: usize, i: usize) -> Hyperparameter {
+    if i == 0 {
+        Hyperparameter::SignalVariance
+    } else if i <= d {
+        Hyperparameter::LengthScale { dim: i - 1 }
+    } else if i == d + 1 {
+        Hyperparameter::NoiseVariance
+    } else if i == d + 2 {
+        Hyperparameter::BiasVariance
+    } else {
+        Hyperparameter::SlopeVariance
     }
 }

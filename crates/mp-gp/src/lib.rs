@@ -14,17 +14,24 @@
 //! - [`OutputScaling`]: none, centre, standardise, or a given mean/scale shared by many experts.
 //! - [`Gp::predict`], [`Gp::predict_batch`], [`Gp::predict_covariance`]: Eqs. (10)-(11) from the
 //!   cached factor; [`FitReport`] records iterations, rejected evaluations, jitter.
+//! - [`Basis`]: an optional explicit linear basis `h(x) = [1, x]` with a Gaussian prior on its
+//!   coefficients (Rasmussen & Williams §2.7, zero prior mean), marginalised into the covariance
+//!   as `σ_b² + σ_l² xᵀx'`; [`Gp::prior_variance_at`] is then the query-dependent prior variance.
 //!
-//! Deliberately left out: sparse/approximate GPs, non-zero prior means, per-output kernels, kernel
-//! algebra, parallelism (callers parallelise over experts). Costs: one LML + gradient evaluation is
-//! O(n³) (Cholesky + inverse) plus O(n² (d + p)); up to 12 rows a hand-written unblocked Cholesky
+//! Deliberately left out: sparse/approximate GPs, non-zero prior means of the basis coefficients
+//! (b̄ ≠ 0) and vague (infinite-variance) basis priors, other mean functions, per-output kernels,
+//! kernel algebra, parallelism (callers parallelise over experts).
+//!
+//! Costs: one LML + gradient evaluation is O(n³) (Cholesky + inverse) plus O(n² (d + p)), the
+//! basis adds O(n² d); up to 12 rows a hand-written unblocked Cholesky
 //! and inverse avoid faer's fixed overhead (measured crossover ≈ 8-16 rows), above it faer does the
 //! dense work sequentially (no rayon). Predictions cost O(n (d + p)) for the mean and O(n²) for the
 //! variance; [`Gp::predict_batch`] / [`Gp::predict_batch_into`] solve blocks of queries at once.
 //! Measured (release, one thread): LML + gradient 1.1 ms at n = 256 and 0.29 s at n = 2048; a fit
 //! of 1,000 experts with n = 4, p = 30 and 3 starts ≈ 0.2-0.4 s.
-//! Cross-checked in the tests against closed forms, a dense nalgebra formula, central finite
-//! differences, and reference values from scikit-learn's `GaussianProcessRegressor`.
+//! Cross-checked in the tests against closed forms, a dense nalgebra formula (also R&W eqs.
+//! (2.41)-(2.42) for the basis), central finite differences, and reference values from
+//! scikit-learn's `GaussianProcessRegressor`.
 
 mod error;
 mod kernel;
@@ -41,5 +48,5 @@ pub use error::{DataKind, GpError, Hyperparameter};
 pub use kernel::{Hyperparameters, Kernel};
 pub use lml::log_marginal_likelihood_and_gradient;
 pub use model::{FitReport, Gp, Prediction, PredictiveCovariance};
-pub use params::{DEFAULT_BOUNDS, GpParams, Tuning, pooled_standardization};
+pub use params::{Basis, DEFAULT_BOUNDS, GpParams, Tuning, pooled_standardization};
 pub use scaling::{OutputScaling, Scaling};

@@ -160,7 +160,8 @@ impl Workspace {
     }
 
     /// Fills the lower triangle of `K + (σ_ω² + jitter) I` and factors it in place.
-    /// Returns the failing pivot on error.
+    /// With a basis ([`Hyperparameters::has_basis`]) `K` includes `σ_b² + σ_l² x_iᵀx_j` on the
+    /// raw inputs `x_rows`. Returns the failing pivot on error.
     pub(crate) fn factor(
         &mut self,
         kernel: Kernel,
@@ -168,20 +169,52 @@ impl Workspace {
         x_rows: &[f64],
         jitter: f64,
     ) -> Result<(), usize> {
-        let (n, d) = (self.n, self.d);
+        self.factor_n(self.n, kernel, hyp, x_rows, jitter)
+    }
+
+    /// [`Workspace::factor`] with `n` passed in, so that [`Workspace::evaluate`] can inline it
+    /// with a constant `n` (fully unrolled loops, the same operations in the same order).
+    #[inline(always)]
+    fn factor_n(
+        &mut self,
+        n: usize,
+        kernel: Kernel,
+        hyp: &Hyperparameters,
+        x_rows: &[f64],
+        jitter: f64,
+    ) -> Result<(), usize> {
+        let d = self.d;
         self.scale_inputs(hyp, x_rows);
         let sf2 = hyp.signal_variance;
         let diag = sf2 + hyp.noise_variance + jitter;
-        for j in 0..n {
-            let xj = &self.xs[j * d..(j + 1) * d];
-            let col = &mut self.l[j * n..(j + 1) * n];
-            col[j] = diag;
-            let kf_col = &mut self.kf[j * n..(j + 1) * n];
-            for i in j + 1..n {
-                let xi = &self.xs[i * d..(i + 1) * d];
-                let k = kernel.unit(sq_dist(xi, xj));
-                kf_col[i] = k;
-                col[i] = sf2 * k;
+        if hyp.has_basis() {
+            let (sb2, sl2) = (hyp.bias_variance, hyp.slope_variance);
+            for j in 0..n {
+                let xj = &self.xs[j * d..(j + 1) * d];
+                let rj = &x_rows[j * d..(j + 1) * d];
+                let col = &mut self.l[j * n..(j + 1) * n];
+                col[j] = diag + (sb2 + sl2 * dot(rj, rj));
+                let kf_col = &mut self.kf[j * n..(j + 1) * n];
+                for i in j + 1..n {
+                    let xi = &self.xs[i * d..(i + 1) * d];
+                    let ri = &x_rows[i * d..(i + 1) * d];
+                    let k = kernel.unit(sq_dist(xi, xj));
+                    kf_col[i] = k;
+                    col[i] = sf2 * k + (sb2 + sl2 * dot(ri, rj));
+                }
+            }
+        } else {
+            for j in 0..n {
+                let xj = &self.xs[j * d..(j + 1) * d];
+                let col = &mut self.l[j * n..(j + 1) * n];
+                col[j] = diag;
+                let kf_col = &mut self.kf[j * n..(j + 1) * n];
+                for i in j + 1..n {
+                    let xi = &self.xs[i * d..(i + 1) * d];
+                    let k = kernel.unit(sq_dist(xi, xj));
+                    kf_col[i] = k;
+                    col[i] = sf2 * k;
+                }
             }
         }
         if n <= SMALL_N {
@@ -205,7 +238,12 @@ impl Workspace {
 
     /// After [`Workspace::factor`]: α = K⁻¹ y and the LML of Eq. (12), summed over the p outputs.
     pub(crate) fn solve_and_lml(&mut self, y: &[f64]) -> f64 {
-        let (n, p) = (self.n, self.p);
+        self.solve_and_lml_n(self.n, y)
+    }
+
+    #[inline(always)]
+    fn solve_and_lml_n(&mut self, n: usize, y: &[f64]) -> f64 {
+        let p = self.p;
         self.alpha.copy_from_slice(y);
         if n <= SMALL_N {
             for c in 0..p {
@@ -223,11 +261,24 @@ impl Workspace {
     }
 
     /// After [`Workspace::solve_and_lml`]: gradient of the LML w.r.t. the log-hyperparameters
-    /// `[ln σ_f², ln l_1..l_d, ln σ_ω²]`, Eq. (13) as `½ tr(W ∂K/∂θ)` with `W = α αᵀ − p K⁻¹`,
-    /// in O(n² (d + p)) after the O(n³) inverse.
-    pub(crate) fn gradient(&mut self, kernel: Kernel, hyp: &Hyperparameters, grad: &mut [f64]) {
-        let (n, d, p) = (self.n, self.d, self.p);
-        self.inverse();
+    /// `[ln σ_f², ln l_1..l_d, ln σ_ω²]` (and `[ln σ_b², ln σ_l²]` if `grad` has `d + 4` entries;
+    /// `x_rows` are the raw inputs the factor was built from), Eq. (13) as `½ tr(W ∂K/∂θ)` with
+    /// `W = α αᵀ − p K⁻¹`, in O(n² (d + p)) after the O(n³) inverse. With `∂K/∂ln σ_b² = σ_b² 11ᵀ`
+    /// and `∂K/∂ln σ_l² = σ_l² X Xᵀ` the basis entries are `½ σ_b² Σ_ij W_ij` and
+    /// `½ σ_l² Σ_ij W_ij x_iᵀx_j`.
+    #[inline(always)]
+    fn gradient_n(
+        &mut self,
+        n: usize,
+        kernel: Kernel,
+        hyp: &Hyperparameters,
+        x_rows: &[f64],
+        grad: &mut [f64],
+    ) {
+        let (d, p) = (self.d, self.p);
+        let basis = grad.len() == d + 4;
+        debug_assert!(basis || grad.len() == d + 2);
+        self.inverse_n(n);
         for i in 0..n {
             for c in 0..p {
                 self.alpha_rows[i * p + c] = self.alpha[c * n + i];
@@ -236,12 +287,22 @@ impl Workspace {
         let pf = p as f64;
         grad.iter_mut().for_each(|g| *g = 0.0);
         let (mut g_sf, mut trace_w) = (0.0, 0.0);
+        // Basis sums: strict lower triangle of W and of W ∘ X Xᵀ, and the diagonal of W ∘ X Xᵀ.
+        let (mut w_lower, mut wxx_lower, mut wxx_diag) = (0.0, 0.0, 0.0);
         for j in 0..n {
             let aj = &self.alpha_rows[j * p..(j + 1) * p];
             let xj = &self.xs[j * d..(j + 1) * d];
             let kinv_col = &self.kinv[j * n..(j + 1) * n];
             let kf_col = &self.kf[j * n..(j + 1) * n];
-            trace_w += dot(aj, aj) - pf * kinv_col[j];
+            let w_jj = dot(aj, aj) - pf * kinv_col[j];
+            trace_w += w_jj;
+            let rj = if basis {
+                let rj = &x_rows[j * d..(j + 1) * d];
+                wxx_diag += w_jj * dot(rj, rj);
+                rj
+            } else {
+                &[]
+            };
             for i in j + 1..n {
                 let ai = &self.alpha_rows[i * p..(i + 1) * p];
                 let xi = &self.xs[i * d..(i + 1) * d];
@@ -254,17 +315,25 @@ impl Workspace {
                     let diff = a - b;
                     *gl += wg * diff * diff;
                 }
+                if basis {
+                    w_lower += w;
+                    wxx_lower += w * dot(&x_rows[i * d..(i + 1) * d], rj);
+                }
             }
         }
         let sf2 = hyp.signal_variance;
         grad[0] = sf2 * (g_sf + 0.5 * trace_w);
         grad[1..=d].iter_mut().for_each(|g| *g *= sf2);
         grad[d + 1] = 0.5 * hyp.noise_variance * trace_w;
+        if basis {
+            grad[d + 2] = hyp.bias_variance * (w_lower + 0.5 * trace_w);
+            grad[d + 3] = hyp.slope_variance * (wxx_lower + 0.5 * wxx_diag);
+        }
     }
 
     /// Lower triangle of K⁻¹ from the Cholesky factor in `self.l`.
-    fn inverse(&mut self) {
-        let n = self.n;
+    #[inline(always)]
+    fn inverse_n(&mut self, n: usize) {
         if n <= SMALL_N {
             small_inverse(&self.l, n, &mut self.linv, &mut self.kinv);
         } else {
@@ -276,6 +345,9 @@ impl Workspace {
     }
 
     /// Full evaluation: LML and (optionally) its log-space gradient. Err(pivot) if not SPD.
+    ///
+    /// Up to 8 rows the work is inlined with `n` a compile-time constant (loops unrolled; the
+    /// floating-point operations and their order are those of the general code).
     pub(crate) fn evaluate(
         &mut self,
         kernel: Kernel,
@@ -283,10 +355,30 @@ impl Workspace {
         data: &Data,
         grad: Option<&mut [f64]>,
     ) -> Result<f64, usize> {
-        self.factor(kernel, hyp, &data.x_rows, 0.0)?;
-        let lml = self.solve_and_lml(&data.y);
+        macro_rules! with_constant_n {
+            ($($k:literal)*) => {
+                match self.n {
+                    $($k => self.evaluate_n($k, kernel, hyp, data, grad),)*
+                    n => self.evaluate_n(n, kernel, hyp, data, grad),
+                }
+            };
+        }
+        with_constant_n!(1 2 3 4 5 6 7 8)
+    }
+
+    #[inline(always)]
+    fn evaluate_n(
+        &mut self,
+        n: usize,
+        kernel: Kernel,
+        hyp: &Hyperparameters,
+        data: &Data,
+        grad: Option<&mut [f64]>,
+    ) -> Result<f64, usize> {
+        self.factor_n(n, kernel, hyp, &data.x_rows, 0.0)?;
+        let lml = self.solve_and_lml_n(n, &data.y);
         if let Some(g) = grad {
-            self.gradient(kernel, hyp, g);
+            self.gradient_n(n, kernel, hyp, &data.x_rows, g);
         }
         Ok(lml)
     }
@@ -308,6 +400,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// Unblocked Cholesky of the lower triangle of column-major `a` (n × n), in place.
+#[inline(always)]
 fn small_cholesky(a: &mut [f64], n: usize) -> Result<(), usize> {
     for j in 0..n {
         let mut s = a[j * n + j];
@@ -331,6 +424,7 @@ fn small_cholesky(a: &mut [f64], n: usize) -> Result<(), usize> {
 }
 
 /// Solves `L Lᵀ x = b` in place for one column `b`.
+#[inline(always)]
 pub(crate) fn small_solve(l: &[f64], n: usize, b: &mut [f64]) {
     forward_substitute(l, n, b);
     for i in (0..n).rev() {
@@ -343,6 +437,7 @@ pub(crate) fn small_solve(l: &[f64], n: usize, b: &mut [f64]) {
 }
 
 /// Solves `L z = b` in place (column-major lower-triangular `l`), O(n²).
+#[inline(always)]
 pub(crate) fn forward_substitute(l: &[f64], n: usize, b: &mut [f64]) {
     for k in 0..n {
         let zk = b[k] / l[k * n + k];
@@ -355,6 +450,7 @@ pub(crate) fn forward_substitute(l: &[f64], n: usize, b: &mut [f64]) {
 }
 
 /// Lower triangle of `(L Lᵀ)⁻¹ = L⁻ᵀ L⁻¹` into `kinv`, using `linv` as scratch for `L⁻¹`.
+#[inline(always)]
 fn small_inverse(l: &[f64], n: usize, linv: &mut [f64], kinv: &mut [f64]) {
     for j in 0..n {
         for i in 0..j {
@@ -382,7 +478,8 @@ fn small_inverse(l: &[f64], n: usize, linv: &mut [f64], kinv: &mut [f64]) {
 
 /// The log marginal likelihood of Eq. (12) — summed over the p output columns, with the constant
 /// `−n/2 ln 2π` per column — and its gradient with respect to the log-hyperparameters
-/// `[ln σ_f², ln l_1, …, ln l_d, ln σ_ω²]` (Eq. (13)).
+/// `[ln σ_f², ln l_1, …, ln l_d, ln σ_ω²]` (Eq. (13)), followed by `[ln σ_b², ln σ_l²]` when `hyp`
+/// has a basis term ([`Hyperparameters::has_basis`]; the gradient then has `d + 4` entries).
 ///
 /// `y_scaled` is the (already centred/scaled) n × p output matrix the zero-mean GP sees. To fit
 /// shared hyperparameters over several datasets (Eq. (14)), sum these values and gradients, or use
@@ -399,7 +496,7 @@ fn small_inverse(l: &[f64], n: usize, linv: &mut [f64], kinv: &mut [f64]) {
 /// // One point: LML = −y²/(2(σ_f²+σ_ω²)) − ½ ln(σ_f²+σ_ω²) − ½ ln 2π.
 /// let x = DMatrix::from_row_slice(1, 1, &[0.3]);
 /// let y = DMatrix::from_row_slice(1, 1, &[2.0]);
-/// let hyp = Hyperparameters { signal_variance: 1.5, length_scales: vec![0.7], noise_variance: 0.5 };
+/// let hyp = Hyperparameters::new(1.5, vec![0.7], 0.5); // σ_f², l, σ_ω²; no basis
 /// let (lml, grad) = log_marginal_likelihood_and_gradient(Kernel::SquaredExponential, &hyp, &x, &y)?;
 /// let s = 2.0_f64;
 /// let expected = -4.0 / (2.0 * s) - 0.5 * s.ln() - 0.5 * (2.0 * std::f64::consts::PI).ln();

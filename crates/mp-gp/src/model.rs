@@ -262,7 +262,15 @@ impl Gp {
             return Err(GpError::DuplicateInputs { first, second });
         }
         let mut work = Workspace::for_data(data);
-        let mean_diag = hyperparameters.signal_variance + hyperparameters.noise_variance;
+        let mut mean_diag = hyperparameters.signal_variance + hyperparameters.noise_variance;
+        if hyperparameters.has_basis() {
+            let basis: f64 = data
+                .x_rows
+                .chunks_exact(data.d)
+                .map(|r| hyperparameters.basis_variance_at(r))
+                .sum();
+            mean_diag += basis / data.n as f64;
+        }
         let mut jitter = 0.0;
         loop {
             match work.factor(kernel, &hyperparameters, &data.x_rows, jitter) {
@@ -351,9 +359,34 @@ impl Gp {
         self.alpha.ncols()
     }
 
-    /// Prior latent variance `σ_f² = k(x, x)` in scaled units (the BCM's `σ_**²`).
+    /// Prior variance `σ_f²` of the stationary kernel part, in scaled units. Without a basis
+    /// term this is `k(x, x)` at every `x` (the BCM's `σ_**²`); with one, the prior variance at a
+    /// query is [`Gp::prior_variance_at`].
     pub fn prior_variance(&self) -> f64 {
         self.hyperparameters.signal_variance
+    }
+
+    /// Prior latent variance `k(x, x) = σ_f² + σ_b² + σ_l² |x|²` at a query `x` (length d), in
+    /// scaled units as [`Gp::prior_variance`] and [`Prediction::latent_variance`] (the BCM's
+    /// `σ_**²` at `x`). Equals [`Gp::prior_variance`] without a basis term.
+    ///
+    /// # Errors
+    /// As [`Gp::predict`].
+    pub fn prior_variance_at(&self, x: &[f64]) -> Result<f64, GpError> {
+        self.check_query(x)?;
+        let v = self.prior_at(x);
+        check_finite_output(&[], &[v])?;
+        Ok(v)
+    }
+
+    /// `k(x, x)` at a checked query.
+    fn prior_at(&self, x: &[f64]) -> f64 {
+        let h = &self.hyperparameters;
+        if h.has_basis() {
+            h.signal_variance + h.basis_variance_at(x)
+        } else {
+            h.signal_variance
+        }
     }
 
     /// Prior latent variance per output column in original units, `σ_f² · scale_c²`
@@ -385,7 +418,8 @@ impl Gp {
         Ok(())
     }
 
-    /// `k* = σ_f² k(x_i, x_*)` for every training row into `out` (length n).
+    /// `k* = σ_f² κ(x_i, x_*)` (`+ σ_b² + σ_l² x_iᵀx_*` with a basis) for every training row into
+    /// `out` (length n).
     fn cross_covariance(&self, x_star: &[f64], out: &mut [f64]) {
         let hyp = &self.hyperparameters;
         out.iter_mut().for_each(|v| *v = 0.0);
@@ -398,6 +432,17 @@ impl Gp {
         }
         for o in out.iter_mut() {
             *o = hyp.signal_variance * self.kernel.unit(*o);
+        }
+        if hyp.has_basis() {
+            let (n, x) = (out.len(), self.x.as_slice());
+            for (i, o) in out.iter_mut().enumerate() {
+                let lin: f64 = x_star
+                    .iter()
+                    .enumerate()
+                    .map(|(dim, &xs)| x[dim * n + i] * xs)
+                    .sum();
+                *o += hyp.bias_variance + hyp.slope_variance * lin;
+            }
         }
     }
 
@@ -414,9 +459,14 @@ impl Gp {
         self.cross_covariance(x_star, &mut k);
         let mean = self.scaled_mean_to_original(&k);
         lml::forward_substitute(self.chol.as_slice(), n, &mut k);
-        let raw = self.hyperparameters.signal_variance - k.iter().map(|v| v * v).sum::<f64>();
+        let raw = self.prior_at(x_star) - k.iter().map(|v| v * v).sum::<f64>();
         check_finite_output(&mean, &[raw])?;
-        Ok(self.finish(mean, raw))
+        let p = self.finish(mean, raw);
+        // The variance in original units is scaled by the output scale²: a stored model with a
+        // huge finite scale overflows it (found by the fuzzer, seed `crash-gp-inf-variance.mpf`).
+        check_finite_output(&p.mean, &p.variance)?;
+        check_finite_output(&p.mean, &p.noisy_variance)?;
+        Ok(p)
     }
 
     fn scaled_mean_to_original(&self, k: &[f64]) -> Vec<f64> {
@@ -475,11 +525,16 @@ impl Gp {
         let mut mean = vec![0.0; m * p];
         let mut raw = vec![0.0; m];
         self.batch_core(x_star, &mut mean, &mut raw)?;
-        Ok(mean
+        let out: Vec<Prediction> = mean
             .chunks_exact(p.max(1))
             .zip(raw)
             .map(|(mu, v)| self.finish(mu.to_vec(), v))
-            .collect())
+            .collect();
+        for pred in &out {
+            check_finite_output(&pred.mean, &pred.variance)?;
+            check_finite_output(&pred.mean, &pred.noisy_variance)?;
+        }
+        Ok(out)
     }
 
     /// Allocation-light batch prediction for hot loops: means (original units, row-major m × p)
@@ -532,12 +587,12 @@ impl Gp {
                 let col = &mut ks[j * n..(j + 1) * n];
                 self.cross_covariance(&row, col);
                 self.mean_into(col, &mut mean[(start + j) * p..(start + j + 1) * p]);
+                raw[start + j] = self.prior_at(&row);
             }
             self.solve_lower_block(&mut ks[..n * b], b);
             for j in 0..b {
                 let v = &ks[j * n..(j + 1) * n];
-                raw[start + j] =
-                    self.hyperparameters.signal_variance - v.iter().map(|x| x * x).sum::<f64>();
+                raw[start + j] -= v.iter().map(|x| x * x).sum::<f64>();
             }
         }
         check_finite_output(mean, raw)
@@ -590,7 +645,16 @@ impl Gp {
                     .zip(x_star.row(i).iter().zip(x_star.row(j).iter()))
                     .zip(&hyp.length_scales)
                     .for_each(|((o, (p, q)), l)| *o = (p - q) / l);
-                let kij = hyp.signal_variance * self.kernel.unit(a.iter().map(|v| v * v).sum());
+                let mut kij = hyp.signal_variance * self.kernel.unit(a.iter().map(|v| v * v).sum());
+                if hyp.has_basis() {
+                    let xx: f64 = x_star
+                        .row(i)
+                        .iter()
+                        .zip(x_star.row(j).iter())
+                        .map(|(p, q)| p * q)
+                        .sum();
+                    kij += hyp.bias_variance + hyp.slope_variance * xx;
+                }
                 let v = 0.5 * (latent[(i, j)] + latent[(j, i)]) + kij;
                 latent[(i, j)] = v;
                 latent[(j, i)] = v;

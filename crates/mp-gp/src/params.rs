@@ -7,13 +7,13 @@ use argmin::core::{
 };
 use argmin::solver::linesearch::MoreThuenteLineSearch;
 use argmin::solver::quasinewton::LBFGS;
+use chacha20::ChaCha8Rng;
 use nalgebra::DMatrix;
-use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{GpError, Hyperparameter};
-use crate::kernel::{Hyperparameters, Kernel};
+use crate::kernel::{self, Hyperparameters, Kernel};
 use crate::lml::{self, Data, Workspace};
 use crate::model::{FitReport, Gp};
 use crate::scaling::OutputScaling;
@@ -49,9 +49,13 @@ impl Tuning {
     fn validate(self, hyperparameter: Hyperparameter) -> Result<(), GpError> {
         match self {
             Self::Fixed(value) => {
-                let ok = value.is_finite()
-                    && (value > 0.0
-                        || (value == 0.0 && hyperparameter == Hyperparameter::NoiseVariance));
+                let may_be_zero = matches!(
+                    hyperparameter,
+                    Hyperparameter::NoiseVariance
+                        | Hyperparameter::BiasVariance
+                        | Hyperparameter::SlopeVariance
+                );
+                let ok = value.is_finite() && (value > 0.0 || (value == 0.0 && may_be_zero));
                 if ok {
                     Ok(())
                 } else {
@@ -76,6 +80,28 @@ impl Tuning {
     }
 }
 
+/// An explicit basis `h(x)` whose coefficients `b ~ N(0, B)` are marginalised into the covariance
+/// (Rasmussen & Williams §2.7 with `b̄ = 0`).
+///
+/// The paper's GP has zero mean, so far from an expert's data its prediction returns to the
+/// (scaled) output mean; with a linear basis it follows the trend of the data instead.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub enum Basis {
+    /// No basis: the zero-mean GP of the paper (default).
+    #[default]
+    None,
+    /// `h(x) = [1, x_1..x_d]` with `B = diag(σ_b², σ_l², …, σ_l²)`: the covariance gains
+    /// `σ_b² + σ_l² xᵀx'`. Each variance is fixed (0 switches its part off) or optimised
+    /// like the other hyperparameters. The inputs are used as given: centring them near the
+    /// data keeps the bias and slope terms from being nearly collinear.
+    Linear {
+        /// Policy for the constant coefficient's variance `σ_b²`.
+        bias: Tuning,
+        /// Policy for each slope coefficient's variance `σ_l²`.
+        slope: Tuning,
+    },
+}
+
 /// Parameters of a GP fit (params first, then [`GpParams::fit`]).
 ///
 /// Defaults: squared-exponential kernel; every hyperparameter optimised within [`DEFAULT_BOUNDS`];
@@ -85,7 +111,9 @@ impl Tuning {
 /// `pgtol = 1e-5` and `factr = 1e7` on the raw LML). Initial guess, unless [`GpParams::initial`] is set: each length scale the
 /// standard deviation of its input column (1 if constant), `σ_f²` the mean square of the scaled
 /// outputs (1 if zero), `σ_ω²` = [`GpParams::noise_fraction`] (0.1) × `σ_f²`, all clamped into their
-/// bounds. Restart k draws every optimised log-hyperparameter uniformly within ±3 (a factor e³ ≈ 20)
+/// bounds. With [`Basis::Linear`], the initial `σ_b²` is the initial `σ_f²` and the initial `σ_l²` is
+/// `σ_f²` divided by the mean squared norm of the input rows (so that the linear term has the size
+/// of the signal at the data; `σ_f²` if the inputs are all zero). Restart k draws every optimised log-hyperparameter uniformly within ±3 (a factor e³ ≈ 20)
 /// of the initial guess, clamped into its bounds.
 ///
 /// Bounds are enforced by a smooth reparametrisation: the optimiser moves `u` and the
@@ -108,6 +136,8 @@ pub struct GpParams {
     tol_grad: f64,
     tol_cost: f64,
     lbfgs_memory: usize,
+    #[serde(default)]
+    basis: Basis,
 }
 
 impl Default for GpParams {
@@ -135,12 +165,23 @@ impl GpParams {
             tol_grad: 1e-6,
             tol_cost: 1e-10,
             lbfgs_memory: 10,
+            basis: Basis::None,
         }
     }
 
-    /// All hyperparameters fixed at `hyp`: [`GpParams::fit`] then only factorises.
+    /// All hyperparameters fixed at `hyp` (with a [`Basis::Linear`] of fixed variances if `hyp`
+    /// has a basis term): [`GpParams::fit`] then only factorises.
     pub fn fixed(kernel: Kernel, hyp: &Hyperparameters) -> Self {
+        let basis = if hyp.has_basis() {
+            Basis::Linear {
+                bias: Tuning::Fixed(hyp.bias_variance),
+                slope: Tuning::Fixed(hyp.slope_variance),
+            }
+        } else {
+            Basis::None
+        };
         Self::new(kernel)
+            .basis(basis)
             .signal_variance(Tuning::Fixed(hyp.signal_variance))
             .length_scales(
                 hyp.length_scales
@@ -182,8 +223,15 @@ impl GpParams {
         self
     }
 
+    /// Explicit basis marginalised into the covariance (default [`Basis::None`]).
+    pub fn basis(mut self, basis: Basis) -> Self {
+        self.basis = basis;
+        self
+    }
+
     /// Initial guess for the first start, replacing the data-driven one (clamped into the bounds;
-    /// fixed values still win).
+    /// fixed values still win). Its basis variances are used only with a [`Basis::Linear`] and
+    /// only if it has a basis term; otherwise the data-driven basis guess is kept.
     pub fn initial(mut self, hyp: Hyperparameters) -> Self {
         self.initial = Some(hyp);
         self
@@ -243,8 +291,14 @@ impl GpParams {
         &self.output_scaling
     }
 
+    /// The explicit basis.
+    pub fn get_basis(&self) -> Basis {
+        self.basis
+    }
+
+    /// Policies in packing order `[σ_f², l_1..l_d, σ_ω²]` (+ `[σ_b², σ_l²]` with a basis).
     fn tunings(&self, d: usize) -> Result<Vec<Tuning>, GpError> {
-        let mut t = Vec::with_capacity(d + 2);
+        let mut t = Vec::with_capacity(d + 4);
         t.push(self.signal_variance);
         match &self.length_scales {
             Some(each) if each.len() != d => {
@@ -258,15 +312,12 @@ impl GpParams {
             None => t.extend(std::iter::repeat_n(self.length_scale, d)),
         }
         t.push(self.noise_variance);
+        if let Basis::Linear { bias, slope } = self.basis {
+            t.push(bias);
+            t.push(slope);
+        }
         for (i, tuning) in t.iter().enumerate() {
-            let name = if i == 0 {
-                Hyperparameter::SignalVariance
-            } else if i <= d {
-                Hyperparameter::LengthScale { dim: i - 1 }
-            } else {
-                Hyperparameter::NoiseVariance
-            };
-            tuning.validate(name)?;
+            tuning.validate(kernel::name_of(d, i))?;
         }
         Ok(t)
     }
@@ -358,14 +409,14 @@ impl GpParams {
         if let Some(init) = &self.initial {
             init.validate(d)?;
         }
-        if tunings.last() == Some(&Tuning::Fixed(0.0)) {
+        if tunings[d + 1] == Tuning::Fixed(0.0) {
             for dt in &data {
                 if let Some((first, second)) = lml::find_duplicate(dt) {
                     return Err(GpError::DuplicateInputs { first, second });
                 }
             }
         }
-        let guess = self.initial_guess(&tunings, datasets, &data);
+        let guess = self.initial_guess(d, &tunings, datasets, &data);
         let free: Vec<usize> = (0..tunings.len())
             .filter(|&i| matches!(tunings[i], Tuning::Optimised { .. }))
             .collect();
@@ -375,13 +426,19 @@ impl GpParams {
             self.optimise(&tunings, &free, &guess, &data)?
         };
         // Fixed values exactly as given (not through exp(ln(·))).
-        let mut hyp = Hyperparameters::from_log(&v);
+        let mut hyp = if v.len() == d + 4 {
+            Hyperparameters::from_log_with_basis(&v)
+        } else {
+            Hyperparameters::from_log(&v)
+        };
         for (i, t) in tunings.iter().enumerate() {
             if let Tuning::Fixed(value) = *t {
                 match i {
                     0 => hyp.signal_variance = value,
                     i if i <= d => hyp.length_scales[i - 1] = value,
-                    _ => hyp.noise_variance = value,
+                    i if i == d + 1 => hyp.noise_variance = value,
+                    i if i == d + 2 => hyp.bias_variance = value,
+                    _ => hyp.slope_variance = value,
                 }
             }
         }
@@ -404,26 +461,18 @@ impl GpParams {
     /// Data-driven initial guess in log space (fixed values in place).
     fn initial_guess(
         &self,
+        d: usize,
         tunings: &[Tuning],
         raw: &[(&DMatrix<f64>, &DMatrix<f64>)],
         data: &[Data],
     ) -> Vec<f64> {
-        let d = tunings.len() - 2;
         let mut v = if let Some(init) = &self.initial {
-            init.to_log()
+            let mut v = init.to_log();
+            v.truncate(d + 2);
+            v
         } else {
             let mut v = Vec::with_capacity(d + 2);
-            let (mut sum_sq, mut count) = (0.0, 0usize);
-            for dt in data {
-                sum_sq += dt.y.iter().map(|y| y * y).sum::<f64>();
-                count += dt.y.len();
-            }
-            let sf2 = sum_sq / count.max(1) as f64;
-            let sf2 = if sf2 > 0.0 && sf2.is_finite() {
-                sf2
-            } else {
-                1.0
-            };
+            let sf2 = Self::signal_guess(data);
             v.push(sf2.ln());
             for dim in 0..d {
                 let (mut s, mut s2, mut n) = (0.0, 0.0, 0usize);
@@ -445,6 +494,30 @@ impl GpParams {
             v.push((self.noise_fraction * sf2).ln());
             v
         };
+        if tunings.len() == d + 4 {
+            match &self.initial {
+                Some(init) if init.has_basis() => {
+                    v.push(init.bias_variance.ln());
+                    v.push(init.slope_variance.ln());
+                }
+                _ => {
+                    let sf2 = Self::signal_guess(data);
+                    let (mut sum_sq, mut rows) = (0.0, 0usize);
+                    for dt in data {
+                        sum_sq += dt.x_rows.iter().map(|x| x * x).sum::<f64>();
+                        rows += dt.n;
+                    }
+                    let mean_sq = sum_sq / rows.max(1) as f64;
+                    let slope = if mean_sq > 0.0 && mean_sq.is_finite() {
+                        sf2 / mean_sq
+                    } else {
+                        sf2
+                    };
+                    v.push(sf2.ln());
+                    v.push(slope.ln());
+                }
+            }
+        }
         for (vi, t) in v.iter_mut().zip(tunings) {
             match *t {
                 Tuning::Fixed(val) => *vi = val.ln(),
@@ -452,6 +525,21 @@ impl GpParams {
             }
         }
         v
+    }
+
+    /// Mean square of all scaled outputs (1 if zero or not finite): the initial `σ_f²`.
+    fn signal_guess(data: &[Data]) -> f64 {
+        let (mut sum_sq, mut count) = (0.0, 0usize);
+        for dt in data {
+            sum_sq += dt.y.iter().map(|y| y * y).sum::<f64>();
+            count += dt.y.len();
+        }
+        let sf2 = sum_sq / count.max(1) as f64;
+        if sf2 > 0.0 && sf2.is_finite() {
+            sf2
+        } else {
+            1.0
+        }
     }
 
     fn optimise(
@@ -469,7 +557,7 @@ impl GpParams {
             })
             .collect();
         let problem = Objective::new(self.kernel, guess.to_vec(), free.to_vec(), &bounds, data);
-        let mut rng = StdRng::seed_from_u64(self.seed);
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
         let mut report = FitReport {
             optimised: true,
             ..FitReport::default()
@@ -586,7 +674,11 @@ impl<'a> Objective<'a> {
         let centre = bounds.iter().map(|(lo, hi)| 0.5 * (lo + hi)).collect();
         let half = bounds.iter().map(|(lo, hi)| 0.5 * (hi - lo)).collect();
         let m = template.len();
-        let hyp = Hyperparameters::from_log(&template);
+        let hyp = if data.first().is_some_and(|dt| m == dt.d + 4) {
+            Hyperparameters::from_log_with_basis(&template)
+        } else {
+            Hyperparameters::from_log(&template)
+        };
         let state = ObjectiveState {
             work: data.iter().map(Workspace::for_data).collect(),
             hyp,
@@ -671,12 +763,7 @@ impl<'a> Objective<'a> {
             v[i] = self.centre[k] + self.half[k] * t;
             dv_du.push(1.0 - t * t);
         }
-        let m = v.len();
-        s.hyp.signal_variance = v[0].exp();
-        for (l, &lv) in s.hyp.length_scales.iter_mut().zip(&v[1..m - 1]) {
-            *l = lv.exp();
-        }
-        s.hyp.noise_variance = v[m - 1].exp();
+        s.hyp.assign_log(&v);
         s.grad_full.iter_mut().for_each(|g| *g = 0.0);
         let mut lml_sum = 0.0;
         let mut ok = true;

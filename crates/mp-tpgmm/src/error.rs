@@ -178,6 +178,20 @@ pub enum TpGmmError {
     /// An error of the underlying GMM/GMR crate (building a Gaussian or running GMR).
     #[error(transparent)]
     Gmm(#[from] mp_gmm::GmmError),
+    /// [`crate::TpGmmParams::fit_per_dataset`] or [`crate::reproduce_per_dataset`] was given
+    /// no datasets (models).
+    #[error("no datasets")]
+    NoDatasets,
+    /// An error in one dataset of [`crate::TpGmmParams::fit_per_dataset`] (or in one model of
+    /// [`crate::reproduce_per_dataset`]).
+    #[error("dataset {dataset}: {source}")]
+    InDataset {
+        /// Dataset (model) index.
+        dataset: usize,
+        /// What went wrong there.
+        #[source]
+        source: Box<TpGmmError>,
+    },
     /// A deserialised model whose parts do not fit together.
     #[error("inconsistent model: {reason}")]
     InconsistentModel {

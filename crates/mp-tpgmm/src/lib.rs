@@ -9,12 +9,19 @@
 //! the product of the frames' transformed Gaussians `N(A_j μ + b_j, A_j Σ Aⱼᵀ)` ([`product`]) and
 //! runs GMR on time; [`ReproductionMethod::GmrThenProduct`] does GMR in each frame first.
 //!
+//! EM settings are data ([`TpGmmParams`]): pbdlib-matlab's by default, pbdlib-python's by name
+//! ([`TpGmmParams::pbdlib`]). [`TpGmmParams::fit_per_dataset`] and [`reproduce_per_dataset`] give
+//! one TP-GMM per dataset (the paper's Figs. 4/7).
+//!
 //! Deliberately left out: frames that change during a demonstration, missing frames, HMM/HSMM
 //! variants, LQR tracking, non-time inputs; time must pass through every frame unchanged.
 //!
 //! Cross-checks (tests): one identity frame equals a plain GMM EM on the same data with the same
 //! init; a common rigid motion of demos and frames moves the reproduction by that motion; the
-//! product matches the closed form; the two reproduction orders agree for one frame.
+//! product matches the closed form; the two reproduction orders agree for one frame; with
+//! [`TpGmmParams::pbdlib`], pbdlib-python (4124b95) on a deterministic 2-frame planar case: the
+//! same iteration count, likelihood, parameters and reproductions to ~1e-15 relative
+//! (`src/tests_pbdlib.rs`, numbers from `tests/reference/pbdlib/make_reference.py`).
 //!
 //! Cost: fit O(n_iter · N · K · P · dim²), reproduce O(K·P·dim³ + n_steps·K·dim²); nothing
 //! allocates inside the EM loop, the E-step is one vectorised pass per (component, frame) with
@@ -27,6 +34,7 @@ mod frame;
 mod gaussian;
 mod linalg;
 mod model;
+mod per_dataset;
 mod reproduce;
 pub mod synthetic;
 
@@ -35,7 +43,10 @@ pub use frame::{Frame, MIN_RCOND};
 pub use gaussian::product;
 pub use model::{TpComponent, TpDemonstration, TpGmm, TpGmmInit, TpGmmParams, TpGmmReport};
 pub use mp_gmm::{Gaussian, Gmm};
+pub use per_dataset::reproduce_per_dataset;
 pub use reproduce::{Reproduction, ReproductionMethod};
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tests_pbdlib;

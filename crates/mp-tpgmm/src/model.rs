@@ -1,7 +1,7 @@
 //! Parameters, demonstrations, the fitted model and its EM (Calinon 2016, TP-GMM learning).
 
+use chacha20::ChaCha8Rng;
 use nalgebra::{DMatrix, DVector};
-use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 
@@ -19,30 +19,49 @@ pub enum TpGmmInit {
     /// k-means (k-means++ seeding with [`TpGmmParams::seed`], Lloyd iterations) on the samples'
     /// concatenated frame coordinates (pbdlib `init_tensorGMM_kmeans`).
     KMeans,
+    /// Split every demonstration into K runs of consecutive samples, at sample indices
+    /// `round(i · n / K)` (ties to even), `i = 0..=K`, for a demonstration of `n` samples; bin
+    /// i of every demonstration gives component i's moments, priors ∝ bin counts
+    /// (pbdlib-python `GMM.init_hmm_kbins`, `pbdlib/gmm.py:374-424` at 4124b95). Unlike
+    /// [`TpGmmInit::TimeBins`] it splits by sample index, not by time value, so each
+    /// demonstration contributes to every bin whatever its time range.
+    SampleBins,
 }
 
-/// Hyper-parameters of [`TpGmm`] (params-then-fit). Defaults are pbdlib-matlab's
-/// (`EM_tensorGMM.m`, `init_tensorGMM_timeBased.m`) with K = 3 as in the paper's Sec. 5.1.
+/// Hyper-parameters of [`TpGmm`] (params-then-fit).
+///
+/// Two named settings: [`TpGmmParams::default`] follows pbdlib-matlab (`EM_tensorGMM.m`,
+/// `init_tensorGMM_timeBased.m`: regularisation 1e-8 per M-step, 1e-4 at initialisation, at
+/// most 100 iterations) with K = 3 as in the paper's Sec. 5.1; [`TpGmmParams::pbdlib`]
+/// reproduces pbdlib-python's TP-GMM as issue 12 calls it (1e-5 at initialisation and every
+/// M-step, at most 500 iterations, sample-index bins), cross-checked against pbdlib-python
+/// (`src/tests_pbdlib.rs`). Both stop when the mean log-likelihood per sample gains less
+/// than 1e-5.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TpGmmParams {
     /// Number of components K. Default 3 (paper Sec. 5.1: "three GMM components").
     pub n_components: usize,
-    /// `reg_covar · I` is added to every covariance after each M-step. Default 1e-8
-    /// (pbdlib `params_diagRegFact`).
+    /// `reg_covar · I` is added to every covariance after each M-step (finite, ≥ 0). Default
+    /// 1e-8 (pbdlib-matlab `params_diagRegFact` of `EM_tensorGMM.m`).
     pub reg_covar: f64,
-    /// `init_reg · I` is added to the initial covariances. Default 1e-4 (pbdlib
-    /// `diagRegularizationFactor` of the initialisers).
+    /// `init_reg · I` is added to the initial covariances (finite, ≥ 0). Default 1e-4
+    /// (pbdlib-matlab `diagRegularizationFactor` of the initialisers).
     pub init_reg: f64,
-    /// Stop when the mean log-likelihood per sample rises by less than `tol` (after at least
-    /// `min_iter` iterations). Default 1e-5 (pbdlib `params_maxDiffLL`).
+    /// Stop when the mean log-likelihood per sample rises by less than `tol` from one
+    /// iteration to the next (a fall stops too), checked from iteration `min_iter + 1` on
+    /// (finite, ≥ 0). Default 1e-5 (pbdlib `maxDiffLL` / `minstepsize`).
     pub tol: f64,
-    /// Minimum number of EM iterations. Default 5 (pbdlib `params_nbMinSteps`).
+    /// The first `min_iter` iterations never stop: the `tol` test runs at 1-based iterations
+    /// `it > min_iter`, as pbdlib-matlab's `nbIter > nbMinSteps`. Default 5 (pbdlib-matlab
+    /// `nbMinSteps`). pbdlib-python's `nb_min_steps = 5` tests its 0-based iteration index
+    /// (`it > nb_min_steps`, `pbdlib/gmm.py:360`), i.e. `min_iter = 6` here. `min_iter ≥
+    /// max_iter` runs exactly `max_iter` iterations.
     pub min_iter: usize,
-    /// Maximum number of EM iterations. Default 100 (pbdlib `params_nbMaxSteps`).
+    /// Maximum number of EM iterations (≥ 1). Default 100 (pbdlib `nbMaxSteps` / `maxiter`).
     pub max_iter: usize,
     /// Initialisation. Default [`TpGmmInit::TimeBins`] (as pbdlib's time-driven TP-GMR demos).
     pub init: TpGmmInit,
-    /// Seed of the k-means initialisation (unused by time bins). Default 0.
+    /// Seed of the k-means initialisation (unused by the bins). Default 0.
     pub seed: u64,
 }
 
@@ -56,6 +75,41 @@ impl Default for TpGmmParams {
             min_iter: 5,
             max_iter: 100,
             init: TpGmmInit::TimeBins,
+            seed: 0,
+        }
+    }
+}
+
+impl TpGmmParams {
+    /// pbdlib-python's TP-GMM (nag92/pbdlib-python at 4124b95) with issue 12's settings: K = 3,
+    /// [`TpGmmInit::SampleBins`] (`GMM.init_hmm_kbins`, `pbdlib/gmm.py:374`) with `1e-5 · I`
+    /// added to the initial covariances (`gmm.py:415`), EM (`GMM.em`, `gmm.py:275`) adding
+    /// `1e-5 · I` after every M-step (`gmm.py:344`), stopping once the mean log-likelihood
+    /// gains less than 1e-5 (`minstepsize`, its default, `gmm.py:275`; test at `gmm.py:358-361`)
+    /// after `nb_min_steps = 5` (`gmm.py:300`, a 0-based index: `min_iter = 6` here), at most
+    /// 500 iterations.
+    ///
+    /// The regularisation and the cap are arguments of pbdlib's calls, not its defaults: `em`
+    /// defaults to `reg=1e-8, maxiter=100` (`gmm.py:275`), and a float `reg` is read as a
+    /// standard deviation and squared (`pbdlib/model.py:82-83`), so 1e-5 is added only when
+    /// passed as a matrix (`model.py:80-81`); `init_hmm_kbins` adds its `reg` unsquared
+    /// (`gmm.py:415`).
+    ///
+    /// ```
+    /// use mp_tpgmm::{TpGmmInit, TpGmmParams};
+    /// let p = TpGmmParams::pbdlib();
+    /// assert_eq!((p.reg_covar, p.init_reg, p.tol), (1e-5, 1e-5, 1e-5));
+    /// assert_eq!((p.min_iter, p.max_iter, p.init), (6, 500, TpGmmInit::SampleBins));
+    /// ```
+    pub fn pbdlib() -> Self {
+        Self {
+            n_components: 3,
+            reg_covar: 1e-5,
+            init_reg: 1e-5,
+            tol: 1e-5,
+            min_iter: 6,
+            max_iter: 500,
+            init: TpGmmInit::SampleBins,
             seed: 0,
         }
     }
@@ -279,7 +333,7 @@ impl TpGmmParams {
             });
         }
         let data = project(demos, dim, n_frames, n_samples);
-        let mut em = Em::new(dim, self.n_components, n_frames, n_samples, &data);
+        let mut em = Em::new(dim, self.n_components, n_frames, &data, demo_lengths(demos));
         let report = with_dim!(dim, s => em.run(s, self, demos.len()))?;
         em.into_model(report)
     }
@@ -293,7 +347,13 @@ pub(crate) fn initial_components(
 ) -> Result<Vec<TpComponent>, TpGmmError> {
     let (dim, n_frames, n_samples) = validate_demos(demos)?;
     let data = project(demos, dim, n_frames, n_samples);
-    let mut em = Em::new(dim, params.n_components, n_frames, n_samples, &data);
+    let mut em = Em::new(
+        dim,
+        params.n_components,
+        n_frames,
+        &data,
+        demo_lengths(demos),
+    );
     with_dim!(dim, s => em.init(s, params))?;
     em.components()
 }
@@ -306,9 +366,20 @@ pub(crate) fn fit_dyn(
 ) -> Result<TpGmm, TpGmmError> {
     let (dim, n_frames, n_samples) = validate_demos(demos)?;
     let data = project(demos, dim, n_frames, n_samples);
-    let mut em = Em::new(dim, params.n_components, n_frames, n_samples, &data);
+    let mut em = Em::new(
+        dim,
+        params.n_components,
+        n_frames,
+        &data,
+        demo_lengths(demos),
+    );
     let report = em.run(linalg::Dyn(dim), params, demos.len())?;
     em.into_model(report)
+}
+
+/// Number of samples of each demonstration.
+fn demo_lengths(demos: &[TpDemonstration]) -> Vec<usize> {
+    demos.iter().map(|d| d.samples.nrows()).collect()
 }
 
 /// Validates the demonstrations; returns (dim, P, total samples).
@@ -502,6 +573,8 @@ struct Em<'a> {
     n: usize,
     /// Projected samples, see [`project`].
     data: &'a [f64],
+    /// Samples per demonstration (consecutive in `data`).
+    lengths: Vec<usize>,
     /// The same samples, sample-major per frame: `samples[(j · n + t) · d + i]` (E-step).
     samples: Vec<f64>,
     /// Per-frame coordinate means and fixed moment rows, see [`sample_moments`].
@@ -528,7 +601,8 @@ struct Em<'a> {
 }
 
 impl<'a> Em<'a> {
-    fn new(d: usize, k: usize, p: usize, n: usize, data: &'a [f64]) -> Self {
+    fn new(d: usize, k: usize, p: usize, data: &'a [f64], lengths: Vec<usize>) -> Self {
+        let n = lengths.iter().sum();
         let (shift, moments) = sample_moments(data, d, p, n);
         let mut samples = vec![0.0; p * n * d];
         for j in 0..p {
@@ -545,6 +619,7 @@ impl<'a> Em<'a> {
             p,
             n,
             data,
+            lengths,
             shift,
             moments,
             log_w: vec![0.0; k],
@@ -602,6 +677,7 @@ impl<'a> Em<'a> {
         let labels = match params.init {
             TpGmmInit::TimeBins => self.time_bin_labels(),
             TpGmmInit::KMeans => self.kmeans_labels(params.seed),
+            TpGmmInit::SampleBins => self.sample_bin_labels(),
         };
         self.resp.fill(0.0);
         for (i, &l) in labels.iter().enumerate() {
@@ -638,6 +714,29 @@ impl<'a> Em<'a> {
             .collect()
     }
 
+    /// pbdlib-python's k-bins: per demonstration of `n` samples, bin i holds the samples
+    /// `round(i · n / K) .. round((i + 1) · n / K)` (numpy's `round(linspace(0, n, K + 1))`:
+    /// `i · (n / K)`, ties to even, the last edge exactly `n`).
+    fn sample_bin_labels(&self) -> Vec<usize> {
+        let k = self.k;
+        let mut labels = Vec::with_capacity(self.n);
+        for &len in &self.lengths {
+            let step = len as f64 / k as f64;
+            let edge = |i: usize| {
+                if i == k {
+                    len
+                } else {
+                    (i as f64 * step).round_ties_even() as usize
+                }
+            };
+            for i in 0..k {
+                let (lo, hi) = (edge(i), edge(i + 1));
+                labels.extend(std::iter::repeat_n(i, hi.saturating_sub(lo)));
+            }
+        }
+        labels
+    }
+
     /// k-means++ seeding then Lloyd iterations (at most 100) on the concatenated frame
     /// coordinates.
     fn kmeans_labels(&self, seed: u64) -> Vec<usize> {
@@ -653,7 +752,7 @@ impl<'a> Em<'a> {
         }
         let dist2 =
             |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>();
-        let mut rng = StdRng::seed_from_u64(seed);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut centres = vec![0.0; k * dz];
         let first = rng.random_range(0..n);
         centres[..dz].copy_from_slice(&zs[first * dz..(first + 1) * dz]);

@@ -2,8 +2,8 @@
 //! along its x-axis and reaches an end frame along its x-axis (a cubic Hermite curve), the
 //! structure TP-GMM is designed to capture (Calinon 2016's two-frame examples).
 
+use chacha20::ChaCha8Rng;
 use nalgebra::DMatrix;
-use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 
 use crate::{Frame, TpDemonstration};
@@ -53,7 +53,12 @@ impl PlanarTask {
 
     /// A demonstration of `n_points ≥ 2` samples `[t, x, y]` at `t = i / (n_points − 1)`, with
     /// uniform noise in `±noise` on x and y.
-    pub fn demonstration(&self, n_points: usize, noise: f64, rng: &mut StdRng) -> TpDemonstration {
+    pub fn demonstration(
+        &self,
+        n_points: usize,
+        noise: f64,
+        rng: &mut ChaCha8Rng,
+    ) -> TpDemonstration {
         let mut samples = DMatrix::zeros(n_points, 3);
         for i in 0..n_points {
             let t = i as f64 / (n_points.max(2) - 1) as f64;
@@ -75,7 +80,7 @@ impl PlanarTask {
 /// `n` random tasks: start near the origin (±0.2·spread, angle ±0.5·spread rad), end near
 /// (1, 0.5) (±0.2·spread, angle ±0.5·spread rad). `spread > 0`.
 pub fn random_tasks(n: usize, spread: f64, seed: u64) -> Vec<PlanarTask> {
-    let mut rng = StdRng::seed_from_u64(seed);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (p, a) = (0.2 * spread, 0.5 * spread);
     (0..n)
         .map(|_| PlanarTask {
@@ -105,7 +110,7 @@ pub fn demos_of(
     noise: f64,
     seed: u64,
 ) -> Vec<TpDemonstration> {
-    let mut rng = StdRng::seed_from_u64(seed ^ 0x9E37_79B9_7F4A_7C15);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9E37_79B9_7F4A_7C15);
     tasks
         .iter()
         .map(|t| t.demonstration(n_points, noise, &mut rng))

@@ -713,3 +713,93 @@ fn reproduction_errors_are_typed() {
         Err(TpGmmError::InconsistentModel { .. })
     ));
 }
+
+#[test]
+fn sample_bins_split_each_demo_by_index_with_ties_to_even() {
+    // 6 samples, K = 4: edges round([0, 1.5, 3, 4.5, 6]) = [0, 2, 3, 4, 6] (numpy rounds
+    // halves to even) → bins of 2, 1, 1, 2; 5 samples: [0, 1, 2, 4, 5] → 1, 1, 2, 1.
+    // Time values are irrelevant: the 5-sample demo only spans t ∈ [0, 0.4].
+    let demo = |n: usize, t_end: f64| {
+        let rows: Vec<f64> = (0..n)
+            .flat_map(|i| {
+                let t = t_end * i as f64 / (n - 1) as f64;
+                [t, t * t, (3.0 * t).sin()]
+            })
+            .collect();
+        TpDemonstration::new(
+            DMatrix::from_row_slice(n, 3, &rows),
+            vec![Frame::identity(3)],
+        )
+    };
+    let params = TpGmmParams {
+        n_components: 4,
+        init: TpGmmInit::SampleBins,
+        ..TpGmmParams::default()
+    };
+    let init = initial_components(&params, &[demo(6, 1.0), demo(5, 0.4)]).unwrap();
+    let weights: Vec<f64> = init.iter().map(|c| c.weight * 11.0).collect();
+    for (w, expected) in weights.iter().zip([3.0, 2.0, 3.0, 3.0]) {
+        assert!((w - expected).abs() < 1e-12, "bin counts {weights:?}");
+    }
+    // component 1 holds sample 2 of the first demo (t = 0.4) and sample 1 of the second
+    // (t = 0.1): mean time 0.25
+    assert!((init[1].local[0].mean()[0] - 0.25).abs() < 1e-12);
+}
+
+#[test]
+fn per_dataset_fits_and_reproductions_are_the_single_ones() {
+    let datasets = vec![
+        planar_demos(3, 40, 0.01, 1),
+        planar_demos(4, 30, 0.01, 2),
+        planar_demos(3, 35, 0.02, 3),
+    ];
+    let params = TpGmmParams::pbdlib();
+    let models = params.fit_per_dataset(&datasets).unwrap();
+    assert_eq!(models.len(), 3);
+    let frames = random_tasks(1, 1.0, 7)[0].frames();
+    let times = grid(15);
+    let repros = reproduce_per_dataset(&models, &frames, &times).unwrap();
+    for ((m, r), d) in models.iter().zip(&repros).zip(&datasets) {
+        let single = params.fit(d).unwrap();
+        assert_eq!(m, &single);
+        assert_eq!(r, &single.reproduce(&frames, &times).unwrap());
+    }
+    // the datasets differ, so do their models
+    assert_ne!(models[0], models[1]);
+}
+
+#[test]
+fn per_dataset_errors_name_the_dataset() {
+    let params = TpGmmParams::default();
+    let none: [Vec<TpDemonstration>; 0] = [];
+    assert!(matches!(
+        params.fit_per_dataset(&none),
+        Err(TpGmmError::NoDatasets)
+    ));
+    let datasets = vec![planar_demos(3, 30, 0.01, 1), Vec::new()];
+    match params.fit_per_dataset(&datasets) {
+        Err(TpGmmError::InDataset { dataset: 1, source }) => {
+            assert!(matches!(*source, TpGmmError::NoDemonstrations));
+        }
+        other => panic!("expected InDataset(1, NoDemonstrations), got {other:?}"),
+    }
+    let models = params.fit_per_dataset(&datasets[..1]).unwrap();
+    assert!(matches!(
+        reproduce_per_dataset(&[], &[], &[0.0]),
+        Err(TpGmmError::NoDatasets)
+    ));
+    let frames = random_tasks(1, 1.0, 2)[0].frames();
+    match reproduce_per_dataset(&models, &frames[..1], &[0.0]) {
+        Err(TpGmmError::InDataset { dataset: 0, source }) => assert!(matches!(
+            *source,
+            TpGmmError::FrameCountMismatch {
+                demo: None,
+                expected: 2,
+                found: 1
+            }
+        )),
+        other => panic!("expected InDataset(0, FrameCountMismatch), got {other:?}"),
+    }
+    let e = params.fit_per_dataset(&datasets).unwrap_err();
+    assert_eq!(e.to_string(), "dataset 1: no demonstrations");
+}

@@ -24,6 +24,37 @@ pub fn parse_list(s: &str) -> Result<List, String> {
         .map(List)
 }
 
+/// Parses a finite number `>= 0` (regularisations, tolerances).
+pub fn parse_nonneg(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number"))?;
+    if !v.is_finite() {
+        Err(format!("`{s}` is not finite"))
+    } else if v < 0.0 {
+        Err(format!("`{s}` is negative; must be a finite number >= 0"))
+    } else {
+        Ok(v)
+    }
+}
+
+/// Parses a whole number `>= 0`.
+pub fn parse_count(s: &str) -> Result<usize, String> {
+    s.trim()
+        .parse::<usize>()
+        .map_err(|_| format!("`{s}` is not a whole number >= 0"))
+}
+
+/// Parses a whole number `>= 1`.
+pub fn parse_positive(s: &str) -> Result<usize, String> {
+    match s.trim().parse::<usize>() {
+        Ok(0) => Err("must be at least 1".into()),
+        Ok(v) => Ok(v),
+        Err(_) => Err(format!("`{s}` is not a whole number >= 1")),
+    }
+}
+
 #[derive(Parser, Debug)]
 #[command(
     name = "mpfuse",
@@ -223,18 +254,56 @@ pub struct TrainArgs {
     /// Output model file.
     #[arg(short, long)]
     pub output: PathBuf,
-    /// GMM components K per demonstration.
-    #[arg(short = 'k', long, default_value_t = 3)]
-    pub components: usize,
+    /// GMM components K per demonstration: a number, or `auto` (BIC over the library's
+    /// demonstrations, K in 2..=10; the choice is printed).
+    #[arg(short = 'k', long, default_value = "3", value_parser = parse_components)]
+    pub components: Components,
+    /// Modelling preset: `default` (Θ in task frames, one GP per Θ entry with library-shared
+    /// hyperparameters, linear basis, standardised task space) or `paper` (the paper's
+    /// framework as written: raw Θ, one GP per expert, per-expert hyperparameters).
+    #[arg(long, value_enum, default_value = "default")]
+    pub preset: PresetArg,
     /// Worker threads (0 = all cores); results do not depend on it.
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
     /// RNG seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Hyperparameter mode.
-    #[arg(long, value_enum, default_value = "per-expert")]
-    pub hyper: HyperArg,
+    /// Hyperparameter mode (default: the preset's; `shared` for `default`, `per-expert` for
+    /// `paper`).
+    #[arg(long, value_enum)]
+    pub hyper: Option<HyperArg>,
+}
+
+/// `-k`: a fixed number of components or `auto`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Components {
+    /// This many components.
+    Fixed(usize),
+    /// Chosen by BIC in `2..=10`.
+    Auto,
+}
+
+fn parse_components(s: &str) -> Result<Components, String> {
+    if s.eq_ignore_ascii_case("auto") {
+        return Ok(Components::Auto);
+    }
+    match s.parse::<usize>() {
+        Ok(0) => Err("K must be at least 1".into()),
+        Ok(k) => Ok(Components::Fixed(k)),
+        Err(_) => Err(format!(
+            "`{s}` is neither a number of components nor `auto`"
+        )),
+    }
+}
+
+/// `--preset`.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum PresetArg {
+    /// The library's default modelling choices (docs/paper-notes.md, "Accuracy").
+    Default,
+    /// The paper's framework as written (Sect. 4).
+    Paper,
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -296,7 +365,7 @@ pub struct RapidArgs {
 pub enum TpgmmCmd {
     /// Fit the TP-GMM baseline on a manifest whose demonstrations carry frames.
     #[command(
-        after_help = "Example:\n  mpfuse tpgmm fit assets/example/library.toml -o example.tpgmm --components 3"
+        after_help = "Examples:\n  mpfuse tpgmm fit assets/example/library.toml -o example.tpgmm --components 3\n  mpfuse tpgmm fit assets/example/library.toml -o example.tpgmm --preset pbdlib --max-iter 200\n\nPresets (explicit flags override them):\n  default  reg-covar 1e-8, init-reg 1e-4, tol 1e-5, min-iter 5, max-iter 100, init time (pbdlib-matlab)\n  pbdlib   reg-covar 1e-5, init-reg 1e-5, tol 1e-5, min-iter 6, max-iter 500, init bins (pbdlib-python)"
     )]
     Fit(TpgmmFitArgs),
     /// Reproduce a trajectory for new frames (one --frame per model frame, in manifest order).
@@ -304,6 +373,26 @@ pub enum TpgmmCmd {
         after_help = "Example:\n  mpfuse tpgmm reproduce example.tpgmm --frame 0.25,-0.2,0.12,1,0,0,0 --frame 0.38,-0.24,-0.02,1,0,0,0 --steps 50 -o tp.csv\n\nA frame is x,y,yaw (2-D, yaw in radians) or x,y,z,qw,qx,qy,qz (3-D)."
     )]
     Reproduce(TpgmmReproduceArgs),
+}
+
+/// Named EM settings of `tpgmm fit`.
+#[derive(Clone, Copy, Debug, ValueEnum, PartialEq, Eq)]
+pub enum TpPresetArg {
+    /// pbdlib-matlab's settings (mp-tpgmm's defaults).
+    Default,
+    /// pbdlib-python's TP-GMM as cross-checked in mp-tpgmm (issue 12).
+    Pbdlib,
+}
+
+/// Initialisation of `tpgmm fit`.
+#[derive(Clone, Copy, Debug, ValueEnum, PartialEq, Eq)]
+pub enum TpInitArg {
+    /// k-means++ seeding and Lloyd iterations on all frames' coordinates.
+    Kmeans,
+    /// Equal bins of the time values (column 0).
+    Time,
+    /// Each demonstration split into K equal runs of samples (pbdlib-python's k-bins).
+    Bins,
 }
 
 #[derive(Args, Debug)]
@@ -314,11 +403,29 @@ pub struct TpgmmFitArgs {
     #[arg(short, long)]
     pub output: PathBuf,
     /// Components K.
-    #[arg(short = 'k', long, default_value_t = 3)]
+    #[arg(short = 'k', long, default_value_t = 3, value_parser = parse_positive)]
     pub components: usize,
-    /// Initialisation.
-    #[arg(long, value_enum, default_value = "time")]
-    pub init: InitArg,
+    /// EM settings to start from; the flags below override single values.
+    #[arg(long, value_enum, default_value = "default")]
+    pub preset: TpPresetArg,
+    /// Initialisation [default: the preset's: time, or bins for pbdlib].
+    #[arg(long, value_enum)]
+    pub init: Option<TpInitArg>,
+    /// Added to every covariance's diagonal after each M-step (>= 0) [default: the preset's].
+    #[arg(long, value_parser = parse_nonneg, allow_hyphen_values = true)]
+    pub reg_covar: Option<f64>,
+    /// Added to the initial covariances' diagonal (>= 0) [default: the preset's].
+    #[arg(long, value_parser = parse_nonneg, allow_hyphen_values = true)]
+    pub init_reg: Option<f64>,
+    /// Stop when the mean log-likelihood per sample gains less than this (>= 0) [default: 1e-5].
+    #[arg(long, value_parser = parse_nonneg, allow_hyphen_values = true)]
+    pub tol: Option<f64>,
+    /// Iterations that never stop on `--tol` [default: the preset's: 5, or 6 for pbdlib].
+    #[arg(long, value_parser = parse_count, allow_hyphen_values = true)]
+    pub min_iter: Option<usize>,
+    /// Maximum number of EM iterations (>= 1) [default: the preset's: 100, or 500 for pbdlib].
+    #[arg(long, value_parser = parse_positive, allow_hyphen_values = true)]
+    pub max_iter: Option<usize>,
     /// Only this dataset (default: all demonstrations of the library).
     #[arg(long)]
     pub dataset: Option<String>,

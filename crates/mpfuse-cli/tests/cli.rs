@@ -96,7 +96,7 @@ fn train_predict_check_export() {
 
     let info = ok(&["inspect", &model, "--json"]).json();
     assert_eq!(info["kind"], "library");
-    assert_eq!(info["format_version"], 1);
+    assert_eq!(info["format_version"], 2);
     assert_eq!(info["summary"]["n_experts"], 3);
     assert_eq!(info["summary"]["task_dim"], 4);
 
@@ -114,8 +114,25 @@ fn train_predict_check_export() {
     assert_eq!(pred["fusion"], "bcm");
     let experts = pred["experts"].as_array().unwrap();
     assert_eq!(experts.len(), 3);
-    let wsum: f64 = experts.iter().map(|e| e["weight"].as_f64().unwrap()).sum();
-    assert!((wsum - 1.0).abs() < 1e-9, "weights sum to {wsum}");
+    // The command line reports exactly what the facade computes for the same model and options
+    // (the expert weights sum to 1 by construction, so checking that sum would prove nothing).
+    let lib: mpfuse::models::LibraryModel = mpfuse::io::load_model(&model).unwrap();
+    let mut opts = mpfuse::framework::PredictOptions::new(mpfuse::bcm::FusionRule::Bcm);
+    opts.times = mpfuse::framework::TimeGrid::Uniform { n_steps: 25 };
+    let (want, want_traj) = lib
+        .predict_trajectory(&[0.38, -0.24, 1.0, 0.0], &opts)
+        .unwrap();
+    for (k, e) in experts.iter().enumerate() {
+        assert_eq!(
+            e["weight"].as_f64().unwrap(),
+            want.experts[k].weight,
+            "expert {k}"
+        );
+    }
+    assert_eq!(
+        pred["trajectory"]["mean"],
+        serde_json::to_value(&want_traj.mean).unwrap()
+    );
     assert!(
         experts
             .iter()
@@ -134,11 +151,14 @@ fn train_predict_check_export() {
         .unwrap()
         .clone();
     let end: Vec<f64> = last.iter().map(|v| v.as_f64().unwrap()).collect();
+    // Measured: 11.5 mm (10.8, −2.9, −2.5 mm) with seed 7; 15 mm catches a 2× regression (the
+    // former 3 cm per coordinate let x drift 2.8×).
+    let dist = ((end[0] - 0.38).powi(2) + (end[1] + 0.24).powi(2) + (end[2] + 0.02).powi(2)).sqrt();
     assert!(
-        (end[0] - 0.38).abs() < 0.03 && (end[1] + 0.24).abs() < 0.03,
-        "end {end:?}"
+        dist < 0.015,
+        "end {end:?}: {:.1} mm from the pick point",
+        dist * 1e3
     );
-    assert!((end[2] + 0.02).abs() < 0.02, "end {end:?}");
 
     // Every rule runs (grbcm thanks to the communication expert trained by default).
     for rule in ["bcm", "rbcm", "gpoe", "poe", "grbcm"] {
@@ -358,13 +378,115 @@ fn tpgmm_fit_and_reproduce() {
         "--json",
     ])
     .json();
-    let end = r["mean"][9].as_array().unwrap();
-    assert!((end[0].as_f64().unwrap() - 0.38).abs() < 0.02, "{end:?}");
+    let end: Vec<f64> = r["mean"][9]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    // Measured: 3.4 mm from the task frame's origin (1.2, −2.2, −2.2 mm); the former check was
+    // 2 cm on x alone.
+    let dist = ((end[0] - 0.38).powi(2) + (end[1] + 0.24).powi(2) + (end[2] + 0.02).powi(2)).sqrt();
+    assert!(
+        dist < 0.005,
+        "end {end:?}: {:.1} mm from the frame",
+        dist * 1e3
+    );
     fails(
         &["tpgmm", "reproduce", &model, "--frame", "0,0,0,1,0,0,0"],
         2,
         "2 frames, 1 --frame given",
     );
+}
+
+#[test]
+fn tpgmm_fit_presets_and_em_flags() {
+    let dir = tmp();
+    let model = p(&dir, "ex.tpgmm");
+    let m = manifest();
+    let fit = |extra: &[&str]| {
+        let mut args = vec!["tpgmm", "fit", m.as_str(), "-o", model.as_str(), "--json"];
+        args.extend_from_slice(extra);
+        ok(&args).json()
+    };
+    let settings = |v: &serde_json::Value| {
+        let s = &v["settings"];
+        (
+            s["preset"].as_str().unwrap().to_string(),
+            s["init"].as_str().unwrap().to_string(),
+            [&s["reg_covar"], &s["init_reg"], &s["tol"]].map(|x| x.as_f64().unwrap()),
+            [&s["min_iter"], &s["max_iter"]].map(|x| x.as_u64().unwrap()),
+        )
+    };
+    let d = fit(&[]);
+    assert_eq!(
+        settings(&d),
+        (
+            "default".into(),
+            "time".into(),
+            [1e-8, 1e-4, 1e-5],
+            [5, 100]
+        )
+    );
+    let pb = fit(&["--preset", "pbdlib"]);
+    assert_eq!(
+        settings(&pb),
+        ("pbdlib".into(), "bins".into(), [1e-5, 1e-5, 1e-5], [6, 500])
+    );
+    assert_eq!(pb["converged"], true);
+    // explicit flags override the preset; min-iter = max-iter runs exactly that many iterations
+    let capped = fit(&[
+        "--preset",
+        "pbdlib",
+        "--max-iter",
+        "3",
+        "--init",
+        "time",
+        "--reg-covar",
+        "1e-3",
+        "--init-reg",
+        "0",
+        "--tol",
+        "0",
+        "--min-iter",
+        "3",
+    ]);
+    assert_eq!(
+        settings(&capped),
+        ("pbdlib".into(), "time".into(), [1e-3, 0.0, 0.0], [3, 3])
+    );
+    assert_eq!(capped["n_iter"], 3);
+    assert_eq!(capped["converged"], false);
+    // a larger regularisation lowers the likelihood of the data
+    let ll = |v: &serde_json::Value| v["mean_log_likelihood"].as_f64().unwrap();
+    let loose = fit(&["--reg-covar", "1e-2"]);
+    assert!(ll(&loose) < ll(&d) - 1.0, "{} vs {}", ll(&loose), ll(&d));
+
+    let base = ["tpgmm", "fit", m.as_str(), "-o", model.as_str()];
+    for (flag, value, needle) in [
+        (
+            "--reg-covar",
+            "-1",
+            "`-1` is negative; must be a finite number >= 0",
+        ),
+        ("--init-reg", "-1e-9", "`-1e-9` is negative"),
+        ("--tol", "nan", "`nan` is not finite"),
+        ("--tol", "abc", "`abc` is not a number"),
+        (
+            "--max-iter",
+            "0",
+            "invalid value '0' for '--max-iter <MAX_ITER>': must be at least 1",
+        ),
+        ("--components", "0", "must be at least 1"),
+        ("--min-iter", "-2", "`-2` is not a whole number >= 0"),
+        ("--max-iter", "-5", "`-5` is not a whole number >= 1"),
+        ("--preset", "matlab", "[possible values: default, pbdlib]"),
+        ("--init", "random", "[possible values: kmeans, time, bins]"),
+    ] {
+        let mut args = base.to_vec();
+        args.extend([flag, value]);
+        fails(&args, 2, needle);
+    }
 }
 
 #[test]
@@ -593,12 +715,22 @@ fn bad_model_files_are_model_errors() {
 
     let newer = p(&dir, "newer.mpf");
     let mut n = bytes.clone();
-    n[8] = 2;
+    n[8] = 3;
     std::fs::write(&newer, &n).unwrap();
     fails(
         &["predict", &newer, task[0], task[1]],
         4,
-        "format version 2 is newer",
+        "format version 3 is newer",
+    );
+    // A file of the previous format (version 1, before task frames and per-entry experts).
+    let older = p(&dir, "older.mpf");
+    let mut o = bytes.clone();
+    o[8] = 1;
+    std::fs::write(&older, &o).unwrap();
+    fails(
+        &["predict", &older, task[0], task[1]],
+        4,
+        "written by an older mpfuse",
     );
 
     let huge = p(&dir, "huge.mpf");
@@ -792,4 +924,98 @@ fn band_adds_the_committees_uncertainty() {
             );
         }
     }
+}
+
+/// Rewrites one field of a JSON model export (`path` of object keys under `"model"`).
+fn edit_export(src: &str, dst: &str, path: &[&str], value: Value) {
+    let mut v: Value = serde_json::from_str(&std::fs::read_to_string(src).unwrap()).unwrap();
+    let mut at = &mut v["model"];
+    for key in path {
+        at = &mut at[*key];
+    }
+    assert!(!at.is_null(), "no field {path:?} in {src}");
+    *at = value;
+    std::fs::write(dst, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+}
+
+/// Issue 14: edited JSON exports whose metadata contradicts the model used to panic (exit
+/// 101) in `gmm regress` (`columns[1..]` of an empty list; a zero-width trajectory), `predict`
+/// (`meta.columns[1..]`; an extra column name indexed past the covariance in the CSV writer)
+/// and `tpgmm reproduce` (zero-width trajectory), or to write a CSV whose header is shorter
+/// than its rows (one column name missing). Now every one is a model-file error, exit 4,
+/// raised where the file is decoded.
+#[test]
+fn inconsistent_model_metadata_is_a_model_error_not_a_panic() {
+    let dir = tmp();
+    let bad = p(&dir, "bad.json");
+
+    let gmm = p(&dir, "g.json");
+    ok(&["gmm", "fit", &demo(), "-k", "2", "-o", &gmm]);
+    for cols in [serde_json::json!([]), serde_json::json!(["t"])] {
+        edit_export(&gmm, &bad, &["columns"], cols);
+        fails(
+            &["gmm", "regress", &bad, "--steps", "3"],
+            4,
+            "inconsistent GMM model",
+        );
+        fails(&["inspect", &bad], 4, "inconsistent GMM model");
+    }
+
+    let lib = p(&dir, "lib.json");
+    ok(&["train", &manifest(), "-o", &lib, "--seed", "7"]);
+    let task = ["--task", "0.38,-0.24,1,0", "--steps", "3"];
+    let cases = [
+        (vec!["meta", "columns"], serde_json::json!([])),
+        (
+            vec!["meta", "columns"],
+            serde_json::json!(["t", "x", "y", "z", "w"]),
+        ),
+        (vec!["meta", "columns"], serde_json::json!(["t", "x", "y"])),
+        (
+            vec!["meta", "columns"],
+            serde_json::json!(["t", "x", "x", "z"]),
+        ),
+        (
+            vec!["meta", "columns"],
+            serde_json::json!(["t", "x,y", "y", "z"]),
+        ),
+        (vec!["meta", "datasets"], serde_json::json!(["only-one"])),
+        (vec!["meta", "n_demos"], serde_json::json!([4, 4])),
+        (vec!["meta", "task_dim"], serde_json::json!(3)),
+        (vec!["meta", "task_names"], serde_json::json!(["a", "b"])),
+        (vec!["meta", "task_yaw"], serde_json::json!([2, 7])),
+    ];
+    for (field, value) in cases {
+        edit_export(&lib, &bad, &field, value.clone());
+        let o = fails(
+            &[&["predict", bad.as_str()][..], &task[..]].concat(),
+            4,
+            "inconsistent library model",
+        );
+        assert!(
+            o.stdout.is_empty(),
+            "{field:?} = {value}: wrote {}",
+            o.stdout
+        );
+        fails(&["inspect", &bad], 4, "inconsistent library model");
+    }
+
+    let tp = p(&dir, "tp.json");
+    ok(&["tpgmm", "fit", &manifest(), "-o", &tp]);
+    edit_export(&tp, &bad, &["columns"], serde_json::json!(["t"]));
+    fails(
+        &[
+            "tpgmm",
+            "reproduce",
+            &bad,
+            "--frame",
+            "0.25,-0.2,0.12,1,0,0,0",
+            "--frame",
+            "0.38,-0.24,-0.02,1,0,0,0",
+        ],
+        4,
+        "inconsistent TP-GMM model",
+    );
+    edit_export(&tp, &bad, &["input_range"], serde_json::json!([1.0, 0.0]));
+    fails(&["inspect", &bad], 4, "inconsistent TP-GMM model");
 }

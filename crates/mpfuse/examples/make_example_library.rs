@@ -94,7 +94,8 @@ fn main() -> std::io::Result<()> {
          format = 1\n\
          name = \"example-picking\"\n\
          task_names = [\"x\", \"y\", \"cos_yaw\", \"sin_yaw\"]\n\
-         task_yaw = [2, 3]\n",
+         task_yaw = [2, 3]\n\
+         task_frame = { position = [0, 1], yaw = [2, 3] }\n",
     );
     for (d, def) in DATASETS.iter().enumerate() {
         std::fs::create_dir_all(root.join(def.name))?;

@@ -2,7 +2,6 @@
 //!
 //! `cargo run -p mpfuse --example train_predict` (from the repository root).
 
-use mpfuse::models::io_trajectory;
 use mpfuse::prelude::*;
 
 fn main() -> Result<()> {
@@ -10,8 +9,7 @@ fn main() -> Result<()> {
     let model = LibraryModel::train(&manifest, &LibraryParams::new(3))?;
     let q = [0.38, -0.24, 1.0, 0.0];
     for rule in [FusionRule::Bcm, FusionRule::Rbcm, FusionRule::Gpoe] {
-        let pred = model.library.predict(&q, &PredictOptions::new(rule))?;
-        let traj = io_trajectory(&pred.trajectory, &model.meta.columns[1..]);
+        let (pred, traj) = model.predict_trajectory(&q, &PredictOptions::new(rule))?;
         let end = traj.mean.last().expect("non-empty trajectory");
         let weights: Vec<String> = model
             .meta

@@ -29,9 +29,11 @@
 //! let end = pred.trajectory.mean.row(pred.trajectory.mean.nrows() - 1);
 //! assert!((end[1] - 0.1).abs() < 0.05, "end point {end}");
 //! // Save as a versioned, checksummed model file and load it back.
-//! let bytes = mpfuse::io::encode(&LibraryModel { meta: LibraryMeta::default(), library })?;
+//! // `LibraryModel::new` names the columns `t, x, y`; decoding checks names against shapes.
+//! let bytes = mpfuse::io::encode(&LibraryModel::new(library))?;
 //! let back: LibraryModel = mpfuse::io::decode(&bytes)?;
 //! assert_eq!(back.library.n_experts(), 1);
+//! assert_eq!(back.meta.columns, ["t", "x", "y"]);
 //! # Ok::<(), MpfuseError>(())
 //! ```
 

@@ -22,13 +22,39 @@ fn seeds(target: &str) -> Vec<PathBuf> {
     files
 }
 
-/// Runs `body` on every seed of `target`, naming the file of the first one that panics.
+thread_local! {
+    static WATCHING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+    static PANICKED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs `f` and reports whether anything panicked on this thread meanwhile, even a panic
+/// caught inside `f` (the decoder's last-line `catch_unwind` must not hide one: libFuzzer
+/// aborts on every panic, caught or not).
+fn watch_panics(f: impl FnOnce() + std::panic::UnwindSafe) -> bool {
+    static HOOK: std::sync::Once = std::sync::Once::new();
+    HOOK.call_once(|| {
+        let default = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if WATCHING.get() {
+                PANICKED.set(true);
+            }
+            default(info);
+        }));
+    });
+    WATCHING.set(true);
+    PANICKED.set(false);
+    let r = std::panic::catch_unwind(f);
+    WATCHING.set(false);
+    r.is_err() || PANICKED.get()
+}
+
+/// Runs `body` on every seed of `target`, naming the file of the first one that panics
+/// (caught or not).
 fn replay(target: &str, body: fn(&[u8])) {
     for path in seeds(target) {
         let data = std::fs::read(&path).expect("read seed");
-        let outcome = std::panic::catch_unwind(|| body(&data));
         assert!(
-            outcome.is_ok(),
+            !watch_panics(|| body(&data)),
             "fuzz target `{target}` panicked on seed {}",
             path.display()
         );
@@ -38,6 +64,11 @@ fn replay(target: &str, body: fn(&[u8])) {
 #[test]
 fn seeds_model_decode() {
     replay("model_decode", targets::model_decode);
+}
+
+#[test]
+fn seeds_model_use() {
+    replay("model_use", targets::model_use);
 }
 
 #[test]

@@ -224,7 +224,7 @@ fn json_exports_that_are_truncated_newer_or_of_another_kind() {
             "cut {cut}"
         );
     }
-    let newer = text.replacen("\"mpfuse_format\": 1", "\"mpfuse_format\": 99", 1);
+    let newer = text.replacen("\"mpfuse_format\": 2", "\"mpfuse_format\": 99", 1);
     assert!(matches!(
         io::import_json::<GmmModel>(&newer),
         Err(ModelFileError::NewerVersion { found: 99, .. })
@@ -750,5 +750,111 @@ fn deeply_nested_npy_header_does_not_hang() {
         Err(_) => {
             panic!("read_npy did not return within 60 s on a nested header (exponential parse)")
         }
+    }
+}
+
+/// Issue 14: a model whose names contradict its dimensions cannot be decoded, from a model file
+/// (valid checksum) or a JSON export alike; it used to decode and panic in the command line.
+#[test]
+fn inconsistent_model_metadata_is_a_decode_error_for_mpf_and_json() {
+    let good = gmm_model();
+    let bad_columns: [&[&str]; 5] = [
+        &[],
+        &["t"],
+        &["t", "x"],
+        &["t", "x", "y", "z"],
+        &["t", "x", "x"],
+    ];
+    for cols in bad_columns {
+        let mut m = good.clone();
+        m.columns = cols.iter().map(|s| s.to_string()).collect();
+        let bytes = io::encode(&m).unwrap();
+        let (r, panicked) = watch_panics(|| io::decode::<GmmModel>(&bytes));
+        assert!(!panicked, "{cols:?}: the decoder panicked");
+        match r {
+            Ok(Err(ModelFileError::Decode { message, .. })) => {
+                assert!(
+                    message.contains("inconsistent GMM model"),
+                    "{cols:?}: {message}"
+                )
+            }
+            other => panic!("{cols:?}: expected a decode error, got {other:?}"),
+        }
+        let text = io::to_json(&m).unwrap();
+        match io::import_json::<GmmModel>(&text) {
+            Err(ModelFileError::Json { message }) => {
+                assert!(
+                    message.contains("inconsistent GMM model"),
+                    "{cols:?}: {message}"
+                )
+            }
+            other => panic!("{cols:?}: expected a JSON error, got {other:?}"),
+        }
+    }
+    let mut m = good.clone();
+    m.input_range = [f64::NAN, 1.0];
+    assert!(io::decode::<GmmModel>(&io::encode(&m).unwrap()).is_err());
+    // The consistent model still round-trips exactly, through both formats.
+    assert_eq!(
+        io::decode::<GmmModel>(&io::encode(&good).unwrap()).unwrap(),
+        good
+    );
+    assert_eq!(
+        io::import_json::<GmmModel>(&io::to_json(&good).unwrap()).unwrap(),
+        good
+    );
+}
+
+/// The same for a library: metadata against the library's dimensions and expert count.
+#[test]
+fn inconsistent_library_metadata_is_a_decode_error() {
+    use mpfuse::framework::{Dataset, Demonstration, Library, LibraryParams};
+    let demo = |q: f64| {
+        let rows: Vec<f64> = (0..12)
+            .flat_map(|i| {
+                let t = i as f64 / 11.0;
+                [t, t, q * t * t]
+            })
+            .collect();
+        Demonstration::new(DMatrix::from_row_slice(12, 3, &rows), vec![q])
+    };
+    let data = [Dataset::new(vec![
+        demo(-0.2),
+        demo(0.0),
+        demo(0.2),
+        demo(0.4),
+    ])];
+    let library = Library::train(&LibraryParams::new(2), &data).unwrap();
+    let good = LibraryModel::new(library);
+    assert_eq!(good.meta.columns, ["t", "x", "y"]);
+    assert_eq!(good.meta.n_demos, [4]);
+    let back: LibraryModel = io::decode(&io::encode(&good).unwrap()).unwrap();
+    assert_eq!(back, good);
+    type Edit = fn(&mut mpfuse::models::LibraryMeta);
+    let edits: [(&str, Edit); 6] = [
+        ("no columns", |m| m.columns.clear()),
+        ("an extra column", |m| m.columns.push("z".into())),
+        ("two experts named", |m| m.datasets.push("b".into())),
+        ("no demo counts", |m| m.n_demos.clear()),
+        ("task length", |m| m.task_dim = 2),
+        ("yaw index", |m| m.task_yaw = Some([0, 1])),
+    ];
+    for (what, edit) in edits {
+        let mut m = good.clone();
+        edit(&mut m.meta);
+        let (r, panicked) = watch_panics(|| io::decode::<LibraryModel>(&io::encode(&m).unwrap()));
+        assert!(!panicked, "{what}: the decoder panicked");
+        assert!(
+            matches!(&r, Ok(Err(ModelFileError::Decode { message, .. })) if message.contains("inconsistent library model")),
+            "{what}: {r:?}"
+        );
+        assert!(
+            io::import_json::<LibraryModel>(&io::to_json(&m).unwrap()).is_err(),
+            "{what}: JSON accepted"
+        );
+        assert!(
+            LibraryModel::with_meta(m.meta.clone(), m.library.clone()).is_err(),
+            "{what}: with_meta accepted"
+        );
     }
 }

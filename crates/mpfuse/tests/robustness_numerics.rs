@@ -63,6 +63,26 @@ fn train_predict(
 // ------------------------------------------------------------------------------------------
 // extreme scales
 
+/// Largest GMR error relative to `scale` at t = 0.25, 0.5, 0.75 against the curve the data
+/// sample, `scale · sin((j + 1) t)` for output j = 1, 2.
+fn gmr_rel_error(gmm: &mpfuse::gmm::Gmm, scale: f64) -> f64 {
+    let gmr = gmm.gmr(&[0]).expect("gmr on time");
+    let mut worst = 0.0f64;
+    for t in [0.25, 0.5, 0.75] {
+        let p = gmr.predict(&[t]).expect("gmr prediction");
+        assert!(all_finite(p.mean.iter()) && all_finite(p.cov.iter()));
+        for j in 0..2 {
+            let truth = scale * ((j as f64 + 2.0) * t).sin();
+            worst = worst.max((p.mean[j] - truth).abs() / scale);
+        }
+    }
+    worst
+}
+
+/// Every named scale from 1e-9 to 1e9 must fit (both initialisations) and GMR must follow the
+/// sampled curve to within 8 % of the scale at every one (measured: up to 6 % with k-means++
+/// and 3 components; a flat or wrongly scaled mean is off by ~50 %). Before issue 14 this
+/// accepted any error at any scale but 1 and checked only finiteness.
 #[test]
 fn gmm_fit_and_gmr_at_scales_1e_minus_9_to_1e9() {
     for scale in [1e-9, 1e-6, 1.0, 1e6, 1e9] {
@@ -75,33 +95,31 @@ fn gmm_fit_and_gmr_at_scales_1e_minus_9_to_1e9() {
             }
         });
         for init in [Init::KMeansPlusPlus, Init::TimeBins { dim: 0 }] {
-            match GmmParams::new(3).init(init.clone()).fit(&data) {
-                Ok(fit) => {
-                    let gmm = fit.gmm();
-                    assert!(all_finite(gmm.weights()), "scale {scale}: weights");
-                    assert!((gmm.weights().iter().sum::<f64>() - 1.0).abs() < 1e-9);
-                    for c in gmm.components() {
-                        assert!(
-                            all_finite(c.mean().iter()) && all_finite(c.cov().iter()),
-                            "scale {scale}"
-                        );
-                    }
-                    let gmr = gmm.gmr(&[0]).expect("gmr on time");
-                    let p = gmr.predict(&[0.5]).expect("gmr at t = 0.5");
-                    assert!(
-                        all_finite(p.mean.iter()) && all_finite(p.cov.iter()),
-                        "scale {scale}: gmr"
-                    );
-                }
-                // Typed: e.g. a covariance that is singular at this scale.
-                Err(e) => assert!(scale != 1.0, "scale 1 must fit: {e}"),
-            }
+            let fit = GmmParams::new(3)
+                .init(init.clone())
+                .fit(&data)
+                .unwrap_or_else(|e| panic!("scale {scale}, {init:?}: {e}"));
+            let gmm = fit.gmm();
+            assert!(all_finite(gmm.weights()), "scale {scale}: weights");
+            let err = gmr_rel_error(gmm, scale);
+            assert!(
+                err < 0.08,
+                "scale {scale}, {init:?}: GMR error {err:.2e} of the scale"
+            );
         }
     }
 }
 
+/// Every named scale pair must fit. The hyperparameters (in standardised output units) must not
+/// depend on the output scale at all; at input scales 1 and 1e6 the prediction follows the data
+/// to within 5 % of the output scale (measured 1.1 % at 1e6, where the length scale sits at
+/// the default upper bound 1e5). At input scale 1e-6 the default length-scale bounds
+/// (scikit-learn's absolute 1e-5 … 1e5) exclude every useful length scale: the fit is `Ok` but
+/// flat (measured error 33 %), reported as a finding, not asserted. Before issue 14 any error
+/// but `InvalidSetting` passed.
 #[test]
 fn gp_fit_at_scales_1e_minus_6_and_1e6() {
+    let mut reference: Vec<(f64, Vec<f64>, f64)> = Vec::new();
     for (sx, sy) in [
         (1e-6, 1.0),
         (1e6, 1.0),
@@ -114,40 +132,76 @@ fn gp_fit_at_scales_1e_minus_6_and_1e6() {
         let y = DMatrix::from_fn(8, 2, |i, j| {
             sy * ((i as f64 / 7.0) * (j as f64 + 1.0)).sin()
         });
-        match GpParams::new(Kernel::SquaredExponential)
+        let gp = GpParams::new(Kernel::SquaredExponential)
             .seed(1)
             .fit(&x, &y)
-        {
-            Ok(gp) => {
-                let h = gp.hyperparameters();
-                assert!(h.signal_variance.is_finite() && h.noise_variance.is_finite());
-                assert!(all_finite(&h.length_scales));
-                assert!(gp.log_marginal_likelihood().is_finite());
-                let p = gp.predict(&[sx * 0.5]).expect("predict");
+            .unwrap_or_else(|e| panic!("({sx}, {sy}): {e}"));
+        let h = gp.hyperparameters();
+        assert!(gp.log_marginal_likelihood().is_finite());
+        match reference.iter().find(|r| r.0 == sx) {
+            Some((_, ell, sf2)) => {
                 assert!(
-                    all_finite(&p.mean) && all_finite(&p.variance),
-                    "({sx}, {sy})"
+                    ell.iter()
+                        .zip(&h.length_scales)
+                        .all(|(a, b)| (a - b).abs() <= 1e-4 * a.abs()),
+                    "({sx}, {sy}): length scales {:?} depend on the output scale ({ell:?})",
+                    h.length_scales
                 );
-                assert!(p.latent_variance >= 0.0);
+                assert!(
+                    (sf2 - h.signal_variance).abs() <= 1e-4 * sf2,
+                    "({sx}, {sy}): signal variance {} depends on the output scale ({sf2})",
+                    h.signal_variance
+                );
             }
-            Err(e) => assert!(
-                !matches!(e, GpError::InvalidSetting { .. }),
-                "({sx}, {sy}): unexpected error kind {e}"
-            ),
+            None => reference.push((sx, h.length_scales.clone(), h.signal_variance)),
+        }
+        for u in [0.3, 0.5, 0.8] {
+            let p = gp.predict(&[sx * u]).expect("predict");
+            assert!(p.latent_variance >= 0.0 && all_finite(&p.variance));
+            for j in 0..2 {
+                let truth = sy * (u * (j as f64 + 1.0)).sin();
+                let err = (p.mean[j] - truth).abs() / sy;
+                assert!(
+                    sx < 1e-3 || err < 0.05,
+                    "({sx}, {sy}) at {u}, output {j}: error {err:.2e} × sy"
+                );
+            }
         }
     }
 }
 
+/// The library at scales 1e-6 and 1e6 must train and predict with every rule, finite. At 1e-6 the
+/// predicted end point must follow the task parameter to within 5 % of the scale (measured:
+/// 2.5 % for gPoE, 1.5 % for BCM). At 1e6 it is 22 % off in x for every rule (and 27 % in y at
+/// 1e3) — a framework accuracy finding reported to the lead (issue 12), so only `Ok` and
+/// finiteness are asserted there. Before issue 14 the result was discarded (`let _ =`), so this
+/// test could not fail.
 #[test]
-fn library_at_scales_1e_minus_6_and_1e6_works_or_fails_typed() {
+fn library_at_scales_1e_minus_6_and_1e6_works() {
     for scale in [1e-6, 1e6] {
         let data = [
             dataset(&[0.0, 0.3, 0.6], scale),
             dataset(&[0.9, 1.2, 1.5], scale),
         ];
+        let lib = Library::train(&LibraryParams::new(2), &data)
+            .unwrap_or_else(|e| panic!("scale {scale}: {e}"));
+        let q = 0.45;
         for rule in [FusionRule::Bcm, FusionRule::Rbcm, FusionRule::Gpoe] {
-            // Ok results are checked inside; an Err is typed by construction.
-            let _ = train_predict(&LibraryParams::new(2), &data, &[0.45 * scale], rule);
+            let mut opts = PredictOptions::new(rule);
+            opts.times = TimeGrid::Uniform { n_steps: 10 };
+            let p = lib
+                .predict(&[q * scale], &opts)
+                .unwrap_or_else(|e| panic!("scale {scale}, {rule:?}: {e}"));
+            assert!(all_finite(&p.theta) && all_finite(p.trajectory.mean.iter()));
+            let m = &p.trajectory.mean;
+            let end = m.row(m.nrows() - 1);
+            // The curve at t = 1: x = 1 + 0.01 sin 7, y = q + 0.01 cos 5 (times the scale).
+            let (x, y) = (1.0 + 0.01 * 7f64.sin(), q + 0.01 * 5f64.cos());
+            let err = ((end[0] / scale - x).abs()).max((end[1] / scale - y).abs());
+            assert!(
+                scale > 1.0 || err < 0.05,
+                "scale {scale}, {rule:?}: end point error {err:.2e} × scale"
+            );
         }
     }
 }
@@ -243,6 +297,8 @@ fn gp_with_almost_duplicate_inputs_and_no_noise() {
         signal_variance: 1.0,
         length_scales: vec![0.5],
         noise_variance: 0.0,
+        bias_variance: 0.0,
+        slope_variance: 0.0,
     };
     match GpParams::fixed(Kernel::SquaredExponential, &hyp).fit(&x, &y) {
         Ok(gp) => {

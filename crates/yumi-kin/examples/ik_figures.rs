@@ -27,7 +27,7 @@ fn main() {
     let y = Yumi::new().expect("model");
     let arm = Arm::Right;
     let (lo, hi) = (y.lower(arm), y.upper(arm));
-    let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+    let mut rng = chacha20::ChaCha8Rng::seed_from_u64(7);
     let q0 = y.preferred_posture(arm);
     let fk = per_call(1_000_000, || {
         black_box(y.fk_tcp(arm, black_box(&q0)));

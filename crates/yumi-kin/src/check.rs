@@ -13,6 +13,7 @@ use crate::yumi::{Arm, ArmJoints, Yumi};
 
 /// One waypoint: a TCP position in `yumi_body`, optionally with an orientation.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[non_exhaustive]
 pub struct Waypoint {
     /// TCP position, metres, `yumi_body`.
     pub position: Vector3<f64>,
@@ -21,6 +22,14 @@ pub struct Waypoint {
 }
 
 impl Waypoint {
+    /// A waypoint at `position` with an optional orientation.
+    pub fn new(position: Vector3<f64>, orientation: Option<UnitQuaternion<f64>>) -> Self {
+        Self {
+            position,
+            orientation,
+        }
+    }
+
     /// A position-only waypoint.
     pub fn position(p: Vector3<f64>) -> Self {
         Self {
@@ -47,7 +56,10 @@ impl Waypoint {
 }
 
 /// Options of [`Yumi::check_trajectory`].
+///
+/// Start from `CheckOptions::default()` and set fields (the struct is `#[non_exhaustive]`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[non_exhaustive]
 pub struct CheckOptions {
     /// IK parameters (defaults of [`IkParams`]).
     pub ik: IkParams,
@@ -79,6 +91,7 @@ impl Default for CheckOptions {
 
 /// Per-waypoint results.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[non_exhaustive]
 pub struct WaypointReport {
     /// Index in the trajectory.
     pub index: usize,
@@ -110,6 +123,7 @@ pub struct WaypointReport {
 
 /// The feasibility of a whole trajectory for one arm.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[non_exhaustive]
 pub struct FeasibilityReport {
     /// The arm that follows the trajectory.
     pub arm: Arm,

@@ -42,8 +42,10 @@ impl IkTarget {
     }
 }
 
-/// IK parameters. Defaults are documented per field.
+/// IK parameters. Defaults are documented per field; start from `IkParams::default()` and set
+/// fields (the struct is `#[non_exhaustive]`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[non_exhaustive]
 pub struct IkParams {
     /// Iteration cap per seed (default 100).
     pub max_iter: usize,
@@ -127,6 +129,7 @@ impl IkParams {
 /// The result of an IK solve. `joints` are in the order of the API that produced it (ABB
 /// axis order 1–7 for [`crate::Yumi`], chain order for [`SerialChain`]).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[non_exhaustive]
 pub struct IkSolution {
     /// Joint values, radians (metres for prismatic joints); always within the limits.
     pub joints: Vec<f64>,
@@ -264,7 +267,7 @@ impl SerialChain {
     }
 
     /// Cold IK: the seed first, then up to `params.n_restarts` seeds drawn uniformly within
-    /// the limits from `StdRng::seed_from_u64(params.rng_seed)`; returns the first converged
+    /// the limits from `ChaCha8Rng::seed_from_u64(params.rng_seed)`; returns the first converged
     /// solution or, failing that, the one with the smallest residual.
     ///
     /// # Errors
@@ -293,7 +296,7 @@ impl SerialChain {
         if best.converged {
             return best;
         }
-        let mut rng = rand::rngs::StdRng::seed_from_u64(params.rng_seed);
+        let mut rng = chacha20::ChaCha8Rng::seed_from_u64(params.rng_seed);
         let mut s = vec![0.0; self.n_dof()];
         let mut iterations = best.iterations;
         for r in 1..=params.n_restarts {

@@ -31,6 +31,12 @@ pub const GP_P: &[usize] = &[1, 30];
 pub const GP_N_QUERIES: usize = 1000;
 /// Experts per "library" fit at the paper's size (n = 4 rows, p = 30 outputs).
 pub const GP_N_EXPERTS: usize = 1000;
+/// Experts of one shared-hyperparameter fit (Eq. (14)): the paper's library of 12, and 1,000.
+pub const GP_SHARED_EXPERTS: &[usize] = &[12, 1000];
+/// Rows (demonstrations) per expert of the shared fit.
+pub const GP_SHARED_N: usize = 4;
+/// Input dimension of the shared fit (a planar task frame `[x, y, cos yaw, sin yaw]`).
+pub const GP_SHARED_D: usize = 4;
 
 // --- mp-bcm / mp-framework ---
 /// Experts fused by one single-query fusion (issue 4: the paper's M = 12, then 1,000 / 10,000).

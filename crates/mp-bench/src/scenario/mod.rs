@@ -1,9 +1,12 @@
-//! Seeded generators of the paper's three experiments (section 5) and the data types they share.
+//! Seeded generators of the paper's three experiments (section 5), of two scenarios of a different
+//! character (clustered datasets, test frames outside every cluster; issue 12) and the data types
+//! they share.
 //!
 //! Every generator is a pure function of its config (which holds the seed): the same config gives
 //! bit-identical demonstrations. The models, the noise and the constants are documented in
 //! `docs/experiments.md` and on each config field.
 
+pub mod clustered;
 pub mod nutplates;
 pub mod pick;
 pub mod rivets;

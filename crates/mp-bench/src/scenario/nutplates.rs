@@ -16,8 +16,8 @@
 //! `vision_sigma_deg` on α): the methods see the measurement, the error is taken against the true
 //! point, so it includes the vision error as in the paper's Fig. 16.
 
+use chacha20::ChaCha8Rng;
 use rand::SeedableRng;
-use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
 
 use super::pick::{
@@ -130,7 +130,7 @@ pub fn workcell(cfg: &NutplateConfig) -> Workcell {
 
 /// Generates the nutplate scenario.
 pub fn generate(cfg: &NutplateConfig) -> Scenario {
-    let mut rng = StdRng::seed_from_u64(cfg.seed);
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let start = Frame::spatial(cfg.home[0], cfg.home[1], cfg.home[2], 0.0);
     let pos3 = |f: &Frame| [f.position[0], f.position[1], f.position[2]];
     let datasets = (0..cfg.n_groups)

@@ -12,8 +12,8 @@
 //! covers its own neighbourhood of the block. **Queries**: every hole, with the noise-free pick
 //! motion to it as ground truth; the error that matters is at the end of the trajectory.
 
+use chacha20::ChaCha8Rng;
 use rand::SeedableRng;
-use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
 
 use super::pick::{
@@ -111,7 +111,7 @@ pub fn workcell(cfg: &RivetConfig) -> Workcell {
 
 /// Generates the rivet scenario.
 pub fn generate(cfg: &RivetConfig) -> Scenario {
-    let mut rng = StdRng::seed_from_u64(cfg.seed);
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let start = Frame::spatial(cfg.home[0], cfg.home[1], cfg.home[2], 0.0);
     let frame_of = |p: [f64; 3]| Frame::spatial(p[0], p[1], p[2], 0.0);
     let datasets = (0..cfg.n_groups.min(N_HOLES))

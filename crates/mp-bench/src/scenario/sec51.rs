@@ -13,8 +13,8 @@
 //! over the grid, one per quadrant in turn (left/right × near/far) so that the four queries
 //! probe different regions.
 
+use chacha20::ChaCha8Rng;
 use rand::SeedableRng;
-use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
 
 use super::{
@@ -25,7 +25,7 @@ use crate::geom::Frame;
 /// Parameters of the section 5.1 generator (defaults: the paper's sizes, our noise).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Sec51Config {
-    /// RNG seed; everything below is drawn from `StdRng::seed_from_u64(seed)`.
+    /// RNG seed; everything below is drawn from `ChaCha8Rng::seed_from_u64(seed)`.
     pub seed: u64,
     /// Number of datasets (paper: 12). At most 12 use distinct grid cells; more wrap around.
     pub n_datasets: usize,
@@ -101,7 +101,7 @@ pub fn hermite(start: &Frame, target: &Frame, n_steps: usize) -> Trajectory {
 
 /// Generates the section 5.1 scenario.
 pub fn generate(cfg: &Sec51Config) -> Scenario {
-    let mut rng = StdRng::seed_from_u64(cfg.seed);
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let start = origin_frame();
     let heading = |c: [f64; 2]| c[1].atan2(c[0]);
     let datasets = (0..cfg.n_datasets)

@@ -151,3 +151,94 @@ fn nutplate_queries_are_six_points_times_trials() {
         );
     }
 }
+
+#[test]
+fn clustered_is_deterministic_and_demos_end_near_their_frames() {
+    let cfg = clustered::ClusteredConfig::default();
+    let s = clustered::generate(&cfg);
+    assert_eq!(s, clustered::generate(&cfg));
+    assert_eq!((s.datasets.len(), s.n_demos(), s.tests.len()), (8, 40, 6));
+    for (k, d) in s.datasets.iter().enumerate() {
+        let c = clustered::cluster_centre(k);
+        for demo in &d.demos {
+            let off = [
+                demo.target.position[0] - c[0],
+                demo.target.position[1] - c[1],
+            ];
+            assert!(off.iter().all(|o| o.abs() <= cfg.cluster_half_width));
+            // The start is exact; the end is off by the end-point noise only (< 6 σ_e per axis).
+            assert!(dist(&demo.traj.points[0], &demo.start.position) < 1e-12);
+            let e = dist(demo.traj.end(), &demo.target.position);
+            assert!(e < 6.0 * cfg.end_sigma * 2f64.sqrt(), "{e}");
+        }
+    }
+    // The noise-free truth ends in the hole, arriving straight along the task frame's axis.
+    for t in &s.tests {
+        assert!(dist(t.truth.end(), &t.target.position) < 1e-12);
+        let n = t.truth.len();
+        let (a, b) = (&t.truth.points[n - 10], t.truth.end());
+        let dir = [b[0] - a[0], b[1] - a[1]];
+        let ax = t.target.x_axis();
+        let cross = dir[0] * ax[1] - dir[1] * ax[0];
+        assert!(cross.abs() < 1e-12 && dir[0] * ax[0] + dir[1] * ax[1] > 0.0);
+    }
+}
+
+#[test]
+fn noise_free_clustered_demo_equals_the_ground_truth() {
+    let cfg = clustered::ClusteredConfig {
+        time_warp: 0.0,
+        wobble_sigma: 0.0,
+        end_sigma: 0.0,
+        tremor_sigma: 0.0,
+        ..Default::default()
+    };
+    let s = clustered::generate(&cfg);
+    let demo = &s.datasets[5].demos[1];
+    assert_eq!(
+        demo.traj,
+        clustered::approach_insert(&cfg, &demo.start, &demo.target)
+    );
+}
+
+#[test]
+fn clustered_centre_tests_sit_at_the_exact_centre_of_their_dataset() {
+    let s = clustered::generate(&Default::default());
+    let centres: Vec<_> = s
+        .tests
+        .iter()
+        .filter(|t| t.label.starts_with("centre"))
+        .collect();
+    assert_eq!(centres.len(), 3);
+    for t in centres {
+        let name = t.label.trim_start_matches("centre ");
+        let d = s.datasets.iter().find(|d| d.name == name).unwrap();
+        let n = d.demos.len() as f64;
+        for a in 0..2 {
+            let m = d.demos.iter().map(|x| x.target.position[a]).sum::<f64>() / n;
+            assert!((t.target.position[a] - m).abs() < 1e-15);
+        }
+    }
+}
+
+#[test]
+fn outside_tests_are_outside_every_cluster() {
+    let cfg = clustered::ClusteredConfig::default();
+    let s = clustered::generate_outside(&cfg);
+    // Same library as the clustered scenario.
+    assert_eq!(s.datasets, clustered::generate(&cfg).datasets);
+    assert_eq!(s.tests.len(), cfg.n_outside_tests);
+    for t in &s.tests {
+        let nearest = s
+            .datasets
+            .iter()
+            .flat_map(|d| d.demos.iter())
+            .map(|d| dist(&d.target.position, &t.target.position))
+            .fold(f64::INFINITY, f64::min);
+        // 0.1 m from its cluster's centre, every cluster's demos within ±0.02 m of theirs.
+        assert!(
+            nearest > cfg.outside_distance - 0.02 * 2f64.sqrt(),
+            "{nearest}"
+        );
+    }
+}

@@ -12,7 +12,7 @@ fn truth() -> Gmm {
 }
 
 fn sample(g: &Gmm, n: usize, seed: u64) -> DMatrix<f64> {
-    g.sample(&mut StdRng::seed_from_u64(seed), n)
+    g.sample(&mut ChaCha8Rng::seed_from_u64(seed), n)
 }
 
 #[test]

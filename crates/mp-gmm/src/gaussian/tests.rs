@@ -1,7 +1,7 @@
 use super::*;
+use chacha20::ChaCha8Rng;
 use nalgebra::{dmatrix, dvector};
 use rand::SeedableRng;
-use rand::rngs::StdRng;
 
 fn g2() -> Gaussian {
     Gaussian::new(dvector![1.0, 2.0], dmatrix![2.0, 0.6; 0.6, 1.0]).unwrap()
@@ -76,7 +76,7 @@ fn product_of_gaussians_is_the_closed_form() {
 #[test]
 fn samples_have_the_right_moments() {
     let g = g2();
-    let mut rng = StdRng::seed_from_u64(7);
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
     let n = 20_000;
     let xs: Vec<DVector<f64>> = (0..n).map(|_| g.sample(&mut rng)).collect();
     let mean = xs.iter().fold(DVector::zeros(2), |a, x| a + x) / n as f64;

@@ -1,7 +1,7 @@
 use super::*;
+use chacha20::ChaCha8Rng;
 use nalgebra::{dmatrix, dvector};
 use rand::SeedableRng;
-use rand::rngs::StdRng;
 
 fn two() -> Gmm {
     let a = Gaussian::new(dvector![0.0, 0.0], dmatrix![1.0, 0.3; 0.3, 0.5]).unwrap();
@@ -12,7 +12,7 @@ fn two() -> Gmm {
 #[test]
 fn log_likelihood_is_the_sum_of_point_densities() {
     let g = two();
-    let data = g.sample(&mut StdRng::seed_from_u64(3), 500);
+    let data = g.sample(&mut ChaCha8Rng::seed_from_u64(3), 500);
     let direct: f64 = (0..500)
         .map(|i| {
             let x: Vec<f64> = data.row(i).iter().copied().collect();

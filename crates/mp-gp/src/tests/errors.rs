@@ -125,6 +125,8 @@ fn duplicate_inputs_without_noise_are_singular() {
         signal_variance: 1.0,
         length_scales: vec![1.0],
         noise_variance: 0.0,
+        bias_variance: 0.0,
+        slope_variance: 0.0,
     };
     let dup = Err(GpError::DuplicateInputs {
         first: 0,

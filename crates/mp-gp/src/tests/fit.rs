@@ -137,6 +137,8 @@ fn failing_objective_is_rejected_and_counted() {
         signal_variance: 1.0,
         length_scales: vec![1e4],
         noise_variance: 0.0,
+        bias_variance: 0.0,
+        slope_variance: 0.0,
     };
     let params = GpParams::default()
         .noise_variance(Tuning::Fixed(0.0))
@@ -184,6 +186,8 @@ fn jitter_repairs_a_nearly_singular_noise_free_matrix() {
         signal_variance: 1.0,
         length_scales: vec![10.0],
         noise_variance: 0.0,
+        bias_variance: 0.0,
+        slope_variance: 0.0,
     };
     let gp = Gp::with_hyperparameters(Kernel::SquaredExponential, h, &x, &y, &OutputScaling::None)
         .unwrap();

@@ -1,6 +1,7 @@
 //! Unit tests of mp-gp: closed forms, a dense reference, finite differences, invariants, errors.
 
 mod analytic;
+mod basis;
 mod errors;
 mod fit;
 mod gradient;
@@ -39,6 +40,8 @@ pub(crate) fn hyp(d: usize) -> Hyperparameters {
         signal_variance: 1.3,
         length_scales: (0..d).map(|k| 0.6 + 0.25 * k as f64).collect(),
         noise_variance: 0.04,
+        bias_variance: 0.0,
+        slope_variance: 0.0,
     }
 }
 

@@ -59,6 +59,23 @@ proptest! {
     }
 
     #[test]
+    fn latent_variance_within_zero_and_prior_at_the_query_with_a_basis(
+        kernel in kernel(),
+        (x, y) in dataset(6, 2, 2),
+        log_h in prop::collection::vec(-3.0..3.0f64, 6),
+        q in prop::collection::vec(-40.0..40.0f64, 2),
+    ) {
+        let mut h = Hyperparameters::from_log_with_basis(&log_h);
+        h.noise_variance = h.noise_variance.max(1e-6);
+        let gp = Gp::with_hyperparameters(kernel, h.clone(), &x, &y, &OutputScaling::Standardize).unwrap();
+        let prior = gp.prior_variance_at(&q).unwrap();
+        let p = gp.predict(&q).unwrap();
+        prop_assert!(p.latent_variance >= 0.0);
+        prop_assert!(p.latent_variance <= prior * (1.0 + 1e-12), "{} > {}", p.latent_variance, prior);
+        prop_assert!(p.mean.iter().all(|m| m.is_finite()));
+    }
+
+    #[test]
     fn lml_finite_for_any_in_bounds_hyperparameters(
         kernel in kernel(),
         (x, y) in dataset(5, 3, 2),

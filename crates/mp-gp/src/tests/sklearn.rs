@@ -45,6 +45,8 @@ fn lml_and_gradient_match_scikit_learn() {
         signal_variance: 1.3,
         length_scales: vec![0.6, 0.85],
         noise_variance: 0.04,
+        bias_variance: 0.0,
+        slope_variance: 0.0,
     };
     let reference: [(Kernel, f64, [f64; 4]); 3] = [
         (
@@ -122,6 +124,8 @@ fn fitted_model_matches_scikit_learn() {
             signal_variance: 1.0,
             length_scales: vec![1.0, 1.0],
             noise_variance: 0.1,
+            bias_variance: 0.0,
+            slope_variance: 0.0,
         };
         let gp = GpParams::new(kernel)
             .initial(start)

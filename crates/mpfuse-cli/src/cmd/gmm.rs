@@ -3,10 +3,10 @@
 use std::process::ExitCode;
 
 use mpfuse::gmm::{GmmParams, Init};
-use mpfuse::models::{GmmModel, column_range, linspace, table_matrix};
+use mpfuse::models::{GmmModel, column_range, table_matrix};
 use serde_json::json;
 
-use super::{emit_trajectory, trajectory_from};
+use super::emit_trajectory;
 use crate::cli::{GmmFitArgs, GmmRegressArgs, InitArg};
 use crate::out::{CliError, CliResult, print_json, rows, save_model};
 
@@ -86,18 +86,7 @@ pub fn regress(a: &GmmRegressArgs, json: bool) -> CliResult<ExitCode> {
     if a.steps == 0 {
         return Err(CliError::Usage("--steps must be at least 1".into()));
     }
-    let lo = a.from.unwrap_or(model.input_range[0]);
-    let hi = a.to.unwrap_or(model.input_range[1]);
-    let t = linspace(lo, hi, a.steps);
-    let gmr = model.gmm.gmr(&[0])?;
-    let inputs = mpfuse::nalgebra::DMatrix::from_column_slice(t.len(), 1, &t);
-    let batch = gmr.predict_batch(&inputs)?;
-    let traj = trajectory_from(
-        &model.columns[1..],
-        &t,
-        batch.means_row_major(),
-        batch.covs_row_major(),
-    );
+    let traj = model.regress(a.from, a.to, a.steps)?;
     let doc = serde_json::to_value(&traj).unwrap_or_default();
     let rapid = super::rapid_options(
         &crate::cli::RapidArgs {

@@ -47,6 +47,8 @@ pub fn fit(a: &GpFitArgs, json: bool) -> CliResult<ExitCode> {
                 signal_variance: sf2,
                 length_scales: ls.0.clone(),
                 noise_variance: sn2,
+                bias_variance: 0.0,
+                slope_variance: 0.0,
             };
             Gp::with_hyperparameters(kernel, hyp, &x, &y, &scaling)?
         }

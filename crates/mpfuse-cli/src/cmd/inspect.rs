@@ -18,32 +18,10 @@ pub fn inspect(a: &InspectArgs, json: bool) -> CliResult<ExitCode> {
         (Some(h), h.kind)
     };
     let summary: Value = match file_kind {
-        PayloadKind::Gmm => {
-            let m: GmmModel = load_model(path)?;
-            json!({
-                "columns": m.columns, "n_components": m.gmm.n_components(), "dim": m.gmm.dim(),
-                "weights": m.gmm.weights(), "input_range": m.input_range,
-            })
-        }
-        PayloadKind::Gp => {
-            let m: GpModel = load_model(path)?;
-            json!({
-                "inputs": m.input_columns, "outputs": m.output_columns,
-                "n_samples": m.gp.n_samples(), "kernel": format!("{:?}", m.gp.kernel()),
-                "log_marginal_likelihood": m.gp.log_marginal_likelihood(),
-            })
-        }
-        PayloadKind::Library => {
-            let m: LibraryModel = load_model(path)?;
-            m.summary()
-        }
-        PayloadKind::TpGmm => {
-            let m: TpGmmModel = load_model(path)?;
-            json!({
-                "columns": m.columns, "n_components": m.model.n_components(),
-                "n_frames": m.model.n_frames(), "dim": m.model.dim(), "input_range": m.input_range,
-            })
-        }
+        PayloadKind::Gmm => load_model::<GmmModel>(path)?.summary(),
+        PayloadKind::Gp => load_model::<GpModel>(path)?.summary(),
+        PayloadKind::Library => load_model::<LibraryModel>(path)?.summary(),
+        PayloadKind::TpGmm => load_model::<TpGmmModel>(path)?.summary(),
         other => json!({ "kind": other.name() }),
     };
     let doc = json!({

@@ -7,11 +7,11 @@ use mpfuse::framework::{
     BandMethod, CommunicationParams, FusionRule, HyperMode, LibraryParams, PredictOptions, TimeGrid,
 };
 use mpfuse::io::Manifest;
-use mpfuse::models::{LibraryModel, io_trajectory};
+use mpfuse::models::LibraryModel;
 use serde_json::json;
 
 use super::{emit_trajectory, rapid_options};
-use crate::cli::{FusionArg, HyperArg, PredictArgs, TrainArgs};
+use crate::cli::{Components, FusionArg, HyperArg, PredictArgs, PresetArg, TrainArgs};
 use crate::out::{CliError, CliResult, print_json, save_model};
 
 /// Largest communication subset drawn for GRBCM.
@@ -26,13 +26,25 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
     });
     let manifest = Manifest::load(&a.manifest)?;
     let n_demos: usize = manifest.datasets.iter().map(|d| d.demos.len()).sum();
-    let mut params = LibraryParams::new(a.components);
+    let k = match a.components {
+        Components::Fixed(k) => k,
+        Components::Auto => 3,
+    };
+    let mut params = match a.preset {
+        PresetArg::Default => LibraryParams::new(k),
+        PresetArg::Paper => LibraryParams::paper(k),
+    };
+    if a.components == Components::Auto {
+        params.select_k = Some((2, 10));
+    }
     params.seed = a.seed;
     params.n_threads = a.threads;
-    params.hyper_mode = match a.hyper {
-        HyperArg::PerExpert => HyperMode::PerExpert,
-        HyperArg::Shared => HyperMode::Shared,
-    };
+    if let Some(h) = a.hyper {
+        params.hyper_mode = match h {
+            HyperArg::PerExpert => HyperMode::PerExpert,
+            HyperArg::Shared => HyperMode::Shared,
+        };
+    }
     // A communication expert makes `--fusion grbcm` available; it needs demonstrations to spare.
     if n_demos >= 4 {
         params.communication = Some(CommunicationParams {
@@ -44,7 +56,11 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
         pb.set_message(format!(
             "training {} experts on {n_demos} demonstrations (K = {})",
             manifest.datasets.len(),
-            a.components
+            if params.select_k.is_some() {
+                "auto".to_string()
+            } else {
+                k.to_string()
+            }
         ));
     }
     let model = LibraryModel::train(&manifest, &params);
@@ -54,12 +70,17 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
     let model = model?;
     save_model(&a.output, &model)?;
     let report = model.library.report();
+    let lib = &model.library;
+    let k_chosen = lib.params().n_components;
     if json {
         print_json(&json!({
             "model": a.output.display().to_string(),
             "n_experts": model.library.n_experts(),
             "n_demos": n_demos,
-            "n_components": a.components,
+            "n_components": k_chosen,
+            "k_selection": report.k_selection,
+            "preset": format!("{:?}", a.preset).to_lowercase(),
+            "frames": lib.frames().per_component,
             "datasets": model.meta.datasets,
             "log_marginal_likelihood": report.log_marginal_likelihood,
             "gmm_not_converged": report.gmm_not_converged,
@@ -67,11 +88,23 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
         }));
     } else {
         outln!(
-            "trained {} experts on {n_demos} demonstrations (K = {}) → {}",
+            "trained {} experts on {n_demos} demonstrations (K = {k_chosen}, preset {}) → {}",
             model.library.n_experts(),
-            a.components,
+            format!("{:?}", a.preset).to_lowercase(),
             a.output.display()
         );
+        if !report.k_selection.is_empty() {
+            let table: Vec<String> = report
+                .k_selection
+                .iter()
+                .map(|(k, b)| format!("K={k}: {b:.1}"))
+                .collect();
+            outln!(
+                "  K by BIC (summed over demonstrations): {}",
+                table.join(", ")
+            );
+        }
+        outln!("  components' frames: {:?}", lib.frames().per_component);
         for (k, name) in model.meta.datasets.iter().enumerate() {
             outln!(
                 "  expert {k} `{name}`: {} demos, log marginal likelihood {:.3}",
@@ -125,22 +158,11 @@ pub fn predict(a: &PredictArgs, json: bool) -> CliResult<ExitCode> {
     if a.steps == 0 {
         return Err(CliError::Usage("--steps must be at least 1".into()));
     }
-    let opts = PredictOptions {
-        rule: rule_of(a.fusion),
-        times: TimeGrid::Uniform { n_steps: a.steps },
-        band: a.band.then_some(BandMethod::SigmaPoints),
-    };
-    let pred = model.library.predict(task, &opts)?;
+    let mut opts = PredictOptions::new(rule_of(a.fusion));
+    opts.times = TimeGrid::Uniform { n_steps: a.steps };
+    opts.band = a.band.then_some(BandMethod::SigmaPoints);
+    let (pred, mut traj) = model.predict_trajectory(task, &opts)?;
     let yaw = model.yaw_of(task);
-    let mut traj = io_trajectory(&pred.trajectory, &model.meta.columns[1..]);
-    if let Some(band) = &pred.band {
-        let banded = mpfuse::framework::Trajectory {
-            times: pred.trajectory.times.clone(),
-            mean: band.mean.clone(),
-            cov: band.cov.clone(),
-        };
-        traj = io_trajectory(&banded, &model.meta.columns[1..]);
-    }
     let rapid = rapid_options(
         &a.rapid,
         yaw,

@@ -58,12 +58,11 @@ fn rapid_options(args: &RapidArgs, yaw: Option<f64>, comment: String) -> CliResu
         }
         None => mpfuse::io::quat_from_yaw(yaw.unwrap_or(0.0)),
     };
-    Ok(RapidOptions {
-        orientation,
-        plane_z_m: args.z,
-        comment,
-        ..RapidOptions::default()
-    })
+    let mut opts = RapidOptions::default();
+    opts.orientation = orientation;
+    opts.plane_z_m = args.z;
+    opts.comment = comment;
+    Ok(opts)
 }
 
 /// Writes a trajectory in the chosen format to `output` (or stdout). With `--json` and no output
@@ -79,7 +78,7 @@ fn emit_trajectory(
 ) -> CliResult<()> {
     let fmt = traj_format(format, output);
     let text = match fmt {
-        TrajFormat::Csv => traj.to_csv(),
+        TrajFormat::Csv => traj.to_csv()?,
         TrajFormat::Json => traj.to_json() + "\n",
         TrajFormat::Rapid => {
             let mut rapid = rapid.clone();
@@ -96,19 +95,4 @@ fn emit_trajectory(
         write_output(None, &text)?;
     }
     Ok(())
-}
-
-/// A trajectory from row-major means and covariances (`n_out` values / `n_out²` values per step).
-fn trajectory_from(columns: &[String], t: &[f64], means: &[f64], covs: &[f64]) -> Trajectory {
-    let d = columns.len();
-    Trajectory {
-        columns: columns.to_vec(),
-        t: t.to_vec(),
-        mean: means.chunks(d).map(<[f64]>::to_vec).collect(),
-        covariance: covs
-            .chunks(d * d)
-            .map(|c| c.chunks(d).map(<[f64]>::to_vec).collect())
-            .collect(),
-        orientation: None,
-    }
 }

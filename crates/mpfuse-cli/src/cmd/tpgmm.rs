@@ -3,13 +3,12 @@
 use std::process::ExitCode;
 
 use mpfuse::io::Manifest;
-use mpfuse::models::{TpGmmModel, column_range, linspace, table_matrix, tp_frame};
-use mpfuse::nalgebra::{Matrix3, Quaternion, UnitQuaternion};
-use mpfuse::tpgmm::{Frame, TpDemonstration, TpGmmInit, TpGmmParams};
+use mpfuse::models::{TpGmmModel, column_range, table_matrix, tp_frame};
+use mpfuse::tpgmm::{TpDemonstration, TpGmmInit, TpGmmParams};
 use serde_json::json;
 
 use super::{emit_trajectory, rapid_options};
-use crate::cli::{InitArg, TpgmmFitArgs, TpgmmReproduceArgs};
+use crate::cli::{TpInitArg, TpPresetArg, TpgmmFitArgs, TpgmmReproduceArgs};
 use crate::out::{CliError, CliResult, print_json, save_model};
 
 pub fn fit(a: &TpgmmFitArgs, json: bool) -> CliResult<ExitCode> {
@@ -55,15 +54,7 @@ pub fn fit(a: &TpgmmFitArgs, json: bool) -> CliResult<ExitCode> {
             demos.push(TpDemonstration::new(table_matrix(&demo.table), frames));
         }
     }
-    let params = TpGmmParams {
-        n_components: a.components,
-        init: match a.init {
-            InitArg::Kmeans => TpGmmInit::KMeans,
-            InitArg::Time => TpGmmInit::TimeBins,
-        },
-        seed: a.seed,
-        ..TpGmmParams::default()
-    };
+    let params = fit_params(a);
     let model = params.fit(&demos)?;
     let report = model.report().clone();
     let file = TpGmmModel {
@@ -81,6 +72,22 @@ pub fn fit(a: &TpgmmFitArgs, json: bool) -> CliResult<ExitCode> {
             "mean_log_likelihood": report.final_log_likelihood,
             "n_iter": report.n_iter,
             "converged": report.converged,
+            "settings": {
+                "preset": match a.preset {
+                    TpPresetArg::Default => "default",
+                    TpPresetArg::Pbdlib => "pbdlib",
+                },
+                "init": match params.init {
+                    TpGmmInit::KMeans => "kmeans",
+                    TpGmmInit::TimeBins => "time",
+                    TpGmmInit::SampleBins => "bins",
+                },
+                "reg_covar": params.reg_covar,
+                "init_reg": params.init_reg,
+                "tol": params.tol,
+                "min_iter": params.min_iter,
+                "max_iter": params.max_iter,
+            },
             "model": a.output.display().to_string(),
         }));
     } else {
@@ -101,35 +108,31 @@ pub fn fit(a: &TpgmmFitArgs, json: bool) -> CliResult<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// A frame from `x,y,yaw` (2-D) or `x,y,z,qw,qx,qy,qz` (3-D).
-fn frame_from(v: &[f64], dim: usize) -> CliResult<Frame> {
-    match (v.len(), dim) {
-        (3, 3) => Ok(Frame::planar([v[0], v[1]], v[2])),
-        (7, 4) => {
-            let q = Quaternion::new(v[3], v[4], v[5], v[6]);
-            if q.norm() < 1e-12 {
-                return Err(CliError::Usage("frame quaternion has zero norm".into()));
-            }
-            let r: Matrix3<f64> = UnitQuaternion::from_quaternion(q)
-                .to_rotation_matrix()
-                .into_inner();
-            Ok(Frame::spatial_from_matrix([v[0], v[1], v[2]], &r))
-        }
-        (n, _) => Err(CliError::Usage(format!(
-            "--frame has {n} values; this model is {}-D and needs {}",
-            dim - 1,
-            if dim == 3 {
-                "x,y,yaw"
-            } else {
-                "x,y,z,qw,qx,qy,qz"
-            }
-        ))),
+/// The EM settings: the preset, then every flag given.
+fn fit_params(a: &TpgmmFitArgs) -> TpGmmParams {
+    let base = match a.preset {
+        TpPresetArg::Default => TpGmmParams::default(),
+        TpPresetArg::Pbdlib => TpGmmParams::pbdlib(),
+    };
+    TpGmmParams {
+        n_components: a.components,
+        init: match a.init {
+            None => base.init,
+            Some(TpInitArg::Kmeans) => TpGmmInit::KMeans,
+            Some(TpInitArg::Time) => TpGmmInit::TimeBins,
+            Some(TpInitArg::Bins) => TpGmmInit::SampleBins,
+        },
+        reg_covar: a.reg_covar.unwrap_or(base.reg_covar),
+        init_reg: a.init_reg.unwrap_or(base.init_reg),
+        tol: a.tol.unwrap_or(base.tol),
+        min_iter: a.min_iter.unwrap_or(base.min_iter),
+        max_iter: a.max_iter.unwrap_or(base.max_iter),
+        seed: a.seed,
     }
 }
 
 pub fn reproduce(a: &TpgmmReproduceArgs, json: bool) -> CliResult<ExitCode> {
     let file: TpGmmModel = mpfuse::io::load_model(&a.model)?;
-    let dim = file.model.dim();
     if a.frames.len() != file.model.n_frames() {
         return Err(CliError::Usage(format!(
             "the model has {} frames, {} --frame given",
@@ -143,23 +146,12 @@ pub fn reproduce(a: &TpgmmReproduceArgs, json: bool) -> CliResult<ExitCode> {
     let frames = a
         .frames
         .iter()
-        .map(|f| frame_from(&f.0, dim))
-        .collect::<CliResult<Vec<_>>>()?;
-    let t = linspace(file.input_range[0], file.input_range[1], a.steps);
-    let rep = file.model.reproduce(&frames, &t)?;
-    let n_out = rep.n_out();
-    let means: Vec<f64> = (0..rep.n_steps())
-        .flat_map(|s| rep.mean(s).iter().copied().collect::<Vec<_>>())
-        .collect();
-    let covs: Vec<f64> = (0..rep.n_steps())
-        .flat_map(|s| {
-            let c = rep.cov(s);
-            (0..n_out)
-                .flat_map(move |i| (0..n_out).map(move |j| c[(i, j)]))
-                .collect::<Vec<_>>()
+        .map(|f| {
+            file.frame(&f.0)
+                .map_err(|e| CliError::Usage(format!("--frame: {e}")))
         })
-        .collect();
-    let traj = super::trajectory_from(&file.columns[1..], &t, &means, &covs);
+        .collect::<CliResult<Vec<_>>>()?;
+    let traj = file.reproduce_trajectory(&frames, a.steps)?;
     // The last frame is the task frame by convention (docs/formats.md).
     let yaw = a.frames.last().filter(|f| f.0.len() == 3).map(|f| f.0[2]);
     let rapid = rapid_options(

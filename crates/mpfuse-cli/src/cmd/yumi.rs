@@ -3,9 +3,7 @@
 use std::process::ExitCode;
 
 use mpfuse::nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
-use mpfuse::yumi::{
-    Arm, ArmJoints, CheckOptions, IkParams, IkTarget, Scene, Waypoint, Yumi, YumiError,
-};
+use mpfuse::yumi::{Arm, ArmJoints, CheckOptions, IkParams, IkTarget, Scene, Yumi, YumiError};
 use serde_json::json;
 
 use crate::cli::{ArmArg, CheckArgs, FkArgs, IkArgs};
@@ -202,16 +200,10 @@ pub fn check(a: &CheckArgs, json: bool) -> CliResult<ExitCode> {
                 .orientation
                 .unwrap_or_else(|| mpfuse::io::quat_from_yaw(0.0)),
         };
-        Some(unit_quat(&q, "--orientation")?)
+        unit_quat(&q, "--orientation")?;
+        Some(q)
     };
-    let waypoints: Vec<Waypoint> = traj
-        .points_3d(a.rapid.z)
-        .iter()
-        .map(|p| Waypoint {
-            position: Vector3::new(p[0], p[1], p[2]),
-            orientation,
-        })
-        .collect();
+    let waypoints = mpfuse::models::waypoints(&traj, a.rapid.z, orientation)?;
     let yumi = Yumi::new()?;
     let arm = arm_of(a.rapid.arm);
     let report = yumi.check_trajectory(arm, &waypoints, &scene, &CheckOptions::default())?;
@@ -295,19 +287,10 @@ pub fn ik_joints_deg(
     }
     let yumi = Yumi::new()?;
     let arm = arm_of(arm);
-    let orientation = unit_quat(&rapid.orientation, "orientation")?;
-    let waypoints: Vec<Waypoint> = traj
-        .points_3d(rapid.plane_z_m)
-        .iter()
-        .map(|p| Waypoint {
-            position: Vector3::new(p[0], p[1], p[2]),
-            orientation: Some(orientation),
-        })
-        .collect();
-    let options = CheckOptions {
-        check_collisions: false,
-        ..CheckOptions::default()
-    };
+    unit_quat(&rapid.orientation, "orientation")?;
+    let waypoints = mpfuse::models::waypoints(traj, rapid.plane_z_m, Some(rapid.orientation))?;
+    let mut options = CheckOptions::default();
+    options.check_collisions = false;
     let report = yumi.check_trajectory(arm, &waypoints, &Scene::empty(), &options)?;
     if report.n_reached < report.n_waypoints {
         eprintln!(

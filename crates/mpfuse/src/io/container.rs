@@ -5,7 +5,7 @@
 //! | offset | size | field |
 //! |---|---|---|
 //! | 0 | 8 | magic `b"MPFUSE\x00M"` |
-//! | 8 | 2 | format version (currently 1) |
+//! | 8 | 2 | format version (currently 2; version 1 files are refused with a typed error) |
 //! | 10 | 2 | payload kind ([`PayloadKind`]) |
 //! | 12 | 8 | payload length in bytes |
 //! | 20 | 4 | CRC32 (IEEE, `crc32fast`) of the payload |
@@ -25,8 +25,14 @@ use crate::error::{MpfuseError, Result};
 
 /// The 8 magic bytes every mpfuse model file starts with.
 pub const MAGIC: [u8; 8] = *b"MPFUSE\x00M";
-/// The container format version this build writes and the newest it reads.
-pub const FORMAT_VERSION: u16 = 1;
+/// The container format version this build writes and the only one it reads. Version 2
+/// (issue 12): libraries store frames, per-entry experts and task scaling, and GP
+/// hyperparameters a linear basis; version 1 files are refused with
+/// [`ModelFileError::OlderVersion`] (retrain from the manifest).
+pub const FORMAT_VERSION: u16 = 2;
+
+/// The oldest container format version this build reads.
+pub const OLDEST_READABLE_VERSION: u16 = 2;
 /// Size of the fixed header in bytes.
 pub const HEADER_LEN: usize = 24;
 /// Largest payload accepted (256 MiB); also bincode's decode limit.
@@ -122,6 +128,18 @@ pub enum ModelFileError {
         /// Newest version this build reads.
         supported: u16,
     },
+    /// The file was written by an older mpfuse whose payloads this build cannot decode.
+    #[error(
+        "model file format version {found} was written by an older mpfuse (this build reads version {oldest} to {supported}); retrain the model from its manifest with `mpfuse train`"
+    )]
+    OlderVersion {
+        /// Version in the file.
+        found: u16,
+        /// Oldest version this build reads.
+        oldest: u16,
+        /// Newest version this build reads.
+        supported: u16,
+    },
     /// Format version 0 is not a valid version.
     #[error("invalid model file format version {found}")]
     BadVersion {
@@ -198,6 +216,7 @@ pub enum ModelFileError {
 
 /// What the header of a model file says (see [`read_header`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[non_exhaustive]
 pub struct Header {
     /// Format version.
     pub version: u16,
@@ -272,6 +291,13 @@ pub fn parse_header(head: &[u8], file_len: u64) -> Result<Header, ModelFileError
     if version > FORMAT_VERSION {
         return Err(ModelFileError::NewerVersion {
             found: version,
+            supported: FORMAT_VERSION,
+        });
+    }
+    if version < OLDEST_READABLE_VERSION {
+        return Err(ModelFileError::OlderVersion {
+            found: version,
+            oldest: OLDEST_READABLE_VERSION,
             supported: FORMAT_VERSION,
         });
     }
@@ -464,7 +490,7 @@ struct JsonExport<T> {
     model: T,
 }
 
-/// The JSON export of a model: `{"mpfuse_format": 1, "kind": "gmm", "model": {...}}`.
+/// The JSON export of a model: `{"mpfuse_format": 2, "kind": "gmm", "model": {...}}`.
 ///
 /// # Errors
 /// [`ModelFileError::Json`] if serialisation fails.
@@ -491,6 +517,13 @@ pub fn import_json<T: ModelPayload>(text: &str) -> Result<T, ModelFileError> {
     if export.mpfuse_format > FORMAT_VERSION {
         return Err(ModelFileError::NewerVersion {
             found: export.mpfuse_format,
+            supported: FORMAT_VERSION,
+        });
+    }
+    if export.mpfuse_format < OLDEST_READABLE_VERSION {
+        return Err(ModelFileError::OlderVersion {
+            found: export.mpfuse_format,
+            oldest: OLDEST_READABLE_VERSION,
             supported: FORMAT_VERSION,
         });
     }

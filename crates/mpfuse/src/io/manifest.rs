@@ -18,6 +18,7 @@ pub const MANIFEST_VERSION: u32 = 1;
 /// any invertible matrix); none means the identity.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+#[non_exhaustive]
 pub struct FrameSpec {
     /// Origin of the frame (`b`), in the demonstrations' units.
     pub position: Vec<f64>,
@@ -33,6 +34,32 @@ pub struct FrameSpec {
 }
 
 impl FrameSpec {
+    /// A frame at `position` without rotation.
+    pub fn at(position: Vec<f64>) -> Self {
+        Self {
+            position,
+            yaw: None,
+            quaternion: None,
+            matrix: None,
+        }
+    }
+
+    /// A frame at `position` rotated by `yaw` radians about z.
+    pub fn with_yaw(position: Vec<f64>, yaw: f64) -> Self {
+        Self {
+            yaw: Some(yaw),
+            ..Self::at(position)
+        }
+    }
+
+    /// A frame with a general matrix `A` (row-major) at `position`.
+    pub fn with_matrix(position: Vec<f64>, matrix: Vec<Vec<f64>>) -> Self {
+        Self {
+            matrix: Some(matrix),
+            ..Self::at(position)
+        }
+    }
+
     /// The frame's `(A, b)` with `A` row-major `dim × dim`.
     ///
     /// # Errors
@@ -81,9 +108,66 @@ impl FrameSpec {
     }
 }
 
+/// The declared mapping from a task vector to its task frame (the framework's
+/// [`TaskFrameMap`](mp_framework::TaskFrameMap)), e.g.
+/// `task_frame = { position = [0, 1], yaw = [2, 3] }`: the frame's origin is
+/// `(Q[0], Q[1], 0) × position_scale`, its yaw `atan2(Q[3], Q[2])`. With it, Θ is written in task
+/// frames and `predict --task` needs nothing else.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskFrameSpec {
+    /// Index in `task` of each origin coordinate (at most the number of positions).
+    pub position: Vec<usize>,
+    /// `[cos_index, sin_index]` of the yaw, if it is given as a unit vector.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub yaw: Option<[usize; 2]>,
+    /// Index of the yaw if it is given as an angle (exclusive with `yaw`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub yaw_angle: Option<usize>,
+    /// Whether `yaw_angle` is in degrees (default radians).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub yaw_degrees: bool,
+    /// Factor from the task's position units to the demonstrations' (default 1; 0.001 for a
+    /// task in mm and trajectories in m).
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub position_scale: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+fn is_one(v: &f64) -> bool {
+    *v == 1.0
+}
+
+impl TaskFrameSpec {
+    /// The framework's map.
+    ///
+    /// # Errors
+    /// A message if both `yaw` and `yaw_angle` are given.
+    pub fn map(&self) -> std::result::Result<mp_framework::TaskFrameMap, String> {
+        use mp_framework::Orientation;
+        let orientation = match (self.yaw, self.yaw_angle) {
+            (Some(_), Some(_)) => return Err("give `yaw` or `yaw_angle`, not both".into()),
+            (Some([cos, sin]), None) => Orientation::CosSin { cos, sin },
+            (None, Some(index)) => Orientation::Angle {
+                index,
+                degrees: self.yaw_degrees,
+            },
+            (None, None) => Orientation::None,
+        };
+        Ok(
+            mp_framework::TaskFrameMap::new(self.position.clone(), orientation)
+                .with_position_scale(self.position_scale),
+        )
+    }
+}
+
 /// One demonstration in a manifest.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+#[non_exhaustive]
 pub struct DemoSpec {
     /// The demonstration file (CSV or `.npy`); relative paths resolve against the manifest's folder.
     pub file: PathBuf,
@@ -97,6 +181,7 @@ pub struct DemoSpec {
 /// One movement-primitive dataset: a name and its demonstrations.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+#[non_exhaustive]
 pub struct DatasetSpec {
     /// A name unique in the library.
     pub name: String,
@@ -107,6 +192,7 @@ pub struct DatasetSpec {
 /// A library manifest, as parsed (paths already resolved against the manifest's folder).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+#[non_exhaustive]
 pub struct Manifest {
     /// Format version (currently 1).
     pub format: u32,
@@ -123,12 +209,17 @@ pub struct Manifest {
     /// for the orientation of exported RAPID targets.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub task_yaw: Option<[usize; 2]>,
+    /// The task frame as a function of the task vector (see [`TaskFrameSpec`]); used to write
+    /// Θ in task frames. `task_yaw` alone still works for RAPID export.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub task_frame: Option<TaskFrameSpec>,
     /// The datasets.
     pub datasets: Vec<DatasetSpec>,
 }
 
 /// A demonstration with its data loaded.
 #[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
 pub struct ManifestDemo {
     /// What the manifest says about it.
     pub spec: DemoSpec,
@@ -138,6 +229,7 @@ pub struct ManifestDemo {
 
 /// A dataset with its demonstrations loaded.
 #[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
 pub struct ManifestDataset {
     /// The dataset's name.
     pub name: String,
@@ -247,6 +339,12 @@ impl Manifest {
                 "`task_yaw` {yaw:?} is out of range for tasks of {} values",
                 n_task.unwrap_or(0)
             )));
+        }
+        if let Some(tf) = &m.task_frame {
+            let map = tf.map().map_err(|e| bad(format!("task_frame: {e}")))?;
+            let n_out = 3; // outputs are known once the files are read; the framework re-checks
+            map.validate(n_task.unwrap_or(0), n_out)
+                .map_err(|e| bad(format!("task_frame: {e}")))?;
         }
         Ok(m)
     }

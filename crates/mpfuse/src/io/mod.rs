@@ -15,13 +15,15 @@ use std::path::{Path, PathBuf};
 
 pub use container::{
     FORMAT_VERSION, HEADER_LEN, Header, MAGIC, MAX_PAYLOAD_BYTES, ModelFileError, ModelPayload,
-    PayloadKind, decode, encode, export_json, import_json, load_model, open, parse_header,
-    read_header, save_model, to_json,
+    OLDEST_READABLE_VERSION, PayloadKind, decode, encode, export_json, import_json, load_model,
+    open, parse_header, read_header, save_model, to_json,
 };
 pub use manifest::{
     DatasetSpec, DemoSpec, FrameSpec, MANIFEST_VERSION, Manifest, ManifestDataset, ManifestDemo,
+    TaskFrameSpec,
 };
 pub use table::{Table, read_csv, read_npy, read_table};
+pub(crate) use trajectory::check_column_names;
 pub use trajectory::{RapidOptions, Trajectory, quat_from_yaw, rapid_module, read_trajectory};
 
 use crate::error::{MpfuseError, Result};

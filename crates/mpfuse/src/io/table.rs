@@ -6,6 +6,7 @@ use crate::error::{MpfuseError, Result};
 
 /// A numeric table read from a file: named columns, rows of finite `f64`.
 #[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
 pub struct Table {
     /// The file it was read from (for error messages).
     pub path: PathBuf,

@@ -10,7 +10,13 @@ use crate::error::{MpfuseError, Result};
 
 /// A trajectory over time: for each step `t[i]`, a mean position and (optionally) its covariance.
 /// Positions are in the demonstrations' units (metres in the YuMi's base frame for `check` and RAPID).
+///
+/// Build one with [`Trajectory::new`] or [`Trajectory::from_row_major`] (both check shapes,
+/// names and finiteness); the fields stay public for reading, and every writer
+/// ([`Trajectory::to_csv`], [`rapid_module`]) re-checks them, so an inconsistent value is an
+/// error, never a panic or a corrupt file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub struct Trajectory {
     /// Names of the position coordinates (`["x", "y"]` or `["x", "y", "z"]`).
     pub columns: Vec<String>,
@@ -28,7 +34,70 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
-    /// Checks shapes and finiteness.
+    /// A checked trajectory (see [`Trajectory::validate`]); `covariance` may be empty.
+    ///
+    /// # Errors
+    /// [`MpfuseError::Invalid`] naming the first problem.
+    pub fn new(
+        columns: Vec<String>,
+        t: Vec<f64>,
+        mean: Vec<Vec<f64>>,
+        covariance: Vec<Vec<Vec<f64>>>,
+    ) -> Result<Self> {
+        let traj = Trajectory {
+            columns,
+            t,
+            mean,
+            covariance,
+            orientation: None,
+        };
+        traj.validate().map_err(|e| MpfuseError::Invalid {
+            message: format!("trajectory: {e}"),
+        })?;
+        Ok(traj)
+    }
+
+    /// A checked trajectory from flat row-major buffers: `means` holds `columns.len()` values
+    /// per step, `covs` (empty, or) `columns.len()²` values per step, row-major.
+    ///
+    /// # Errors
+    /// [`MpfuseError::Invalid`] if a buffer's length does not fit `t.len()` steps of
+    /// `columns.len()` positions, or as [`Trajectory::new`].
+    pub fn from_row_major(
+        columns: Vec<String>,
+        t: Vec<f64>,
+        means: &[f64],
+        covs: &[f64],
+    ) -> Result<Self> {
+        let (d, n) = (columns.len(), t.len());
+        let invalid = |message: String| MpfuseError::Invalid {
+            message: format!("trajectory: {message}"),
+        };
+        if d == 0 {
+            return Err(invalid("no position columns".into()));
+        }
+        if means.len() != n * d {
+            return Err(invalid(format!(
+                "{} mean values for {n} steps of {d} positions",
+                means.len()
+            )));
+        }
+        if !covs.is_empty() && covs.len() != n * d * d {
+            return Err(invalid(format!(
+                "{} covariance values for {n} steps of {d}×{d}",
+                covs.len()
+            )));
+        }
+        let mean = means.chunks(d).map(<[f64]>::to_vec).collect();
+        let covariance = covs
+            .chunks(d * d)
+            .map(|c| c.chunks(d).map(<[f64]>::to_vec).collect())
+            .collect();
+        Self::new(columns, t, mean, covariance)
+    }
+
+    /// Checks shapes, column names (non-empty, distinct, no `,` `"` or line breaks, which
+    /// would corrupt the CSV header) and finiteness.
     ///
     /// # Errors
     /// A message describing the first problem.
@@ -36,6 +105,10 @@ impl Trajectory {
         let d = self.columns.len();
         if d == 0 {
             return Err("no position columns".into());
+        }
+        check_column_names(&self.columns)?;
+        if self.columns.iter().any(|c| c == "t") {
+            return Err("a position column is named `t`, the time column's name".into());
         }
         if self.t.is_empty() {
             return Err("no steps".into());
@@ -86,7 +159,14 @@ impl Trajectory {
 
     /// CSV text: header `t,x,y[,z],cov_x_x,cov_x_y,…` (upper triangle of each covariance), one row
     /// per step, full `f64` precision.
-    pub fn to_csv(&self) -> String {
+    ///
+    /// # Errors
+    /// [`MpfuseError::Invalid`] if the trajectory does not pass [`Trajectory::validate`] (e.g.
+    /// column names that do not match the means' width), instead of writing a corrupt file.
+    pub fn to_csv(&self) -> Result<String> {
+        self.validate().map_err(|e| MpfuseError::Invalid {
+            message: format!("trajectory: {e}"),
+        })?;
         let d = self.columns.len();
         let mut header = vec!["t".to_string()];
         header.extend(self.columns.iter().cloned());
@@ -106,7 +186,7 @@ impl Trajectory {
             out.push_str(&row.join(","));
             out.push('\n');
         }
-        out
+        Ok(out)
     }
 
     /// Pretty JSON text of the whole trajectory (`columns`, `t`, `mean`, `covariance`).
@@ -128,6 +208,25 @@ impl Trajectory {
             })
             .collect()
     }
+}
+
+/// Checks column names as a CSV header needs them: non-empty, distinct, and free of `,`, `"`,
+/// `\r` and `\n` (which would split or quote a header field).
+pub(crate) fn check_column_names(names: &[String]) -> std::result::Result<(), String> {
+    for (i, n) in names.iter().enumerate() {
+        if n.is_empty() {
+            return Err(format!("column {i} has an empty name"));
+        }
+        if n.contains([',', '"', '\r', '\n']) {
+            return Err(format!(
+                "column name {n:?} contains a comma, a quote or a line break"
+            ));
+        }
+        if names[..i].contains(n) {
+            return Err(format!("column name `{n}` appears twice"));
+        }
+    }
+    Ok(())
 }
 
 /// Index pairs `(i, j)` of the upper triangle of a `d × d` matrix, row by row.
@@ -193,8 +292,10 @@ pub fn read_trajectory(path: impl AsRef<Path>) -> Result<Trajectory> {
     Ok(traj)
 }
 
-/// Options of the RAPID export ([`rapid_module`]).
+/// Options of the RAPID export ([`rapid_module`]); start from `RapidOptions::default()` and set
+/// fields (the struct is `#[non_exhaustive]`).
 #[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
 pub struct RapidOptions {
     /// Module name (a RAPID identifier).
     pub module_name: String,

@@ -57,7 +57,7 @@ fn json_round_trip_and_kind_check() {
         import_json::<Other>(&text),
         Err(ModelFileError::WrongKind { .. })
     ));
-    let newer = text.replace("\"mpfuse_format\": 1", "\"mpfuse_format\": 9");
+    let newer = text.replace("\"mpfuse_format\": 2", "\"mpfuse_format\": 9");
     assert!(matches!(
         import_json::<Toy>(&newer),
         Err(ModelFileError::NewerVersion { found: 9, .. })
@@ -109,11 +109,23 @@ fn newer_and_zero_version() {
     assert_eq!(
         err,
         ModelFileError::NewerVersion {
-            found: 2,
-            supported: 1
+            found: 3,
+            supported: 2
         }
     );
     assert!(err.to_string().contains("newer"));
+    // A version-1 file (before frames and per-entry experts) gets its own typed error.
+    bytes[8..10].copy_from_slice(&1u16.to_le_bytes());
+    let err = decode::<Toy>(&bytes).unwrap_err();
+    assert_eq!(
+        err,
+        ModelFileError::OlderVersion {
+            found: 1,
+            oldest: 2,
+            supported: 2
+        }
+    );
+    assert!(err.to_string().contains("retrain"), "{err}");
     bytes[8..10].copy_from_slice(&0u16.to_le_bytes());
     assert_eq!(
         decode::<Toy>(&bytes).unwrap_err(),
@@ -238,6 +250,68 @@ fn files_save_load_atomically() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+thread_local! {
+    static WATCHING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+    static PANICKED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs `f`, returning its value (`None` if it panicked) and whether anything panicked on this
+/// thread meanwhile, even a panic that `decode`'s own `catch_unwind` turned into an error: the
+/// decoder must reject bad bytes by checking them, since the fuzzer aborts on any panic (the
+/// approach of `tests/robustness_files.rs`).
+fn watch_panics<R>(f: impl FnOnce() -> R + std::panic::UnwindSafe) -> (Option<R>, bool) {
+    static HOOK: std::sync::Once = std::sync::Once::new();
+    HOOK.call_once(|| {
+        let default = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if WATCHING.get() {
+                PANICKED.set(true);
+            } else {
+                default(info);
+            }
+        }));
+    });
+    WATCHING.set(true);
+    PANICKED.set(false);
+    let r = std::panic::catch_unwind(f).ok();
+    WATCHING.set(false);
+    let panicked = r.is_none() || PANICKED.get();
+    (r, panicked)
+}
+
+/// A payload type whose decoder panics on one value, as a third-party `Deserialize` might.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+struct Fragile(u8);
+
+impl<'de> serde::Deserialize<'de> for Fragile {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let v = u8::deserialize(d)?;
+        assert!(v != 0xAB, "Fragile cannot hold 0xAB");
+        Ok(Fragile(v))
+    }
+}
+
+impl ModelPayload for Fragile {
+    const KIND: PayloadKind = PayloadKind::Gmm;
+}
+
+/// The decoder's last line of defence turns a panic into a typed error, and the panic watch
+/// used by the proptests below still sees it (so they can fail on a decoder that panics).
+#[test]
+fn a_caught_decoder_panic_is_an_error_and_is_seen() {
+    let bytes = encode(&Fragile(0xAB)).unwrap();
+    let (r, panicked) = watch_panics(|| decode::<Fragile>(&bytes));
+    assert!(
+        matches!(r, Some(Err(ModelFileError::Decode { .. }))),
+        "{r:?}"
+    );
+    assert!(panicked, "the watch missed a caught panic");
+    let bytes = encode(&Fragile(1)).unwrap();
+    let (r, panicked) = watch_panics(|| decode::<Fragile>(&bytes));
+    assert_eq!(r, Some(Ok(Fragile(1))));
+    assert!(!panicked);
+}
+
 fn cases() -> u32 {
     std::env::var("PROPTEST_CASES")
         .ok()
@@ -257,7 +331,9 @@ proptest! {
             let i = pos % bytes.len();
             bytes[i] ^= mask;
         }
-        if let Ok(v) = decode::<Toy>(&bytes) {
+        let (r, panicked) = watch_panics(|| decode::<Toy>(&bytes));
+        prop_assert!(!panicked, "the decoder panicked (caught or not)");
+        if let Some(Ok(v)) = r {
             prop_assert_eq!(v, toy());
         }
     }
@@ -268,8 +344,8 @@ proptest! {
         let mut bytes = image();
         bytes.truncate(cut.min(bytes.len()));
         bytes.extend_from_slice(&tail);
-        let _ = decode::<Toy>(&bytes);
-        let _ = decode::<Other>(&bytes);
+        let (_, panicked) = watch_panics(|| (decode::<Toy>(&bytes), decode::<Other>(&bytes)));
+        prop_assert!(!panicked, "the decoder panicked (caught or not)");
     }
 
     /// Arbitrary bytes behind a valid header and checksum never panic the decoder.
@@ -280,6 +356,31 @@ proptest! {
         bytes.extend_from_slice(&payload);
         bytes[12..20].copy_from_slice(&(payload.len() as u64).to_le_bytes());
         fix_crc(&mut bytes);
-        let _ = decode::<Toy>(&bytes);
+        let (r, panicked) = watch_panics(|| decode::<Toy>(&bytes));
+        prop_assert!(!panicked, "the decoder panicked (caught or not)");
+        prop_assert!(r.is_some());
+    }
+
+    /// The same for the real model types behind a valid header: arbitrary payloads of every
+    /// kind are typed errors (or valid models), never a panic, caught or not.
+    #[test]
+    fn arbitrary_model_payloads_never_panic(payload in proptest::collection::vec(any::<u8>(), 0..512)) {
+        use crate::models::{GmmModel, GpModel, LibraryModel, TpGmmModel};
+        for kind in PayloadKind::ALL {
+            let mut bytes = Vec::with_capacity(HEADER_LEN + payload.len());
+            bytes.extend_from_slice(&MAGIC);
+            bytes.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+            bytes.extend_from_slice(&kind.code().to_le_bytes());
+            bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+            bytes.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
+            bytes.extend_from_slice(&payload);
+            let (_, panicked) = watch_panics(|| {
+                let _ = decode::<GmmModel>(&bytes);
+                let _ = decode::<GpModel>(&bytes);
+                let _ = decode::<LibraryModel>(&bytes);
+                let _ = decode::<TpGmmModel>(&bytes);
+            });
+            prop_assert!(!panicked, "a {} payload panicked the decoder", kind);
+        }
     }
 }

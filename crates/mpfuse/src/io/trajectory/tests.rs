@@ -15,7 +15,7 @@ fn csv_and_json_round_trip() {
     let dir = std::env::temp_dir().join(format!("mpfuse-traj-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let csv = dir.join("t.csv");
-    std::fs::write(&csv, traj().to_csv()).unwrap();
+    std::fs::write(&csv, traj().to_csv().unwrap()).unwrap();
     assert_eq!(read_trajectory(&csv).unwrap(), traj());
     let json = dir.join("t.json");
     let mut with_q = traj();
@@ -71,4 +71,53 @@ fn rapid_module_is_complete() {
         ..RapidOptions::default()
     };
     assert!(rapid_module(&traj(), &bad).is_err());
+}
+
+/// Issue 14: the CSV writer indexed the covariance by the column count (a panic when a model's
+/// metadata named more columns than it had outputs) and wrote a header shorter than its rows
+/// when it named fewer. Both are now errors, as are names that would split a header field.
+#[test]
+fn csv_writer_rejects_inconsistent_trajectories() {
+    let mut extra = traj();
+    extra.columns.push("z".into());
+    assert!(matches!(extra.to_csv(), Err(MpfuseError::Invalid { .. })));
+    let mut fewer = traj();
+    fewer.columns.pop();
+    assert!(matches!(fewer.to_csv(), Err(MpfuseError::Invalid { .. })));
+    let mut ragged = traj();
+    ragged.covariance[1] = vec![vec![1.0]];
+    assert!(ragged.to_csv().is_err());
+    for bad in ["x,y", "", "q\"", "t"] {
+        let mut named = traj();
+        named.columns[0] = bad.into();
+        assert!(named.to_csv().is_err(), "column name {bad:?} accepted");
+    }
+    let mut dup = traj();
+    dup.columns[1] = "x".into();
+    assert!(dup.to_csv().is_err());
+    let csv = traj().to_csv().unwrap();
+    let widths: Vec<usize> = csv.lines().map(|l| l.split(',').count()).collect();
+    assert_eq!(widths, [6; 4], "{csv}");
+}
+
+#[test]
+fn constructors_check_shapes() {
+    let t = traj();
+    let flat_mean: Vec<f64> = t.mean.iter().flatten().copied().collect();
+    let flat_cov: Vec<f64> = t.covariance.iter().flatten().flatten().copied().collect();
+    let built =
+        Trajectory::from_row_major(t.columns.clone(), t.t.clone(), &flat_mean, &flat_cov).unwrap();
+    assert_eq!(built, t);
+    assert!(
+        Trajectory::from_row_major(t.columns.clone(), t.t.clone(), &flat_mean[1..], &[]).is_err()
+    );
+    assert!(
+        Trajectory::from_row_major(t.columns.clone(), t.t.clone(), &flat_mean, &flat_cov[1..])
+            .is_err()
+    );
+    assert!(Trajectory::from_row_major(Vec::new(), Vec::new(), &[], &[]).is_err());
+    assert!(Trajectory::new(t.columns.clone(), t.t.clone(), t.mean.clone(), Vec::new()).is_ok());
+    let mut nan = t.mean.clone();
+    nan[0][0] = f64::NAN;
+    assert!(Trajectory::new(t.columns, t.t, nan, Vec::new()).is_err());
 }

@@ -1,0 +1,91 @@
+//! `accuracy [--out DIR] [--quick] [--seed N] [--no-loo] [--loo-all] [--only SCENARIO] [--commit SHA]`: the
+//! accuracy harness of issue 12 (every scenario × every framework configuration, TP-GMM on all
+//! demonstrations and per dataset, leave-one-out, the targets' PASS/MISS lines). Writes
+//! `accuracy.md`, `accuracy.json` and one CSV + Markdown per table to `DIR` (default
+//! `target/accuracy`); prints the target lines and the summary table.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use mp_bench::accuracy::{self, CaseName, HarnessOptions};
+
+const USAGE: &str = "usage: accuracy [--out DIR] [--quick] [--seed N] [--no-loo] [--loo-all] [--only SCENARIO] [--commit SHA]";
+
+fn main() {
+    if let Err(e) = real_main() {
+        eprintln!("error: {e}");
+        std::process::exit(1);
+    }
+}
+
+fn real_main() -> Result<(), String> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let mut out = PathBuf::from("target/accuracy");
+    let mut opts = HarnessOptions::default();
+    let mut commit = String::from("unknown");
+    let mut only: Vec<CaseName> = Vec::new();
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "--out" => out = PathBuf::from(it.next().ok_or("--out needs a directory")?),
+            "--quick" => opts.scenario.quick = true,
+            "--no-loo" => opts.loo = false,
+            "--loo-all" => opts.loo_all = true,
+            "--seed" => {
+                let v = it.next().ok_or("--seed needs a number")?;
+                opts.scenario.seed = Some(v.parse().map_err(|_| format!("bad seed {v}"))?);
+            }
+            "--only" => {
+                let v = it.next().ok_or("--only needs a scenario")?;
+                only.push(CaseName::parse(v).ok_or_else(|| format!("unknown scenario `{v}`"))?);
+            }
+            "--commit" => commit = it.next().ok_or("--commit needs a value")?.clone(),
+            "-h" | "--help" => {
+                println!("{USAGE}");
+                return Ok(());
+            }
+            other => return Err(format!("unknown argument `{other}`\n{USAGE}")),
+        }
+    }
+    if only.is_empty() {
+        only.extend(CaseName::ALL);
+    }
+    let t0 = Instant::now();
+    let reports = accuracy::run_cases(&only, &opts).map_err(|e| e.to_string())?;
+    let wall = t0.elapsed().as_secs_f64();
+    std::fs::create_dir_all(&out).map_err(|e| format!("creating {}: {e}", out.display()))?;
+    let tables = accuracy::tables(&reports);
+    mp_bench::table::write_all(&out, &tables).map_err(|e| e.to_string())?;
+    let command = format!(
+        "accuracy {}",
+        args.iter()
+            .filter(|a| *a != "--commit" && **a != commit)
+            .cloned()
+            .collect::<Vec<_>>()
+            .join(" ")
+    );
+    let write = |name: &str, body: String| {
+        let p = out.join(name);
+        std::fs::write(&p, body).map_err(|e| format!("writing {}: {e}", p.display()))
+    };
+    write(
+        "accuracy.md",
+        accuracy::markdown(&reports, command.trim(), &commit, wall),
+    )?;
+    write(
+        "accuracy.json",
+        serde_json::to_string(&reports).map_err(|e| e.to_string())?,
+    )?;
+    for r in &reports {
+        for c in accuracy::checks(r) {
+            println!("{}", c.line());
+        }
+    }
+    println!();
+    print!("{}", tables[0].to_markdown());
+    println!(
+        "\nwall time {wall:.2} s; tables in {}",
+        out.join("accuracy.md").display()
+    );
+    Ok(())
+}

@@ -1,0 +1,282 @@
+//! The GP experts: one GP per dataset for all of Θ (the paper) or one GP per Θ entry, with
+//! per-expert or library-shared hyperparameters, optionally with a linear basis.
+
+use chacha20::ChaCha8Rng;
+use mp_gp::{Basis, Gp, GpError, GpParams, Hyperparameters, OutputScaling, Tuning};
+use nalgebra::DMatrix;
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{FrameworkError, Result};
+use crate::params::{GpStructure, HyperMode, LibraryParams, MeanFunction};
+
+/// One expert's GP model of the standardised Θ as a function of the (scaled) task parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
+pub enum Expert {
+    /// One GP for all Θ entries: one kernel and one noise variance ([`GpStructure::Joint`]).
+    Joint(Box<Gp>),
+    /// One single-output GP per Θ entry ([`GpStructure::PerEntry`]).
+    PerEntry(Vec<Gp>),
+}
+
+/// One expert's prediction at a query, per Θ entry, standardised units.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct ExpertOut {
+    pub mean: Vec<f64>,
+    /// Latent variance (Eq. (11)).
+    pub var: Vec<f64>,
+    /// The GP's prior variance at the query (σ_f², plus the basis term).
+    pub prior: Vec<f64>,
+}
+
+impl Expert {
+    /// The GPs: one ([`Expert::Joint`]) or one per Θ entry.
+    pub fn gps(&self) -> &[Gp] {
+        match self {
+            Self::Joint(g) => std::slice::from_ref(g.as_ref()),
+            Self::PerEntry(g) => g,
+        }
+    }
+
+    /// Hyperparameters of each GP ([`Expert::gps`]).
+    pub fn hyperparameters(&self) -> Vec<&Hyperparameters> {
+        self.gps().iter().map(Gp::hyperparameters).collect()
+    }
+
+    /// Number of demonstrations it was trained on.
+    pub fn n_samples(&self) -> usize {
+        self.gps().first().map_or(0, Gp::n_samples)
+    }
+
+    /// Summed log marginal likelihood of its GPs (standardised units).
+    pub fn log_marginal_likelihood(&self) -> f64 {
+        self.gps().iter().map(Gp::log_marginal_likelihood).sum()
+    }
+
+    /// Largest jitter added to any of its kernel matrices.
+    pub fn jitter(&self) -> f64 {
+        self.gps()
+            .iter()
+            .map(|g| g.report().jitter)
+            .fold(0.0, f64::max)
+    }
+
+    /// Checks the shape against `p` Θ entries and `d` task inputs (for decoded model files).
+    pub(crate) fn check(&self, p: usize, d: usize) -> Result<()> {
+        let bad = |reason: String| Err(FrameworkError::Inconsistent { reason });
+        match self {
+            Self::Joint(g) if g.n_outputs() != p => {
+                return bad(format!("joint GP has {} outputs, Θ has {p}", g.n_outputs()));
+            }
+            Self::PerEntry(g) if g.len() != p || g.iter().any(|g| g.n_outputs() != 1) => {
+                return bad(format!("{} per-entry GPs for {p} Θ entries", g.len()));
+            }
+            _ => {}
+        }
+        let n = self.n_samples();
+        for g in self.gps() {
+            if g.n_inputs() != d || g.n_samples() != n {
+                return bad(format!(
+                    "GP with {} inputs and {} samples, expected {d} and {n}",
+                    g.n_inputs(),
+                    g.n_samples()
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Prediction at the scaled query `q` for `p` entries.
+    pub(crate) fn predict(&self, q: &[f64], p: usize) -> std::result::Result<ExpertOut, GpError> {
+        match self {
+            Self::Joint(g) => {
+                let pr = g.predict(q)?;
+                let prior = g.prior_variance_at(q)?;
+                Ok(ExpertOut {
+                    mean: pr.mean,
+                    var: vec![pr.latent_variance; p],
+                    prior: vec![prior; p],
+                })
+            }
+            Self::PerEntry(gs) => {
+                let mut out = ExpertOut {
+                    mean: Vec::with_capacity(p),
+                    var: Vec::with_capacity(p),
+                    prior: Vec::with_capacity(p),
+                };
+                for g in gs {
+                    let pr = g.predict(q)?;
+                    out.mean.push(pr.mean[0]);
+                    out.var.push(pr.latent_variance);
+                    out.prior.push(g.prior_variance_at(q)?);
+                }
+                Ok(out)
+            }
+        }
+    }
+}
+
+/// The hyperparameters shared by the whole library ([`HyperMode::Shared`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub(crate) enum SharedHyper {
+    Joint(Hyperparameters),
+    PerEntry(Vec<Hyperparameters>),
+}
+
+/// Fits experts under the library's policy.
+pub(crate) struct Fitter<'a> {
+    pub params: &'a LibraryParams,
+    /// Length-scale bounds per (scaled) task dimension.
+    pub bounds: &'a [(f64, f64)],
+}
+
+impl Fitter<'_> {
+    fn basis(&self) -> Basis {
+        match self.params.mean {
+            MeanFunction::Zero => Basis::None,
+            MeanFunction::Linear => Basis::Linear {
+                bias: Tuning::Fixed(self.params.basis_variance),
+                slope: Tuning::Fixed(self.params.basis_variance),
+            },
+        }
+    }
+
+    /// The optimising GP policy: σ_f² fixed to the common prior (per-expert mode) or optimised
+    /// (shared mode); standardised Θ as outputs (no further scaling).
+    fn optimising(&self, seed: u64) -> GpParams {
+        let g = &self.params.gp;
+        let opt = |(lower, upper): (f64, f64)| Tuning::Optimised { lower, upper };
+        let signal = match self.params.hyper_mode {
+            HyperMode::PerExpert => Tuning::Fixed(self.params.prior_variance),
+            HyperMode::Shared => opt(g.signal_bounds),
+        };
+        GpParams::new(g.kernel)
+            .signal_variance(signal)
+            .length_scales(self.bounds.iter().copied().map(opt).collect())
+            .noise_variance(opt(g.noise_bounds))
+            .basis(self.basis())
+            .output_scaling(OutputScaling::None)
+            .n_restarts(g.n_restarts)
+            .max_iters(g.max_iters)
+            .seed(seed)
+    }
+
+    fn fixed(&self, hyp: &Hyperparameters) -> GpParams {
+        GpParams::fixed(self.params.gp.kernel, hyp).output_scaling(OutputScaling::None)
+    }
+
+    /// Fits every expert (`xs[k]`, `ys[k]`: scaled tasks and standardised Θ of dataset `k`).
+    /// Returns the experts and, in shared mode, the shared hyperparameters.
+    pub fn fit_all(
+        &self,
+        xs: &[DMatrix<f64>],
+        ys: &[DMatrix<f64>],
+    ) -> Result<(Vec<Expert>, Option<SharedHyper>)> {
+        let m = xs.len();
+        let p = ys.first().map_or(0, DMatrix::ncols);
+        let seed = self.params.seed;
+        match (self.params.hyper_mode, self.params.gp_structure) {
+            (HyperMode::PerExpert, _) => {
+                let experts = (0..m)
+                    .into_par_iter()
+                    .map(|k| self.fit_one(None, k, &xs[k], &ys[k]))
+                    .collect::<Result<Vec<_>>>()?;
+                Ok((experts, None))
+            }
+            (HyperMode::Shared, structure) => {
+                let subset = self.shared_subset(m);
+                let shared = match structure {
+                    GpStructure::Joint => {
+                        let pairs: Vec<_> = subset.iter().map(|&k| (&xs[k], &ys[k])).collect();
+                        let gps = self
+                            .optimising(seed)
+                            .fit_shared(&pairs)
+                            .map_err(|source| FrameworkError::Gp { expert: 0, source })?;
+                        SharedHyper::Joint(gps[0].hyperparameters().clone())
+                    }
+                    GpStructure::PerEntry => {
+                        let hyps = (0..p)
+                            .into_par_iter()
+                            .map(|e| {
+                                let cols: Vec<DMatrix<f64>> =
+                                    subset.iter().map(|&k| column(&ys[k], e)).collect();
+                                let pairs: Vec<_> = subset
+                                    .iter()
+                                    .zip(&cols)
+                                    .map(|(&k, c)| (&xs[k], c))
+                                    .collect();
+                                self.optimising(seed.wrapping_add(e as u64))
+                                    .fit_shared(&pairs)
+                                    .map(|g| g[0].hyperparameters().clone())
+                                    .map_err(|source| FrameworkError::Gp { expert: 0, source })
+                            })
+                            .collect::<Result<Vec<_>>>()?;
+                        SharedHyper::PerEntry(hyps)
+                    }
+                };
+                let experts = (0..m)
+                    .into_par_iter()
+                    .map(|k| self.fit_one(Some(&shared), k, &xs[k], &ys[k]))
+                    .collect::<Result<Vec<_>>>()?;
+                Ok((experts, Some(shared)))
+            }
+        }
+    }
+
+    /// Fits one expert: with the shared hyperparameters (no optimisation) or its own.
+    pub fn fit_one(
+        &self,
+        shared: Option<&SharedHyper>,
+        k: usize,
+        x: &DMatrix<f64>,
+        y: &DMatrix<f64>,
+    ) -> Result<Expert> {
+        let err = |source| FrameworkError::Gp { expert: k, source };
+        let seed = self.params.seed.wrapping_add(k as u64);
+        Ok(match (shared, self.params.gp_structure) {
+            (Some(SharedHyper::Joint(h)), _) => {
+                Expert::Joint(Box::new(self.fixed(h).fit(x, y).map_err(err)?))
+            }
+            (Some(SharedHyper::PerEntry(hs)), _) => Expert::PerEntry(
+                hs.iter()
+                    .enumerate()
+                    .map(|(e, h)| self.fixed(h).fit(x, &column(y, e)))
+                    .collect::<std::result::Result<_, _>>()
+                    .map_err(err)?,
+            ),
+            (None, GpStructure::Joint) => {
+                Expert::Joint(Box::new(self.optimising(seed).fit(x, y).map_err(err)?))
+            }
+            (None, GpStructure::PerEntry) => Expert::PerEntry(
+                (0..y.ncols())
+                    .map(|e| {
+                        self.optimising(seed.wrapping_mul(31).wrapping_add(e as u64))
+                            .fit(x, &column(y, e))
+                    })
+                    .collect::<std::result::Result<_, _>>()
+                    .map_err(err)?,
+            ),
+        })
+    }
+
+    /// The datasets used for the shared fit: all, or a seeded subset of
+    /// [`LibraryParams::max_shared_fit_experts`], in increasing order.
+    fn shared_subset(&self, m: usize) -> Vec<usize> {
+        let max = self.params.max_shared_fit_experts.max(1);
+        let mut idx: Vec<usize> = (0..m).collect();
+        if m > max {
+            idx.shuffle(&mut ChaCha8Rng::seed_from_u64(self.params.seed ^ 0x5eed));
+            idx.truncate(max);
+            idx.sort_unstable();
+        }
+        idx
+    }
+}
+
+/// Column `e` of `y` as an `n × 1` matrix.
+fn column(y: &DMatrix<f64>, e: usize) -> DMatrix<f64> {
+    y.columns(e, 1).into_owned()
+}

@@ -1,0 +1,362 @@
+"""The distributed framework: a library of movement-primitive datasets, one GP expert per
+dataset, fused by a Bayesian committee machine (the paper's Sects. 4-5)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from typing import Any, Optional, Sequence, Union
+
+import numpy as np
+
+from . import _native
+from ._util import as_1d, as_2d
+from .frames import Frame, FrameLike, as_frame
+
+#: Fusion rules accepted by :meth:`Library.predict`.
+FUSION_RULES = ("bcm", "rbcm", "gpoe", "poe", "grbcm")
+
+
+@dataclass
+class Demonstration:
+    """One demonstration: samples ``[t, x...]`` (n_samples × D), its task parameters Q and,
+    for the TP-GMM baseline, the task frames it was observed in."""
+
+    samples: np.ndarray
+    task: np.ndarray
+    frames: list[Frame] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.samples = as_2d(self.samples, "samples")
+        self.task = np.asarray(as_1d(self.task, "task"), dtype=np.float64)
+        self.frames = [as_frame(f) for f in self.frames]
+
+
+DemoLike = Union[Demonstration, Sequence[Any]]
+
+
+def _as_demo(d: DemoLike) -> Demonstration:
+    if isinstance(d, Demonstration):
+        return d
+    if not isinstance(d, (tuple, list)) or len(d) not in (2, 3):
+        raise _native.InputError(
+            "a demonstration is (samples, task) or (samples, task, frames), got "
+            f"{type(d).__name__}"
+        )
+    return Demonstration(*d)
+
+
+class Dataset:
+    """A movement-primitive dataset: demonstrations of one primitive, one GP expert.
+
+    ``demos`` are :class:`Demonstration` objects or tuples ``(samples, task)`` /
+    ``(samples, task, frames)``; ``samples`` is ``[t, x...]`` (n_samples × D, time first).
+    """
+
+    def __init__(self, name: str, demos: Sequence[DemoLike]) -> None:
+        self.name = str(name)
+        self.demos = [_as_demo(d) for d in demos]
+
+    def __repr__(self) -> str:
+        return f"Dataset({self.name!r}, {len(self.demos)} demos)"
+
+    def __len__(self) -> int:
+        return len(self.demos)
+
+    def _native(self) -> tuple[str, list[tuple[np.ndarray, list[float]]]]:
+        return (self.name, [(d.samples, d.task.tolist()) for d in self.demos])
+
+
+@dataclass
+class ExpertPrediction:
+    """One expert's prediction, as the paper's Fig. 6 plots it."""
+
+    #: Dataset name.
+    name: Optional[str]
+    #: Predicted Θ (original units).
+    theta: np.ndarray
+    #: Latent predictive variance (standardised units; the same for every Θ entry).
+    latent_variance: float
+    #: Half-width of the 95 % interval, 1.96 √latent_variance (standardised units).
+    interval_95: float
+    #: The expert's share of the committee's mean (sums to one over the experts).
+    weight: float
+
+
+@dataclass
+class Band:
+    """The trajectory with the committee's uncertainty about Θ propagated (sigma points)."""
+
+    mean: np.ndarray
+    cov: np.ndarray
+    n_points: int
+
+
+@dataclass
+class Prediction:
+    """A fused prediction of :meth:`Library.predict`."""
+
+    #: Time steps (S,).
+    times: np.ndarray
+    #: GMR mean of the fused GMM, (S, D-1).
+    mean: np.ndarray
+    #: GMR covariances, (S, D-1, D-1).
+    cov: np.ndarray
+    #: Per expert: name, prediction, interval, weight.
+    experts: list[ExpertPrediction]
+    #: The rule requested and the rule used where it failed (non-positive fused precision).
+    rule: str
+    fallback_rule: str
+    #: Per Θ entry, whether the fallback rule ran; their count.
+    fallback: list[bool]
+    n_fallback: int
+    #: β clamped to 0 (rBCM/GRBCM), variances floored before fusion, decode clamps.
+    n_clamped_beta: int
+    n_variance_floored: int
+    n_decode_clamped: int
+    #: Fused Θ and its variance (original units).
+    theta: np.ndarray
+    theta_var: np.ndarray
+    #: The fused GMM as (weights (K,), means (K, D), covariances (K, D, D)).
+    gmm: tuple[np.ndarray, np.ndarray, np.ndarray]
+    #: The communication expert's prediction (GRBCM only).
+    communication: Optional[ExpertPrediction] = None
+    #: The band (``band=True`` only).
+    band: Optional[Band] = None
+
+    @classmethod
+    def _from_native(cls, d: dict[str, Any]) -> "Prediction":
+        d = dict(d)
+        d["experts"] = [ExpertPrediction(**e) for e in d["experts"]]
+        if d["communication"] is not None:
+            d["communication"] = ExpertPrediction(**d["communication"])
+        if d["band"] is not None:
+            d["band"] = Band(**d["band"])
+        return cls(**d)
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Every expert's weight, (M,)."""
+        return np.array([e.weight for e in self.experts])
+
+
+class Library:
+    """A trained library of movement primitives: one GP expert per dataset mapping task
+    parameters Q to GMM parameters Θ, fused by a committee (BCM by default).
+
+    Build with :meth:`train` (arrays) or :meth:`from_manifest` (a library manifest, as
+    ``mpfuse train``); :meth:`save` / :meth:`load` use the CLI's model-file format, so a file
+    written by one is read by the other.
+    """
+
+    def __init__(self, native: _native.NativeLibrary) -> None:
+        self._lib = native
+
+    @classmethod
+    def train(
+        cls,
+        datasets: Sequence[Dataset],
+        n_components: int = 3,
+        *,
+        preset: str = "default",
+        hyper: str = "preset",
+        kernel: str = "se",
+        seed: int = 0,
+        n_threads: int = 0,
+        communication: Union[None, str, int] = None,
+        columns: Optional[Sequence[str]] = None,
+        task_names: Optional[Sequence[str]] = None,
+        name: Optional[str] = None,
+    ) -> "Library":
+        """Trains a library: per demonstration a K-component GMM by EM, per dataset a GP expert.
+
+        Parameters
+        ----------
+        datasets : list of :class:`Dataset` (each with ≥ 2 demonstrations).
+        n_components : GMM components K per demonstration (default 3, the paper's).
+        preset : ``"default"`` (Θ in task frames where declared, one GP per Θ entry with
+            library-shared hyperparameters, linear basis, standardised task space) or
+            ``"paper"`` (the paper's framework as written).
+        hyper : ``"preset"`` (the preset's: shared for ``"default"``, per expert for
+            ``"paper"``), ``"per_expert"`` (each expert maximises its own evidence, Eq. (12)) or
+            ``"shared"`` (one set for all, Eq. (14)).
+        kernel : ``"se"``, ``"matern32"`` or ``"matern52"``.
+        seed : seed of every random choice (expert k uses seed + k).
+        n_threads : rayon threads for training (0: all cores); results do not depend on it.
+        communication : None (no GRBCM), ``"auto"`` (as ``mpfuse train``: half the
+            demonstrations, at most 8, when there are ≥ 4), or a number of demonstrations.
+        columns, task_names, name : metadata stored in the model file (defaults ``t, x, y[, z]``).
+        """
+        if isinstance(datasets, Dataset):
+            datasets = [datasets]
+        native = _native.NativeLibrary.train(
+            [_as_dataset(d)._native() for d in datasets],
+            int(n_components), str(preset), str(hyper), str(kernel), int(seed),
+            int(n_threads), communication,
+            None if columns is None else list(columns),
+            None if task_names is None else list(task_names),
+            name,
+        )
+        return cls(native)
+
+    @classmethod
+    def from_manifest(
+        cls,
+        path: Any,
+        n_components: int = 3,
+        *,
+        preset: str = "default",
+        hyper: str = "preset",
+        kernel: str = "se",
+        seed: int = 0,
+        n_threads: int = 0,
+        communication: Union[None, str, int] = "auto",
+    ) -> "Library":
+        """Trains on a library manifest (TOML or JSON), exactly as ``mpfuse train`` does with
+        the same settings (``communication="auto"`` is the CLI's choice)."""
+        return cls(
+            _native.NativeLibrary.from_manifest(
+                str(path), int(n_components), str(preset), str(hyper), str(kernel),
+                int(seed), int(n_threads), communication,
+            )
+        )
+
+    @classmethod
+    def load(cls, path: Any) -> "Library":
+        """Reads a library model file (written by ``mpfuse train`` or :meth:`save`)."""
+        return cls(_native.NativeLibrary.load(str(path)))
+
+    def save(self, path: Any) -> None:
+        """Writes the library model file (atomically; read by ``mpfuse predict``)."""
+        self._lib.save(str(path))
+
+    def predict(
+        self,
+        task: Any,
+        fusion: str = "bcm",
+        steps: int = 100,
+        band: bool = False,
+        *,
+        times: Optional[Any] = None,
+    ) -> Prediction:
+        """The fused trajectory for task parameters ``task`` (Sect. 4.2).
+
+        Every expert predicts Θ with its variance, the committee fuses them (``fusion``:
+        ``"bcm"``, ``"rbcm"``, ``"gpoe"``, ``"poe"``, ``"grbcm"``), the fused Θ is decoded into
+        a GMM and GMR gives the trajectory at ``steps`` uniform times over the training time
+        range (or at ``times``). ``band=True`` also propagates the committee's uncertainty
+        about Θ (sigma points) into :attr:`Prediction.band`.
+        """
+        t = None if times is None else as_1d(times, "times")
+        d = self._lib.predict(as_1d(task, "task"), str(fusion), int(steps), bool(band), t)
+        return Prediction._from_native(d)
+
+    def predict_batch(
+        self,
+        tasks: Any,
+        fusion: str = "bcm",
+        steps: int = 100,
+        band: bool = False,
+        *,
+        times: Optional[Any] = None,
+    ) -> list[Prediction]:
+        """:meth:`predict` for every row of ``tasks`` (M × task_dim), with the GIL released
+        once for the whole batch."""
+        t = None if times is None else as_1d(times, "times")
+        ds = self._lib.predict_batch(as_2d(tasks, "tasks"), str(fusion), int(steps), bool(band), t)
+        return [Prediction._from_native(d) for d in ds]
+
+    def add_dataset(self, dataset: Dataset) -> int:
+        """Adds a dataset as a new expert without retraining the others; returns its index."""
+        name, demos = _as_dataset(dataset)._native()
+        return self._lib.add_dataset(name, demos)
+
+    # -- properties ------------------------------------------------------------------------
+    @property
+    def n_experts(self) -> int:
+        """Number of GP experts (datasets)."""
+        return self._lib.n_experts
+
+    @property
+    def n_components(self) -> int:
+        """GMM components per demonstration."""
+        return self._lib.n_components
+
+    @property
+    def dataset_names(self) -> list[str]:
+        """Dataset names, in expert order."""
+        return self._lib.dataset_names
+
+    @property
+    def n_demos(self) -> list[int]:
+        """Demonstrations per dataset."""
+        return self._lib.n_demos
+
+    @property
+    def task_dim(self) -> int:
+        """Length of the task vector Q."""
+        return self._lib.task_dim
+
+    @property
+    def task_names(self) -> list[str]:
+        """Names of the task parameters (may be empty)."""
+        return self._lib.task_names
+
+    @property
+    def columns(self) -> list[str]:
+        """Sample columns ``t, x, y[, z]``."""
+        return self._lib.columns
+
+    @property
+    def name(self) -> Optional[str]:
+        """The library's name, if any."""
+        return self._lib.name
+
+    @property
+    def time_range(self) -> tuple[float, float]:
+        """Time range of the training demonstrations."""
+        return self._lib.time_range
+
+    @property
+    def has_communication(self) -> bool:
+        """Whether ``fusion="grbcm"`` is available."""
+        return self._lib.has_communication
+
+    @property
+    def hyperparameters(self) -> list[dict[str, Any]]:
+        """Per expert, a list with one dict per GP (one GP for all of Θ with ``preset="paper"``,
+        one per Θ entry by default): ``signal_variance``, ``length_scales``, ``noise_variance``."""
+        return [
+            [
+                {"signal_variance": s, "length_scales": np.array(ls), "noise_variance": n}
+                for s, ls, n in gps
+            ]
+            for gps in self._lib.hyperparameters
+        ]
+
+    @property
+    def report(self) -> dict[str, Any]:
+        """The training report (EM iterations, non-converged EMs, LMLs, jitter)."""
+        return json.loads(self._lib.report_json)
+
+    def summary(self) -> dict[str, Any]:
+        """The summary ``mpfuse inspect`` prints."""
+        return json.loads(self._lib.summary_json)
+
+    def __repr__(self) -> str:
+        return (
+            f"Library({self.n_experts} experts {self.dataset_names}, K={self.n_components}, "
+            f"task_dim={self.task_dim})"
+        )
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {"bytes": bytes(self._lib.to_bytes())}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self._lib = _native.NativeLibrary.from_bytes(state["bytes"])
+
+
+def _as_dataset(d: Any) -> Dataset:
+    if not isinstance(d, Dataset):
+        raise _native.InputError(f"datasets must be mpfuse.Dataset objects, got {type(d).__name__}")
+    return d

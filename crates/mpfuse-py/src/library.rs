@@ -1,0 +1,518 @@
+//! `Library`'s native half: training (from arrays or a manifest), prediction with per-expert
+//! diagnostics, adding datasets, and model files in the CLI's format.
+
+use std::path::PathBuf;
+
+use mpfuse::framework::{
+    BandMethod, Dataset, Demonstration, ExpertPrediction, FusionRule, Library, PredictOptions,
+    Prediction, TimeGrid,
+};
+use mpfuse::io::Manifest;
+use mpfuse::models::{LibraryMeta, LibraryModel};
+use mpfuse::nalgebra::DMatrix;
+use numpy::{PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyDict, PyList};
+
+use crate::convert::{array1, array2, from_matrix, matrix, stack};
+use crate::errors::{Context, input, quick, run};
+use crate::params::{TrainKwargs, library_params};
+
+/// Demonstrations of one dataset as Python passes them: `(samples, task)` pairs.
+type PyDemos<'py> = Vec<(PyReadonlyArray2<'py, f64>, Vec<f64>)>;
+
+/// A trained library with the metadata of a CLI library file.
+#[pyclass(module = "mpfuse._native", name = "NativeLibrary")]
+pub(crate) struct NativeLibrary {
+    model: LibraryModel,
+}
+
+/// Default column names for `[t, x…]` samples of `dim` columns.
+fn default_columns(dim: usize) -> Vec<String> {
+    let mut c = vec!["t".to_owned()];
+    match dim {
+        2..=4 => c.extend(["x", "y", "z"][..dim - 1].iter().map(|s| (*s).to_owned())),
+        _ => c.extend((1..dim).map(|i| format!("x{i}"))),
+    }
+    c
+}
+
+fn dataset_of(demos: &PyDemos<'_>) -> Dataset {
+    Dataset::new(
+        demos
+            .iter()
+            .map(|(a, q)| Demonstration::new(matrix(a), q.clone()))
+            .collect(),
+    )
+}
+
+/// The fusion rule named `name`.
+fn rule_of(name: &str) -> Result<FusionRule, mpfuse::MpfuseError> {
+    FusionRule::ALL
+        .into_iter()
+        .find(|r| r.name() == name)
+        .ok_or_else(|| {
+            input(format!(
+                "fusion must be one of \"bcm\", \"rbcm\", \"gpoe\", \"poe\", \"grbcm\", got {name:?}"
+            ))
+        })
+}
+
+fn communication_of(v: Option<&Bound<'_, PyAny>>) -> PyResult<Option<Option<usize>>> {
+    match v {
+        None => Ok(None),
+        Some(v) if v.is_none() => Ok(None),
+        Some(v) => {
+            if let Ok(s) = v.extract::<String>() {
+                if s == "auto" {
+                    return Ok(Some(None));
+                }
+            } else if let Ok(n) = v.extract::<usize>() {
+                return Ok(Some(Some(n)));
+            }
+            quick(Context::Input, || {
+                Err(input(
+                    "communication must be None, \"auto\" or a number of demonstrations",
+                ))
+            })
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn kwargs(
+    n_components: usize,
+    preset: String,
+    hyper: String,
+    kernel: String,
+    seed: u64,
+    n_threads: usize,
+    communication: Option<&Bound<'_, PyAny>>,
+) -> PyResult<TrainKwargs> {
+    Ok(TrainKwargs {
+        n_components,
+        preset,
+        hyper,
+        kernel,
+        seed,
+        n_threads,
+        communication: communication_of(communication)?,
+    })
+}
+
+fn expert_dict<'py>(
+    py: Python<'py>,
+    name: Option<&str>,
+    e: &ExpertPrediction,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("name", name)?;
+    d.set_item("theta", array1(py, e.theta.clone()))?;
+    d.set_item("latent_variance", e.latent_variance)?;
+    d.set_item("interval_95", e.interval_95)?;
+    d.set_item("weight", e.weight)?;
+    Ok(d)
+}
+
+fn trajectory_arrays<'py>(
+    py: Python<'py>,
+    mean: &DMatrix<f64>,
+    cov: &[DMatrix<f64>],
+    d: &Bound<'py, PyDict>,
+) -> PyResult<()> {
+    let o = mean.ncols();
+    d.set_item("mean", from_matrix(py, mean))?;
+    d.set_item("cov", stack(py, cov, o, o))?;
+    Ok(())
+}
+
+/// A prediction as a dict of numpy arrays and numbers (the Python layer makes it a dataclass).
+fn prediction_dict<'py>(
+    py: Python<'py>,
+    p: &Prediction,
+    meta: &LibraryMeta,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("times", array1(py, p.trajectory.times.clone()))?;
+    trajectory_arrays(py, &p.trajectory.mean, &p.trajectory.cov, &d)?;
+    d.set_item("theta", array1(py, p.theta.clone()))?;
+    d.set_item("theta_var", array1(py, p.theta_var.clone()))?;
+    d.set_item("rule", p.fusion.rule.name())?;
+    d.set_item("fallback_rule", p.fusion.fallback_rule.name())?;
+    d.set_item("fallback", p.fusion.fallback.clone())?;
+    d.set_item("n_fallback", p.fusion.n_fallback())?;
+    d.set_item("n_clamped_beta", p.fusion.n_clamped_beta)?;
+    d.set_item("n_variance_floored", p.n_variance_floored)?;
+    d.set_item("n_decode_clamped", p.n_decode_clamped)?;
+    let experts = PyList::empty(py);
+    for (k, e) in p.experts.iter().enumerate() {
+        experts.append(expert_dict(
+            py,
+            meta.datasets.get(k).map(String::as_str),
+            e,
+        )?)?;
+    }
+    d.set_item("experts", experts)?;
+    match &p.communication {
+        Some(c) => d.set_item("communication", expert_dict(py, Some("communication"), c)?)?,
+        None => d.set_item("communication", py.None())?,
+    }
+    match &p.band {
+        Some(b) => {
+            let bd = PyDict::new(py);
+            trajectory_arrays(py, &b.mean, &b.cov, &bd)?;
+            bd.set_item("n_points", b.n_points)?;
+            d.set_item("band", bd)?;
+        }
+        None => d.set_item("band", py.None())?,
+    }
+    let g = &p.gmm;
+    let means: Vec<f64> = g
+        .components()
+        .iter()
+        .flat_map(|c| c.mean().iter().copied())
+        .collect();
+    let covs: Vec<_> = g.components().iter().map(|c| c.cov().clone()).collect();
+    d.set_item(
+        "gmm",
+        (
+            array1(py, g.weights().to_vec()),
+            array2(py, g.n_components(), g.dim(), means),
+            stack(py, &covs, g.dim(), g.dim()),
+        ),
+    )?;
+    Ok(d)
+}
+
+impl NativeLibrary {
+    fn library(&self) -> &Library {
+        &self.model.library
+    }
+
+    fn check_task(&self, task: &[f64]) -> Result<(), mpfuse::MpfuseError> {
+        let m = &self.model.meta;
+        if task.len() != m.task_dim {
+            return Err(input(format!(
+                "the task has {} values, the library was trained on task vectors of {}{}",
+                task.len(),
+                m.task_dim,
+                if m.task_names.is_empty() {
+                    String::new()
+                } else {
+                    format!(" ({})", m.task_names.join(", "))
+                }
+            )));
+        }
+        Ok(())
+    }
+
+    fn options(
+        fusion: &str,
+        steps: usize,
+        times: Option<Vec<f64>>,
+        band: bool,
+    ) -> Result<PredictOptions, mpfuse::MpfuseError> {
+        if times.is_none() && steps == 0 {
+            return Err(input("steps must be at least 1"));
+        }
+        Ok(PredictOptions {
+            rule: rule_of(fusion)?,
+            times: match times {
+                Some(t) => TimeGrid::Given(t),
+                None => TimeGrid::Uniform { n_steps: steps },
+            },
+            band: band.then_some(BandMethod::SigmaPoints),
+        })
+    }
+}
+
+#[pymethods]
+impl NativeLibrary {
+    /// Trains a library on `datasets`: a list of `(name, [(samples, task), ...])`.
+    #[staticmethod]
+    #[pyo3(signature = (datasets, n_components, preset, hyper, kernel, seed, n_threads, communication=None, columns=None, task_names=None, name=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn train(
+        py: Python<'_>,
+        datasets: Vec<(String, PyDemos<'_>)>,
+        n_components: usize,
+        preset: String,
+        hyper: String,
+        kernel: String,
+        seed: u64,
+        n_threads: usize,
+        communication: Option<&Bound<'_, PyAny>>,
+        columns: Option<Vec<String>>,
+        task_names: Option<Vec<String>>,
+        name: Option<String>,
+    ) -> PyResult<NativeLibrary> {
+        let kw = kwargs(
+            n_components,
+            preset,
+            hyper,
+            kernel,
+            seed,
+            n_threads,
+            communication,
+        )?;
+        let sets: Vec<Dataset> = datasets.iter().map(|(_, d)| dataset_of(d)).collect();
+        let dim = datasets
+            .first()
+            .and_then(|(_, d)| d.first())
+            .map_or(0, |(a, _)| a.shape()[1]);
+        let task_dim = datasets
+            .first()
+            .and_then(|(_, d)| d.first())
+            .map_or(0, |(_, q)| q.len());
+        let meta = LibraryMeta {
+            name,
+            datasets: datasets.iter().map(|(n, _)| n.clone()).collect(),
+            n_demos: sets.iter().map(Dataset::n_demos).collect(),
+            task_names: task_names.unwrap_or_default(),
+            task_dim,
+            task_yaw: None,
+            columns: columns.unwrap_or_else(|| default_columns(dim)),
+        };
+        run(py, Context::Input, move || {
+            if sets.is_empty() {
+                // the framework's own error for an empty library
+                Library::train(&library_params(&kw, 0)?, &sets)?;
+            }
+            if meta.columns.len() != dim {
+                return Err(input(format!(
+                    "{} column names for samples of {dim} columns",
+                    meta.columns.len()
+                )));
+            }
+            if !meta.task_names.is_empty() && meta.task_names.len() != task_dim {
+                return Err(input(format!(
+                    "{} task names for task vectors of {task_dim}",
+                    meta.task_names.len()
+                )));
+            }
+            let n_demos = sets.iter().map(Dataset::n_demos).sum();
+            let params = library_params(&kw, n_demos)?;
+            let library = Library::train(&params, &sets)?;
+            Ok(NativeLibrary {
+                model: LibraryModel { meta, library },
+            })
+        })
+    }
+
+    /// Trains a library on a manifest's demonstrations (as `mpfuse train`).
+    #[staticmethod]
+    #[pyo3(signature = (path, n_components, preset, hyper, kernel, seed, n_threads, communication=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn from_manifest(
+        py: Python<'_>,
+        path: PathBuf,
+        n_components: usize,
+        preset: String,
+        hyper: String,
+        kernel: String,
+        seed: u64,
+        n_threads: usize,
+        communication: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<NativeLibrary> {
+        let kw = kwargs(
+            n_components,
+            preset,
+            hyper,
+            kernel,
+            seed,
+            n_threads,
+            communication,
+        )?;
+        run(py, Context::Input, move || {
+            let manifest = Manifest::load(&path)?;
+            let n_demos = manifest.datasets.iter().map(|d| d.demos.len()).sum();
+            let params = library_params(&kw, n_demos)?;
+            Ok(NativeLibrary {
+                model: LibraryModel::train(&manifest, &params)?,
+            })
+        })
+    }
+
+    /// Predicts the fused trajectory for task parameters `task`.
+    #[pyo3(signature = (task, fusion, steps, band, times=None))]
+    fn predict<'py>(
+        &self,
+        py: Python<'py>,
+        task: Vec<f64>,
+        fusion: &str,
+        steps: usize,
+        band: bool,
+        times: Option<Vec<f64>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let p = run(py, Context::Input, || {
+            self.check_task(&task)?;
+            let opts = Self::options(fusion, steps, times, band)?;
+            Ok(self.library().predict(&task, &opts)?)
+        })?;
+        prediction_dict(py, &p, &self.model.meta)
+    }
+
+    /// Predictions for every row of `tasks` (one GIL release for all of them).
+    #[pyo3(signature = (tasks, fusion, steps, band, times=None))]
+    fn predict_batch<'py>(
+        &self,
+        py: Python<'py>,
+        tasks: PyReadonlyArray2<'_, f64>,
+        fusion: &str,
+        steps: usize,
+        band: bool,
+        times: Option<Vec<f64>>,
+    ) -> PyResult<Bound<'py, PyList>> {
+        let tasks = matrix(&tasks);
+        let preds = run(py, Context::Input, || {
+            let opts = Self::options(fusion, steps, times, band)?;
+            (0..tasks.nrows())
+                .map(|i| {
+                    let q: Vec<f64> = tasks.row(i).iter().copied().collect();
+                    self.check_task(&q)?;
+                    Ok(self.library().predict(&q, &opts)?)
+                })
+                .collect::<Result<Vec<_>, mpfuse::MpfuseError>>()
+        })?;
+        let out = PyList::empty(py);
+        for p in &preds {
+            out.append(prediction_dict(py, p, &self.model.meta)?)?;
+        }
+        Ok(out)
+    }
+
+    /// Adds a dataset as a new expert (the others are not retrained); returns its index.
+    fn add_dataset(&mut self, py: Python<'_>, name: String, demos: PyDemos<'_>) -> PyResult<usize> {
+        let set = dataset_of(&demos);
+        let model = &mut self.model;
+        run(py, Context::Input, move || {
+            let k = model.library.add_dataset(&set)?;
+            model.meta.datasets.push(name);
+            model.meta.n_demos.push(set.n_demos());
+            Ok(k)
+        })
+    }
+
+    /// Number of experts.
+    #[getter]
+    fn n_experts(&self) -> usize {
+        self.library().n_experts()
+    }
+
+    /// GMM components per demonstration.
+    #[getter]
+    fn n_components(&self) -> usize {
+        self.library().params().n_components
+    }
+
+    /// Dataset names, in expert order.
+    #[getter]
+    fn dataset_names(&self) -> Vec<String> {
+        self.model.meta.datasets.clone()
+    }
+
+    /// Demonstrations per dataset.
+    #[getter]
+    fn n_demos(&self) -> Vec<usize> {
+        self.model.meta.n_demos.clone()
+    }
+
+    /// Length of the task vector.
+    #[getter]
+    fn task_dim(&self) -> usize {
+        self.model.meta.task_dim
+    }
+
+    /// Names of the task parameters (may be empty).
+    #[getter]
+    fn task_names(&self) -> Vec<String> {
+        self.model.meta.task_names.clone()
+    }
+
+    /// Sample columns (`t, x, y[, z]`).
+    #[getter]
+    fn columns(&self) -> Vec<String> {
+        self.model.meta.columns.clone()
+    }
+
+    /// The library's name (from the manifest), if any.
+    #[getter]
+    fn name(&self) -> Option<String> {
+        self.model.meta.name.clone()
+    }
+
+    /// Time range of the training demonstrations.
+    #[getter]
+    fn time_range(&self) -> (f64, f64) {
+        self.library().time_range()
+    }
+
+    /// Whether GRBCM can run (a communication expert was trained).
+    #[getter]
+    fn has_communication(&self) -> bool {
+        self.library().has_communication()
+    }
+
+    /// Per expert, per GP (one for the paper's joint GP, one per Θ entry by default):
+    /// `(signal_variance, length_scales, noise_variance)` (standardised units).
+    #[getter]
+    fn hyperparameters(&self) -> Vec<Vec<(f64, Vec<f64>, f64)>> {
+        self.library()
+            .experts()
+            .iter()
+            .map(|e| {
+                e.hyperparameters()
+                    .iter()
+                    .map(|h| (h.signal_variance, h.length_scales.clone(), h.noise_variance))
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// The training report as JSON.
+    #[getter]
+    fn report_json(&self) -> String {
+        serde_json::to_string(self.library().report()).unwrap_or_default()
+    }
+
+    /// The JSON summary `mpfuse inspect` prints.
+    #[getter]
+    fn summary_json(&self) -> String {
+        self.model.summary().to_string()
+    }
+
+    /// Writes the library file (the format of `mpfuse train`).
+    fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
+        run(py, Context::ModelFile, || {
+            mpfuse::io::save_model(&path, &self.model)
+        })
+    }
+
+    /// Reads a library file (written by `mpfuse train` or `save`).
+    #[staticmethod]
+    fn load(py: Python<'_>, path: PathBuf) -> PyResult<NativeLibrary> {
+        run(py, Context::ModelFile, || {
+            Ok(NativeLibrary {
+                model: mpfuse::io::load_model(&path)?,
+            })
+        })
+    }
+
+    /// The model-file bytes (for pickling).
+    fn to_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        let b = run(py, Context::ModelFile, || {
+            Ok(mpfuse::io::encode(&self.model)?)
+        })?;
+        Ok(PyBytes::new(py, &b))
+    }
+
+    /// A library from model-file bytes.
+    #[staticmethod]
+    fn from_bytes(py: Python<'_>, b: Vec<u8>) -> PyResult<NativeLibrary> {
+        run(py, Context::ModelFile, move || {
+            Ok(NativeLibrary {
+                model: mpfuse::io::decode(&b)?,
+            })
+        })
+    }
+}

@@ -1,0 +1,84 @@
+"""The CLI and the Python package read each other's model files and predict the same numbers."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+import mpfuse
+
+TASK = [0.38, -0.24, 1.0, 0.0]
+TASK_ARG = ",".join(str(v) for v in TASK)
+
+
+def run(cli: str, *args: str) -> str:
+    r = subprocess.run([cli, *args], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, f"mpfuse {' '.join(args)} failed ({r.returncode}):\n{r.stderr}"
+    return r.stdout
+
+
+def cli_predict(cli: str, model: Path, steps: int, *extra: str) -> dict:
+    out = run(cli, "--json", "predict", str(model), "--task", TASK_ARG, "--steps", str(steps), *extra)
+    return json.loads(out)
+
+
+def assert_same(py: mpfuse.Prediction, doc: dict) -> None:
+    traj = doc["trajectory"]
+    # serde_json prints the shortest representation that round-trips: these are the same bits
+    np.testing.assert_array_equal(np.array(traj["t"]), py.times)
+    np.testing.assert_array_equal(np.array(traj["mean"]), py.mean)
+    np.testing.assert_array_equal(np.array(traj["covariance"]), py.cov)
+    got_w = [e["weight"] for e in doc["experts"]]
+    np.testing.assert_array_equal(got_w, [e.weight for e in py.experts])
+
+
+def test_cli_model_predicts_identically_in_python(cli, example_manifest, tmp_path) -> None:
+    model = tmp_path / "cli.mpf"
+    run(cli, "train", str(example_manifest), "-o", str(model))
+    lib = mpfuse.Library.load(model)
+    assert lib.dataset_names == ["near", "far", "inner"] or lib.n_experts == 3
+    for fusion in ("bcm", "rbcm", "grbcm"):
+        doc = cli_predict(cli, model, 30, "--fusion", fusion)
+        assert_same(lib.predict(TASK, fusion=fusion, steps=30), doc)
+    # and Python, trained on the same manifest with the same settings, trains the same model
+    mine = mpfuse.Library.from_manifest(example_manifest)
+    np.testing.assert_array_equal(mine.predict(TASK, steps=30).mean, lib.predict(TASK, steps=30).mean)
+
+
+def test_python_model_predicts_identically_in_the_cli(cli, example_manifest, tmp_path) -> None:
+    lib = mpfuse.Library.from_manifest(example_manifest, seed=3)
+    model = tmp_path / "py.mpf"
+    lib.save(model)
+    assert_same(lib.predict(TASK, steps=40), cli_predict(cli, model, 40))
+    banded = cli_predict(cli, model, 20, "--band")
+    p = lib.predict(TASK, steps=20, band=True)
+    np.testing.assert_array_equal(np.array(banded["trajectory"]["mean"]), p.band.mean)
+    np.testing.assert_array_equal(np.array(banded["trajectory"]["covariance"]), p.band.cov)
+    # a library trained from arrays in Python is read by the CLI too
+    from conftest import quadratic_demo
+
+    arrays = mpfuse.Library.train(
+        [mpfuse.Dataset("a", [(quadratic_demo(q), [q, 1.0, 0.0, 0.0]) for q in (0.0, 0.2, 0.4)])],
+        n_components=2,
+    )
+    arrays.save(tmp_path / "arrays.mpf")
+    doc = cli_predict(cli, tmp_path / "arrays.mpf", 10)
+    np.testing.assert_array_equal(
+        np.array(doc["trajectory"]["mean"]),
+        arrays.predict([0.38, -0.24, 1.0, 0.0], steps=10).mean,
+    )
+
+
+def test_tpgmm_files_are_shared(cli, example_manifest, tmp_path) -> None:
+    model = tmp_path / "cli.tpgmm"
+    run(cli, "tpgmm", "fit", str(example_manifest), "-o", str(model))
+    tp = mpfuse.TpGmm.load(model)
+    mine = mpfuse.TpGmm.from_manifest(example_manifest)
+    frames = [{"position": [0.25, -0.2, 0.12]}, {"position": [0.38, -0.24, -0.02], "yaw": 0.1}]
+    a, b = tp.reproduce(frames, steps=20), mine.reproduce(frames, steps=20)
+    np.testing.assert_array_equal(a.mean, b.mean)
+    np.testing.assert_array_equal(a.cov, b.cov)
+    assert tp.n_frames == 2

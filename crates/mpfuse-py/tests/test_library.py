@@ -1,0 +1,104 @@
+"""Library: training from arrays and manifests, predictions and their diagnostics, round trips."""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+
+import mpfuse
+from conftest import quadratic_demo
+
+
+def small_library(**kw) -> mpfuse.Library:
+    sets = [
+        mpfuse.Dataset("low", [(quadratic_demo(q), [q]) for q in (-0.2, 0.0, 0.2, 0.4)]),
+        mpfuse.Dataset("high", [(quadratic_demo(q), [q]) for q in (0.6, 0.8, 1.0, 1.2)]),
+    ]
+    return mpfuse.Library.train(sets, n_components=2, **kw)
+
+
+def test_train_predict_reaches_the_task() -> None:
+    lib = small_library()
+    assert (lib.n_experts, lib.n_components, lib.task_dim) == (2, 2, 1)
+    assert lib.dataset_names == ["low", "high"] and lib.columns == ["t", "x", "y"]
+    p = lib.predict([0.1], steps=25)
+    assert p.mean.shape == (25, 2) and p.cov.shape == (25, 2, 2) and p.times.shape == (25,)
+    assert p.times[0] == lib.time_range[0] and p.times[-1] == lib.time_range[1]
+    # the end point's y is the task q = 0.1: between the neighbouring demonstrations' 0 and 0.2
+    assert 0.0 < p.mean[-1, 1] < 0.2, p.mean[-1]
+    assert abs(p.mean[-1, 0] - 1.0) < 0.01
+    np.testing.assert_allclose(p.cov, np.transpose(p.cov, (0, 2, 1)), atol=1e-15)
+    assert np.all(np.linalg.eigvalsh(p.cov) > 0)
+    assert p.rule == "bcm" and len(p.experts) == 2
+    assert sum(e.weight for e in p.experts) == pytest.approx(1.0, abs=1e-12)
+    # the expert trained around q = 0.1 carries the prediction
+    assert p.experts[0].name == "low" and p.experts[0].weight > p.experts[1].weight
+    assert p.n_fallback == sum(p.fallback)
+    w, mu, cov = p.gmm
+    assert w.shape == (2,) and mu.shape == (2, 3) and cov.shape == (2, 3, 3)
+
+
+def test_band_rules_times_and_batches() -> None:
+    lib = small_library(communication=4)
+    assert lib.has_communication
+    banded = lib.predict([0.5], steps=10, band=True)
+    assert banded.band is not None and banded.band.mean.shape == (10, 2)
+    assert banded.band.n_points == 2 * len(banded.theta)
+    for rule in mpfuse.FUSION_RULES:
+        p = lib.predict([0.5], fusion=rule, steps=10)
+        assert p.rule == rule
+        assert (p.communication is not None) == (rule == "grbcm")
+    t = [0.0, 0.25, 1.0]
+    assert lib.predict([0.5], times=t).times.tolist() == t
+    tasks = np.array([[0.0], [0.5], [1.1]])
+    batch = lib.predict_batch(tasks, steps=12)
+    for q, b in zip(tasks, batch):
+        one = lib.predict(q, steps=12)
+        np.testing.assert_array_equal(b.mean, one.mean)
+        np.testing.assert_array_equal(b.cov, one.cov)
+
+
+def test_add_dataset_keeps_the_others() -> None:
+    lib = small_library()
+    before = lib.predict([0.1], steps=10)
+    k = lib.add_dataset(
+        mpfuse.Dataset("far", [(quadratic_demo(q), [q]) for q in (3.0, 3.2, 3.4)])
+    )
+    assert k == 2 and lib.n_experts == 3 and lib.dataset_names[-1] == "far"
+    assert lib.n_demos == [4, 4, 3]
+    after = lib.predict([0.1], steps=10)
+    # the new expert knows nothing about q = 0.1: it predicts the prior (variance 1, standardised),
+    # which BCM's prior correction cancels, so the fused trajectory stays where it was
+    assert after.experts[2].latent_variance > 0.999
+    np.testing.assert_allclose(after.mean, before.mean, atol=1e-3)
+
+
+def test_file_and_pickle_round_trips(tmp_path) -> None:
+    lib = small_library()
+    lib.save(tmp_path / "lib.mpf")
+    back = mpfuse.Library.load(tmp_path / "lib.mpf")
+    p = pickle.loads(pickle.dumps(lib))
+    want = lib.predict([0.3], steps=15, band=True)
+    for other in (back, p):
+        got = other.predict([0.3], steps=15, band=True)
+        np.testing.assert_array_equal(got.mean, want.mean)
+        np.testing.assert_array_equal(got.cov, want.cov)
+        np.testing.assert_array_equal(got.band.cov, want.band.cov)
+        assert other.dataset_names == lib.dataset_names
+    assert back.summary()["n_experts"] == 2
+
+
+def test_from_manifest_trains_the_example(example_manifest) -> None:
+    lib = mpfuse.Library.from_manifest(example_manifest)
+    assert lib.n_experts == 3 and lib.task_dim == 4 and lib.name == "example-picking"
+    assert lib.task_names == ["x", "y", "cos_yaw", "sin_yaw"]
+    assert lib.has_communication  # 12 demonstrations: "auto" trains one, as the CLI
+    p = lib.predict([0.38, -0.24, 1.0, 0.0], steps=30)
+    assert p.mean.shape == (30, 3) and np.all(np.isfinite(p.mean))
+    r = lib.report
+    assert len(r["log_marginal_likelihood"]) == 3
+    # the same settings train the same library
+    again = mpfuse.Library.from_manifest(example_manifest)
+    np.testing.assert_array_equal(again.predict([0.38, -0.24, 1.0, 0.0], steps=30).mean, p.mean)
