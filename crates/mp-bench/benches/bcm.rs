@@ -193,9 +193,10 @@ fn library_data(m: usize, n: usize) -> Vec<Dataset> {
 #[divan::bench(args = train_cases(), sample_count = 1, sample_size = 1)]
 fn train(bencher: Bencher, c: &Case) {
     let data = library_data(c.m, c.n);
-    let params = LibraryParams {
-        n_threads: c.threads,
-        ..LibraryParams::new(3)
+    let params = {
+        let mut p = LibraryParams::new(3);
+        p.n_threads = c.threads;
+        p
     };
     bencher.bench_local(|| Library::train(&params, &data).unwrap());
 }
@@ -205,9 +206,10 @@ fn train(bencher: Bencher, c: &Case) {
 #[divan::bench(args = train_cases(), sample_count = 1, sample_size = 1)]
 fn train_paper(bencher: Bencher, c: &Case) {
     let data = library_data(c.m, c.n);
-    let params = LibraryParams {
-        n_threads: c.threads,
-        ..LibraryParams::paper(3)
+    let params = {
+        let mut p = LibraryParams::paper(3);
+        p.n_threads = c.threads;
+        p
     };
     bencher.bench_local(|| Library::train(&params, &data).unwrap());
 }
@@ -216,10 +218,6 @@ fn train_paper(bencher: Bencher, c: &Case) {
 #[divan::bench(args = predict_cases(), sample_count = 20)]
 fn predict(bencher: Bencher, c: &Case) {
     let lib = Library::train(&LibraryParams::new(3), &library_data(c.m, c.n)).unwrap();
-    let opts = PredictOptions {
-        rule: c.rule,
-        times: TimeGrid::Uniform { n_steps: 100 },
-        band: None,
-    };
+    let opts = PredictOptions::new(c.rule).with_times(TimeGrid::Uniform { n_steps: 100 });
     bencher.bench_local(|| lib.predict(&[1.9, 1.4], &opts).unwrap());
 }

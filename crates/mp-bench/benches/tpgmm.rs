@@ -42,9 +42,10 @@ fn workload() -> Workload {
 }
 
 fn params() -> TpGmmParams {
-    TpGmmParams {
-        n_components: sizes::TPGMM_K,
-        ..TpGmmParams::default()
+    {
+        let mut p = TpGmmParams::default();
+        p.n_components = sizes::TPGMM_K;
+        p
     }
 }
 
@@ -60,11 +61,12 @@ fn fit(b: Bencher) {
 #[divan::bench(name = "fit_fixed/d3-p2-n200x4-k3-i100")]
 fn fit_fixed(b: Bencher) {
     let w = workload();
-    let p = TpGmmParams {
-        tol: 0.0,
-        min_iter: sizes::TPGMM_FIXED_ITERS,
-        max_iter: sizes::TPGMM_FIXED_ITERS,
-        ..params()
+    let p = {
+        let mut p = params();
+        p.tol = 0.0;
+        p.min_iter = sizes::TPGMM_FIXED_ITERS;
+        p.max_iter = sizes::TPGMM_FIXED_ITERS;
+        p
     };
     b.bench(|| p.fit(divan::black_box(&w.demos)).expect("fit"));
 }

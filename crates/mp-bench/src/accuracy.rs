@@ -310,69 +310,57 @@ pub struct Configuration {
 pub fn configurations(k: usize, seed: u64) -> Vec<Configuration> {
     let c = |name: &str, p: LibraryParams| Configuration {
         name: name.into(),
-        params: LibraryParams { seed, ..p },
+        params: {
+            let mut p = p;
+            p.seed = seed;
+            p
+        },
     };
     let paper = LibraryParams::paper(k);
     let bic = Some((2, 8));
     vec![
         c(PAPER, paper.clone()),
-        c(
-            "paper + Θ in frames (per component)",
-            LibraryParams {
-                frames: FramePolicy::PerComponent,
-                ..paper.clone()
-            },
-        ),
-        c(
-            "paper + one GP per Θ entry",
-            LibraryParams {
-                gp_structure: GpStructure::PerEntry,
-                ..paper.clone()
-            },
-        ),
-        c(
-            "paper + linear mean (basis [1, Q])",
-            LibraryParams {
-                mean: MeanFunction::Linear,
-                ..paper.clone()
-            },
-        ),
-        c(
-            "paper + standardised task",
-            LibraryParams {
-                task_scaling: TaskScaling::Standardise,
-                ..paper.clone()
-            },
-        ),
-        c(
-            "paper + shared hyperparameters (Eq. 14)",
-            LibraryParams {
-                hyper_mode: HyperMode::Shared,
-                ..paper.clone()
-            },
-        ),
-        c(
-            "paper + K by BIC in [2, 8]",
-            LibraryParams {
-                select_k: bic,
-                ..paper
-            },
-        ),
+        c("paper + Θ in frames (per component)", {
+            let mut p = paper.clone();
+            p.frames = FramePolicy::PerComponent;
+            p
+        }),
+        c("paper + one GP per Θ entry", {
+            let mut p = paper.clone();
+            p.gp_structure = GpStructure::PerEntry;
+            p
+        }),
+        c("paper + linear mean (basis [1, Q])", {
+            let mut p = paper.clone();
+            p.mean = MeanFunction::Linear;
+            p
+        }),
+        c("paper + standardised task", {
+            let mut p = paper.clone();
+            p.task_scaling = TaskScaling::Standardise;
+            p
+        }),
+        c("paper + shared hyperparameters (Eq. 14)", {
+            let mut p = paper.clone();
+            p.hyper_mode = HyperMode::Shared;
+            p
+        }),
+        c("paper + K by BIC in [2, 8]", {
+            let mut p = paper;
+            p.select_k = bic;
+            p
+        }),
         c(DEFAULT, LibraryParams::new(k)),
-        c(
-            DEFAULT_BIC,
-            LibraryParams {
-                select_k: bic,
-                ..LibraryParams::new(k)
-            },
-        ),
-        c(
-            "default, frames combined by product (TP-GMM's rule)",
-            LibraryParams {
-                frames: FramePolicy::Product,
-                ..LibraryParams::new(k)
-            },
-        ),
+        c(DEFAULT_BIC, {
+            let mut p = LibraryParams::new(k);
+            p.select_k = bic;
+            p
+        }),
+        c("default, frames combined by product (TP-GMM's rule)", {
+            let mut p = LibraryParams::new(k);
+            p.frames = FramePolicy::Product;
+            p
+        }),
     ]
 }
 
@@ -419,9 +407,10 @@ fn framework_demo(s: &Scenario, d: &Demo, units: TaskUnits) -> fw::Demonstration
 /// The framework's parameters of a configuration for a case whose task vector is in `units`:
 /// the configuration with the declared task-frame map.
 pub fn params_for(case: &Case, cfg: &Configuration, units: TaskUnits) -> LibraryParams {
-    LibraryParams {
-        task_frame: Some(task_frame_map(&case.scenario, units)),
-        ..cfg.params.clone()
+    {
+        let mut p = cfg.params.clone();
+        p.task_frame = Some(task_frame_map(&case.scenario, units));
+        p
     }
 }
 
@@ -562,11 +551,7 @@ fn traj_of(t: &fw::Trajectory) -> Trajectory {
 }
 
 fn bcm(times: &[f64]) -> PredictOptions {
-    PredictOptions {
-        rule: FusionRule::Bcm,
-        times: TimeGrid::Given(times.to_vec()),
-        band: None,
-    }
+    PredictOptions::new(FusionRule::Bcm).with_times(TimeGrid::Given(times.to_vec()))
 }
 
 /// The probed expert's latent variance relative to its prior (mean over the Θ entries that
@@ -721,10 +706,11 @@ fn tp_reproduce(
 
 /// mp-tpgmm's default parameters (pbdlib-matlab's) with the case's `K`.
 fn tp_params(case: &Case, seed: u64) -> TpGmmParams {
-    TpGmmParams {
-        n_components: case.n_components,
-        seed,
-        ..TpGmmParams::default()
+    {
+        let mut p = TpGmmParams::default();
+        p.n_components = case.n_components;
+        p.seed = seed;
+        p
     }
 }
 

@@ -140,10 +140,11 @@ pub fn run_tpgmm(s: &Scenario, cfg: &RunConfig) -> Result<(Vec<MethodResult>, Ti
             )
         })
         .collect();
-    let params = TpGmmParams {
-        n_components: cfg.n_components,
-        seed: cfg.seed,
-        ..TpGmmParams::default()
+    let params = {
+        let mut p = TpGmmParams::default();
+        p.n_components = cfg.n_components;
+        p.seed = cfg.seed;
+        p
     };
     let t0 = Instant::now();
     let model = params.fit(&demos).map_err(|e| method_err(TPGMM, s, e))?;
@@ -303,10 +304,11 @@ pub fn run_framework(
     BenchError,
 > {
     let datasets = framework_datasets(s);
-    let mut params = LibraryParams {
-        seed: cfg.seed,
-        task_frame: Some(task_frame_map(s)),
-        ..LibraryParams::new(cfg.n_components)
+    let mut params = {
+        let mut p = LibraryParams::new(cfg.n_components);
+        p.seed = cfg.seed;
+        p.task_frame = Some(task_frame_map(s));
+        p
     };
     if let Some(b) = cfg.length_scale_bounds {
         params.gp.length_scale_bounds = b;
@@ -318,12 +320,13 @@ pub fn run_framework(
     let t0 = Instant::now();
     let lib = Library::train(&params, &datasets).map_err(|e| method_err("framework", s, e))?;
     let train_ms = t0.elapsed().as_secs_f64() * 1e3;
-    let comm_params = LibraryParams {
-        communication: Some(CommunicationParams {
-            seed: cfg.seed,
-            ..CommunicationParams::default()
-        }),
-        ..params
+    let comm_params = {
+        let mut p = params;
+        p.communication = Some(CommunicationParams::new(
+            CommunicationParams::default().n_demos,
+            cfg.seed,
+        ));
+        p
     };
     let t0 = Instant::now();
     let lib_comm =
@@ -344,11 +347,7 @@ pub fn run_framework(
             } else {
                 &lib
             };
-            let opts = PredictOptions {
-                rule,
-                times: grid.clone(),
-                band: None,
-            };
+            let opts = PredictOptions::new(rule).with_times(grid.clone());
             let t1 = Instant::now();
             let pred = l.predict(&q, &opts).map_err(|e| method_err(name, s, e))?;
             predict_ms[r] += t1.elapsed().as_secs_f64() * 1e3;
@@ -430,10 +429,11 @@ pub fn run_paper_bcm(
     cfg: &RunConfig,
 ) -> Result<(Vec<MethodResult>, Timing), BenchError> {
     let datasets = framework_datasets(s);
-    let params = LibraryParams {
-        seed: cfg.seed,
-        task_frame: Some(task_frame_map(s)),
-        ..LibraryParams::paper(cfg.n_components)
+    let params = {
+        let mut p = LibraryParams::paper(cfg.n_components);
+        p.seed = cfg.seed;
+        p.task_frame = Some(task_frame_map(s));
+        p
     };
     let t0 = Instant::now();
     let lib = Library::train(&params, &datasets).map_err(|e| method_err(PAPER_BCM, s, e))?;
@@ -441,11 +441,8 @@ pub fn run_paper_bcm(
     let t1 = Instant::now();
     let mut out = Vec::with_capacity(s.tests.len());
     for (i, test) in s.tests.iter().enumerate() {
-        let opts = PredictOptions {
-            rule: FusionRule::Bcm,
-            times: TimeGrid::Given(test.truth.t.clone()),
-            band: None,
-        };
+        let opts =
+            PredictOptions::new(FusionRule::Bcm).with_times(TimeGrid::Given(test.truth.t.clone()));
         let pred = lib
             .predict(&task_params(s, &test.target), &opts)
             .map_err(|e| method_err(PAPER_BCM, s, e))?;

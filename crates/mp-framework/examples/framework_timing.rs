@@ -57,9 +57,10 @@ fn main() {
         let only: Option<usize> = std::env::var("THREADS").ok().and_then(|s| s.parse().ok());
         for threads in [1, 2].into_iter().filter(|t| only.is_none_or(|o| o == *t)) {
             let preset = std::env::var("PRESET").unwrap_or_else(|_| "default".into());
-            let params = LibraryParams {
-                n_threads: threads,
-                ..LibraryParams::preset(&preset, 3).expect("PRESET is default or paper")
+            let params = {
+                let mut p = LibraryParams::preset(&preset, 3).expect("PRESET is default or paper");
+                p.n_threads = threads;
+                p
             };
             let t = Instant::now();
             let l = Library::train(&params, &data).unwrap();
@@ -77,11 +78,7 @@ fn main() {
         let lib = lib.unwrap();
         let q = [1.9, 1.4];
         for rule in [FusionRule::Bcm, FusionRule::Rbcm] {
-            let opts = PredictOptions {
-                rule,
-                times: TimeGrid::Uniform { n_steps: 100 },
-                band: None,
-            };
+            let opts = PredictOptions::new(rule).with_times(TimeGrid::Uniform { n_steps: 100 });
             let reps = 20;
             let t = Instant::now();
             for _ in 0..reps {

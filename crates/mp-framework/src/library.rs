@@ -17,6 +17,7 @@ use crate::theta::{Standardisation, ThetaCodec};
 
 /// What training did, per expert and overall.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub struct TrainReport {
     /// EM iterations per demonstration, per dataset.
     pub gmm_iters: Vec<Vec<usize>>,

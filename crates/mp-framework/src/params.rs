@@ -183,6 +183,7 @@ impl LengthScaleBounds {
 
 /// The GP experts' settings (mp-gp), in standardised Θ units.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub struct GpSettings {
     /// Kernel (default the paper's squared exponential, Eq. (9)).
     pub kernel: Kernel,
@@ -219,6 +220,7 @@ impl Default for GpSettings {
 
 /// The communication expert of GRBCM (Liu et al. 2018).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub struct CommunicationParams {
     /// Demonstrations drawn (without replacement, seeded) from all datasets (default 8, capped at
     /// the library's total).
@@ -236,8 +238,16 @@ impl Default for CommunicationParams {
     }
 }
 
+impl CommunicationParams {
+    /// `n_demos` demonstrations drawn with `seed`.
+    pub fn new(n_demos: usize, seed: u64) -> Self {
+        Self { n_demos, seed }
+    }
+}
+
 /// Parameters of a [`Library`](crate::Library) (params first, then [`Library::train`](crate::Library::train)).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub struct LibraryParams {
     /// GMM components `K` per demonstration (default 3, the paper's Sect. 5.1).
     pub n_components: usize,

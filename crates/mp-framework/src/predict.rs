@@ -46,6 +46,7 @@ pub enum BandMethod {
 
 /// Options of [`Library::predict`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub struct PredictOptions {
     /// Fusion rule (default BCM, the paper's Eqs. (20)-(21)).
     pub rule: FusionRule,
@@ -72,6 +73,18 @@ impl PredictOptions {
             rule,
             ..Self::default()
         }
+    }
+
+    /// These options retrieving on `times`.
+    pub fn with_times(mut self, times: TimeGrid) -> Self {
+        self.times = times;
+        self
+    }
+
+    /// These options with a band computed by `band` (or none).
+    pub fn with_band(mut self, band: Option<BandMethod>) -> Self {
+        self.band = band;
+        self
     }
 }
 
@@ -103,6 +116,7 @@ impl Trajectory {
 
 /// One expert's prediction, as the paper's Fig. 6 plots it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub struct ExpertPrediction {
     /// Predicted Θ, original (unstandardised) units, in the components' frames.
     pub theta: Vec<f64>,
@@ -126,6 +140,7 @@ pub struct ExpertPrediction {
 
 /// The committee's uncertainty about Θ pushed through decode + GMR.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub struct Band {
     /// The method used.
     pub method: BandMethod,
@@ -142,6 +157,7 @@ pub struct Band {
 
 /// The result of [`Library::predict`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub struct Prediction {
     /// Fused Θ, original units.
     pub theta: Vec<f64>,

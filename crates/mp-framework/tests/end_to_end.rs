@@ -84,12 +84,10 @@ fn committee_beats_the_median_expert_for_every_rule() {
 /// error. `beats_best`: also require BCM to beat the best single expert.
 fn committee_case(base: LibraryParams, beats_best: bool) -> f64 {
     let data = library_data(8, 6, 42);
-    let params = LibraryParams {
-        communication: Some(CommunicationParams {
-            n_demos: 12,
-            seed: 7,
-        }),
-        ..base
+    let params = {
+        let mut p = base;
+        p.communication = Some(CommunicationParams::new(12, 7));
+        p
     };
     let lib = Library::train(&params, &data).unwrap();
     // Between the regions of datasets 0 and 1 (centres at angles 0 and 45°).
@@ -109,11 +107,7 @@ fn committee_case(base: LibraryParams, beats_best: bool) -> f64 {
     let med = median(single.clone());
     let mut report = format!("experts {single:.4?}, median {med:.4}");
     for rule in FusionRule::ALL {
-        let opts = PredictOptions {
-            rule,
-            times: grid.clone(),
-            band: None,
-        };
+        let opts = PredictOptions::new(rule).with_times(grid.clone());
         let pred = lib.predict(&q_star, &opts).unwrap();
         let err = pred.trajectory.rms_distance(&truth).expect("same grid");
         report.push_str(&format!(", {}: {err:.4}", rule.name()));
@@ -125,11 +119,7 @@ fn committee_case(base: LibraryParams, beats_best: bool) -> f64 {
     }
     // With bounds from the library spread, far experts fall back to the prior and BCM beats
     // even the best single expert (0.056 vs 0.091).
-    let bcm_opts = PredictOptions {
-        rule: FusionRule::Bcm,
-        times: grid.clone(),
-        band: None,
-    };
+    let bcm_opts = PredictOptions::new(FusionRule::Bcm).with_times(grid.clone());
     let bcm = lib
         .predict(&q_star, &bcm_opts)
         .unwrap()

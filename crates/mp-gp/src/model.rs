@@ -10,6 +10,7 @@ use crate::scaling::{OutputScaling, Scaling};
 
 /// What fitting did: optimiser effort, failures, and the numerical repair applied.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub struct FitReport {
     /// Whether any hyperparameter was optimised (false for all-fixed hyperparameters).
     pub optimised: bool,
@@ -42,6 +43,7 @@ pub struct FitReport {
 
 /// A Gaussian prediction at one query point.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub struct Prediction {
     /// Predictive mean per output column, original units (Eq. (10), unscaled).
     pub mean: Vec<f64>,
@@ -57,6 +59,7 @@ pub struct Prediction {
 
 /// Joint prediction at a batch of m query points.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub struct PredictiveCovariance {
     /// Predictive means, m × p, original units.
     pub mean: DMatrix<f64>,

@@ -120,6 +120,7 @@ pub enum Basis {
 /// log-hyperparameter is `m + h tanh((u − m)/h)` with `m`, `h` the centre and half-width of the
 /// log-bounds — the identity near the centre, and strictly inside the bounds everywhere.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub struct GpParams {
     kernel: Kernel,
     signal_variance: Tuning,

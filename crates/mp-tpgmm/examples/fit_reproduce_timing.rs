@@ -92,11 +92,12 @@ fn main() {
         72.0 / total.1
     );
     let fixed = |iters: usize| {
-        let p = TpGmmParams {
-            tol: 0.0,
-            min_iter: iters,
-            max_iter: iters,
-            ..TpGmmParams::default()
+        let p = {
+            let mut p = TpGmmParams::default();
+            p.tol = 0.0;
+            p.min_iter = iters;
+            p.max_iter = iters;
+            p
         };
         time(reps, || {
             std::hint::black_box(p.fit(&demos).expect("fit"));

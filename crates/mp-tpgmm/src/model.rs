@@ -38,6 +38,7 @@ pub enum TpGmmInit {
 /// (`src/tests_pbdlib.rs`). Both stop when the mean log-likelihood per sample gains less
 /// than 1e-5.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub struct TpGmmParams {
     /// Number of components K. Default 3 (paper Sec. 5.1: "three GMM components").
     pub n_components: usize,

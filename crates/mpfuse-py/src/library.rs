@@ -215,14 +215,12 @@ impl NativeLibrary {
         if times.is_none() && steps == 0 {
             return Err(input("steps must be at least 1"));
         }
-        Ok(PredictOptions {
-            rule: rule_of(fusion)?,
-            times: match times {
+        Ok(PredictOptions::new(rule_of(fusion)?)
+            .with_times(match times {
                 Some(t) => TimeGrid::Given(t),
                 None => TimeGrid::Uniform { n_steps: steps },
-            },
-            band: band.then_some(BandMethod::SigmaPoints),
-        })
+            })
+            .with_band(band.then_some(BandMethod::SigmaPoints)))
     }
 }
 

@@ -62,14 +62,10 @@ pub(crate) fn library_params(
     p.communication = match kw.communication {
         None => None,
         // As `mpfuse train`: a communication expert when there are demonstrations to spare.
-        Some(None) => (n_demos >= 4).then(|| CommunicationParams {
-            n_demos: (n_demos / 2).min(MAX_AUTO_COMMUNICATION_DEMOS),
-            seed: kw.seed,
+        Some(None) => (n_demos >= 4).then(|| {
+            CommunicationParams::new((n_demos / 2).min(MAX_AUTO_COMMUNICATION_DEMOS), kw.seed)
         }),
-        Some(Some(n)) => Some(CommunicationParams {
-            n_demos: n,
-            seed: kw.seed,
-        }),
+        Some(Some(n)) => Some(CommunicationParams::new(n, kw.seed)),
     };
     Ok(p)
 }

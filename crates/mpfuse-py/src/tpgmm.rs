@@ -37,9 +37,10 @@ fn params_of(
     max_iter: usize,
     seed: u64,
 ) -> Result<TpGmmParams, mpfuse::MpfuseError> {
-    Ok(TpGmmParams {
-        n_components,
-        init: match init {
+    Ok({
+        let mut p = TpGmmParams::default();
+        p.n_components = n_components;
+        p.init = match init {
             "time" => TpGmmInit::TimeBins,
             "kmeans" => TpGmmInit::KMeans,
             other => {
@@ -47,12 +48,12 @@ fn params_of(
                     "init must be \"time\" or \"kmeans\", got {other:?}"
                 )));
             }
-        },
-        reg_covar,
-        tol,
-        max_iter,
-        seed,
-        ..TpGmmParams::default()
+        };
+        p.reg_covar = reg_covar;
+        p.tol = tol;
+        p.max_iter = max_iter;
+        p.seed = seed;
+        p
     })
 }
 

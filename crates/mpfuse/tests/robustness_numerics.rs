@@ -375,10 +375,7 @@ fn tpgmm_with_almost_identical_frames() {
 fn one_expert_library_predicts_with_every_rule() {
     let data = [dataset(&[0.0, 0.4, 0.8], 1.0)];
     let mut params = LibraryParams::new(2);
-    params.communication = Some(CommunicationParams {
-        n_demos: 2,
-        seed: 3,
-    });
+    params.communication = Some(CommunicationParams::new(2, 3));
     for rule in FusionRule::ALL {
         train_predict(&params, &data, &[0.5], rule).unwrap_or_else(|e| panic!("{rule:?}: {e}"));
     }
@@ -664,8 +661,9 @@ fn unreachable_and_non_finite_poses_are_typed() {
 }
 
 fn tp_params() -> TpGmmParams {
-    TpGmmParams {
-        n_components: 2,
-        ..TpGmmParams::default()
+    {
+        let mut p = TpGmmParams::default();
+        p.n_components = 2;
+        p
     }
 }

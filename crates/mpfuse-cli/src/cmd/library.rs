@@ -47,10 +47,10 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
     }
     // A communication expert makes `--fusion grbcm` available; it needs demonstrations to spare.
     if n_demos >= 4 {
-        params.communication = Some(CommunicationParams {
-            n_demos: (n_demos / 2).min(MAX_COMMUNICATION_DEMOS),
-            seed: a.seed,
-        });
+        params.communication = Some(CommunicationParams::new(
+            (n_demos / 2).min(MAX_COMMUNICATION_DEMOS),
+            a.seed,
+        ));
     }
     if let Some(pb) = &spinner {
         pb.set_message(format!(

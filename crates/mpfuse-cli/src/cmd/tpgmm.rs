@@ -110,25 +110,24 @@ pub fn fit(a: &TpgmmFitArgs, json: bool) -> CliResult<ExitCode> {
 
 /// The EM settings: the preset, then every flag given.
 fn fit_params(a: &TpgmmFitArgs) -> TpGmmParams {
-    let base = match a.preset {
+    let mut p = match a.preset {
         TpPresetArg::Default => TpGmmParams::default(),
         TpPresetArg::Pbdlib => TpGmmParams::pbdlib(),
     };
-    TpGmmParams {
-        n_components: a.components,
-        init: match a.init {
-            None => base.init,
-            Some(TpInitArg::Kmeans) => TpGmmInit::KMeans,
-            Some(TpInitArg::Time) => TpGmmInit::TimeBins,
-            Some(TpInitArg::Bins) => TpGmmInit::SampleBins,
-        },
-        reg_covar: a.reg_covar.unwrap_or(base.reg_covar),
-        init_reg: a.init_reg.unwrap_or(base.init_reg),
-        tol: a.tol.unwrap_or(base.tol),
-        min_iter: a.min_iter.unwrap_or(base.min_iter),
-        max_iter: a.max_iter.unwrap_or(base.max_iter),
-        seed: a.seed,
+    p.n_components = a.components;
+    match a.init {
+        None => {}
+        Some(TpInitArg::Kmeans) => p.init = TpGmmInit::KMeans,
+        Some(TpInitArg::Time) => p.init = TpGmmInit::TimeBins,
+        Some(TpInitArg::Bins) => p.init = TpGmmInit::SampleBins,
     }
+    p.reg_covar = a.reg_covar.unwrap_or(p.reg_covar);
+    p.init_reg = a.init_reg.unwrap_or(p.init_reg);
+    p.tol = a.tol.unwrap_or(p.tol);
+    p.min_iter = a.min_iter.unwrap_or(p.min_iter);
+    p.max_iter = a.max_iter.unwrap_or(p.max_iter);
+    p.seed = a.seed;
+    p
 }
 
 pub fn reproduce(a: &TpgmmReproduceArgs, json: bool) -> CliResult<ExitCode> {
