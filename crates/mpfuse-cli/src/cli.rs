@@ -100,6 +100,11 @@ pub enum Cmd {
     /// Show what a model file holds.
     #[command(after_help = "Example:\n  mpfuse inspect example.mpf --json")]
     Inspect(InspectArgs),
+    /// Cross-validate a library on its own demonstrations: hold one out, retrain, predict it.
+    #[command(
+        after_help = "Examples:\n  mpfuse evaluate assets/example/library.toml\n  mpfuse evaluate assets/example/library.toml --folds dataset --fusion bcm,rbcm --preset paper --csv folds.csv"
+    )]
+    Evaluate(EvaluateArgs),
 }
 
 #[derive(Subcommand, Debug)]
@@ -520,4 +525,47 @@ pub struct IkArgs {
 pub struct InspectArgs {
     /// A model file (or its JSON export).
     pub model: PathBuf,
+}
+
+/// `evaluate --folds`.
+#[derive(Clone, Copy, Debug, ValueEnum, PartialEq, Eq)]
+pub enum FoldsArg {
+    /// Leave one demonstration out.
+    Demo,
+    /// Leave one dataset out (its demonstrations are predicted by the other experts).
+    Dataset,
+}
+
+#[derive(Args, Debug)]
+pub struct EvaluateArgs {
+    /// Library manifest (TOML or JSON).
+    pub manifest: PathBuf,
+    /// What a fold holds out.
+    #[arg(long, value_enum, default_value = "demo")]
+    pub folds: FoldsArg,
+    /// Fusion rules to score, comma-separated [default: all five; GRBCM with a communication
+    /// expert trained in every fold when the library has at least 4 demonstrations].
+    #[arg(long, value_enum, value_delimiter = ',')]
+    pub fusion: Option<Vec<FusionArg>>,
+    /// GMM components K per demonstration: a number, or `auto` (BIC in 2..=10, in every fold).
+    #[arg(short = 'k', long, default_value = "3", value_parser = parse_components)]
+    pub components: Components,
+    /// Modelling preset (as `mpfuse train`).
+    #[arg(long, value_enum, default_value = "default")]
+    pub preset: PresetArg,
+    /// RNG seed of every fold.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Worker threads over folds (0 = all cores); results do not depend on it.
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Also write one CSV row per held-out demonstration and method to this file.
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
+    /// Do not score every dataset's expert alone.
+    #[arg(long)]
+    pub no_experts: bool,
+    /// Do not run the TP-GMM baseline (it runs when the manifest has frames).
+    #[arg(long)]
+    pub no_tpgmm: bool,
 }

@@ -112,6 +112,9 @@ pub enum MpfuseError {
     /// YuMi kinematics or collision checking failed.
     #[error(transparent)]
     Yumi(#[from] yumi_kin::YumiError),
+    /// A cross-validation plan cannot run ([`crate::evaluate::evaluate`]).
+    #[error(transparent)]
+    Evaluate(#[from] crate::evaluate::EvaluateError),
     /// An argument is inconsistent with the data or the model (e.g. a task vector of the wrong length).
     #[error("{message}")]
     Invalid {

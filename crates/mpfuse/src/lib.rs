@@ -8,7 +8,8 @@
 //! kinematics, reachability and collisions). This crate adds what the algorithm crates
 //! deliberately leave out: [`io`] (demonstrations from CSV / NumPy `.npy`, library manifests,
 //! versioned checksummed model files, trajectory export to CSV, JSON and ABB RAPID), [`models`]
-//! (what model files hold) and one error type, [`MpfuseError`], wrapping every crate's error.
+//! (what model files hold), [`evaluate`] (cross-validation of a library on its own
+//! demonstrations, `mpfuse evaluate`) and one error type, [`MpfuseError`], wrapping every crate's error.
 //! The `mpfuse` command-line tool (crate `mpfuse-cli`) is a thin layer over this crate.
 //!
 //! Formats are specified in `docs/formats.md`. Costs are the algorithm crates'; IO is linear in
@@ -38,6 +39,7 @@
 //! ```
 
 pub mod error;
+pub mod evaluate;
 pub mod io;
 pub mod models;
 

@@ -1,5 +1,6 @@
 //! Subcommand implementations.
 
+mod evaluate;
 mod gmm;
 mod gp;
 mod inspect;
@@ -30,6 +31,7 @@ pub fn run(cli: Cli) -> CliResult<ExitCode> {
         Cmd::Yumi(YumiCmd::Fk(a)) => yumi::fk(&a, json),
         Cmd::Yumi(YumiCmd::Ik(a)) => yumi::ik(&a, json),
         Cmd::Inspect(a) => inspect::inspect(&a, json),
+        Cmd::Evaluate(a) => evaluate::evaluate(&a, json),
     }
 }
 

@@ -1,0 +1,230 @@
+//! `mpfuse evaluate`: cross-validation of a library on its own demonstrations.
+
+use std::io::IsTerminal;
+use std::process::ExitCode;
+
+use mpfuse::evaluate::{EvalData, EvaluateOptions, Evaluation, Folds, MethodSummary, TpGmmMode};
+use mpfuse::framework::{CommunicationParams, FusionRule, LibraryParams};
+use mpfuse::io::Manifest;
+
+use crate::cli::{Components, EvaluateArgs, FoldsArg, FusionArg, PresetArg};
+use crate::out::{CliResult, print_json, write_output};
+
+/// Largest communication subset drawn for GRBCM (as `mpfuse train`).
+const MAX_COMMUNICATION_DEMOS: usize = 8;
+
+fn rule_of(f: FusionArg) -> FusionRule {
+    match f {
+        FusionArg::Bcm => FusionRule::Bcm,
+        FusionArg::Rbcm => FusionRule::Rbcm,
+        FusionArg::Gpoe => FusionRule::Gpoe,
+        FusionArg::Poe => FusionRule::Poe,
+        FusionArg::Grbcm => FusionRule::Grbcm,
+    }
+}
+
+fn preset_name(p: PresetArg) -> &'static str {
+    match p {
+        PresetArg::Default => "default",
+        PresetArg::Paper => "paper",
+    }
+}
+
+// Field assignment after `default()`: the parameter structs are to become `#[non_exhaustive]`.
+#[allow(clippy::field_reassign_with_default)]
+pub fn evaluate(a: &EvaluateArgs, json: bool) -> CliResult<ExitCode> {
+    let manifest = Manifest::load(&a.manifest)?;
+    let data = EvalData::from_manifest(&manifest)?;
+    let n_demos = data.n_demos();
+    let k = match a.components {
+        Components::Fixed(k) => k,
+        Components::Auto => 3,
+    };
+    let mut params = match a.preset {
+        PresetArg::Default => LibraryParams::new(k),
+        PresetArg::Paper => LibraryParams::paper(k),
+    };
+    if a.components == Components::Auto {
+        params.select_k = Some((2, 10));
+    }
+    // As `mpfuse train`: a communication expert (for GRBCM) when there are demonstrations to spare.
+    if n_demos >= 4 {
+        let mut c = CommunicationParams::default();
+        c.n_demos = (n_demos / 2).min(MAX_COMMUNICATION_DEMOS);
+        c.seed = a.seed;
+        params.communication = Some(c);
+    }
+    let mut opts = EvaluateOptions::new(params);
+    opts.folds = match a.folds {
+        FoldsArg::Demo => Folds::Demo,
+        FoldsArg::Dataset => Folds::Dataset,
+    };
+    opts.rules = a
+        .fusion
+        .as_ref()
+        .map(|v| v.iter().map(|f| rule_of(*f)).collect());
+    opts.experts = !a.no_experts;
+    if a.no_tpgmm {
+        opts.tpgmm = TpGmmMode::Off;
+    }
+    opts.seed = a.seed;
+    opts.threads = a.threads;
+    let bar = (!json && std::io::stderr().is_terminal()).then(|| {
+        let pb = indicatif::ProgressBar::new(0);
+        if let Ok(style) = indicatif::ProgressStyle::with_template(
+            "{msg} [{bar:30}] {pos}/{len} folds ({elapsed})",
+        ) {
+            pb.set_style(style.progress_chars("=> "));
+        }
+        pb.set_message(format!("evaluating {}", a.manifest.display()));
+        pb
+    });
+    let report = |done: usize, total: usize| {
+        if let Some(pb) = &bar {
+            pb.set_length(total as u64);
+            pb.set_position(done as u64);
+        }
+    };
+    let ev = mpfuse::evaluate::evaluate(&data, &opts, Some(&report));
+    if let Some(pb) = &bar {
+        pb.finish_and_clear();
+    }
+    let ev = ev?;
+    if let Some(path) = &a.csv {
+        write_output(Some(path), &ev.to_csv()?)?;
+    }
+    if json {
+        let mut doc = serde_json::to_value(&ev).unwrap_or_default();
+        if let Some(m) = doc.as_object_mut() {
+            m.insert("manifest".into(), a.manifest.display().to_string().into());
+            m.insert("preset".into(), preset_name(a.preset).into());
+        }
+        print_json(&doc);
+    } else {
+        print_table(&ev, a, n_demos);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Decimals that show about 3 significant digits of the typical error.
+fn decimals(ev: &Evaluation) -> usize {
+    let typical = ev
+        .summary
+        .iter()
+        .filter_map(|s| s.rms.as_ref().map(|r| r.median))
+        .fold(0.0_f64, f64::max);
+    if typical > 0.0 && typical.is_finite() {
+        (2.0 - typical.log10().floor()).clamp(0.0, 8.0) as usize
+    } else {
+        3
+    }
+}
+
+fn print_table(ev: &Evaluation, a: &EvaluateArgs, n_demos: usize) {
+    let kind = match ev.folds_kind {
+        Folds::Demo => "leave-one-demonstration-out",
+        Folds::Dataset => "leave-one-dataset-out",
+    };
+    let k = match ev.n_components {
+        Some(k) => k.to_string(),
+        None => {
+            let mut ks: Vec<usize> = ev.folds.iter().filter_map(|f| f.n_components).collect();
+            ks.sort_unstable();
+            ks.dedup();
+            format!(
+                "auto (chosen per fold: {})",
+                ks.iter()
+                    .map(|k| k.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        }
+    };
+    outln!(
+        "{kind} on {}: {} folds, {} datasets, {n_demos} demonstrations, K = {k}, preset {}, seed {}",
+        ev.name
+            .as_deref()
+            .map_or_else(|| a.manifest.display().to_string(), |n| format!("`{n}`")),
+        ev.folds.len(),
+        ev.datasets.len(),
+        preset_name(a.preset),
+        ev.seed,
+    );
+    outln!(
+        "errors in the units of the demonstrations' columns {}: RMS over each held-out demonstration's time stamps, and the distance at its last one",
+        ev.columns.join(", ")
+    );
+    let d = decimals(ev);
+    let w = (d + 4).max(6);
+    let name_w = ev.methods.iter().map(String::len).max().unwrap_or(6).max(6);
+    let stat_head = |label: &str| {
+        format!(
+            "{label:>w$} {:>w$} {:>w$} {:>w$}",
+            "mean",
+            "p95",
+            "worst",
+            w = w
+        )
+    };
+    outln!(
+        "{:<name_w$} {:>3} {:>4} {:>4} | {} | {}",
+        "method",
+        "n",
+        "fail",
+        "skip",
+        stat_head("RMS med"),
+        stat_head("end med"),
+    );
+    let cells = |s: &Option<mpfuse::evaluate::Stats>| match s {
+        Some(s) => format!(
+            "{:>w$.d$} {:>w$.d$} {:>w$.d$} {:>w$.d$}",
+            s.median,
+            s.mean,
+            s.p95,
+            s.worst,
+            w = w,
+            d = d
+        ),
+        None => format!("{:>w$} {:>w$} {:>w$} {:>w$}", "-", "-", "-", "-", w = w),
+    };
+    for s in &ev.summary {
+        outln!(
+            "{:<name_w$} {:>3} {:>4} {:>4} | {} | {}",
+            s.method,
+            s.n,
+            s.n_failed,
+            s.n_skipped,
+            cells(&s.rms),
+            cells(&s.end)
+        );
+    }
+    if let Some(r) = ev.summary.first().and_then(|s| s.rms.as_ref()) {
+        let (_, ds, demo) = &r.worst_at;
+        outln!(
+            "worst {} RMS: dataset `{ds}`, demo {} ({:.d$})",
+            ev.summary[0].method,
+            demo + 1,
+            r.worst
+        );
+    }
+    for s in &ev.summary {
+        notes_of(s);
+    }
+    for n in &ev.notes {
+        outln!("note: {n}");
+    }
+}
+
+/// Failures and fallbacks of one method, below the table.
+fn notes_of(s: &MethodSummary) {
+    if let Some(m) = &s.first_failure {
+        outln!("note: {}: {} failed, first: {m}", s.method, s.n_failed);
+    }
+    if s.n_fallback > 0 {
+        outln!(
+            "note: {}: the fusion fell back to its fallback rule for {} Θ entries in all",
+            s.method,
+            s.n_fallback
+        );
+    }
+}
