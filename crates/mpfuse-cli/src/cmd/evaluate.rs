@@ -70,10 +70,14 @@ pub fn evaluate(a: &EvaluateArgs, json: bool) -> CliResult<ExitCode> {
     opts.seed = a.seed;
     opts.threads = a.threads;
     let bar = (!json && std::io::stderr().is_terminal()).then(|| {
-        let pb = indicatif::ProgressBar::new(0);
-        if let Ok(style) = indicatif::ProgressStyle::with_template(
-            "{msg} [{bar:30}] {pos}/{len} folds ({elapsed})",
-        ) {
+        let n_folds = match a.folds {
+            FoldsArg::Demo => n_demos,
+            FoldsArg::Dataset => data.dataset_names().len(),
+        };
+        let pb = indicatif::ProgressBar::new(n_folds as u64);
+        if let Ok(style) =
+            indicatif::ProgressStyle::with_template("{msg} [{bar:20}] {pos}/{len} folds")
+        {
             pb.set_style(style.progress_chars("=> "));
         }
         pb.set_message(format!("evaluating {}", a.manifest.display()));
