@@ -353,6 +353,35 @@ fn prediction_exposes_weights_intervals_and_band() {
     assert_eq!(sampled.band.unwrap().n_points, 16);
 }
 
+/// The sigma-point band's width is the committee's uncertainty, not just "wider than GMR": its
+/// extra covariance (band − GMR, trace over the steps) agrees with a Monte Carlo estimate of the
+/// same law of total covariance from 4,000 seeded draws of Θ (a band 2× too narrow or too wide
+/// fails).
+#[test]
+fn sigma_point_band_agrees_with_monte_carlo() {
+    let lib = Library::train(&fast_params(), &toy_datasets(3, 4, 2)).unwrap();
+    let tr = |c: &[DMatrix<f64>]| c.iter().map(|m| m.trace()).sum::<f64>();
+    for q in [[0.6, 0.0], [3.0, 2.0]] {
+        let mut opts = PredictOptions::default();
+        opts.times = TimeGrid::Uniform { n_steps: 20 };
+        opts.band = Some(crate::BandMethod::SigmaPoints);
+        let sigma = lib.predict(&q, &opts).unwrap();
+        opts.band = Some(crate::BandMethod::Sampling {
+            n_samples: 4000,
+            seed: 5,
+        });
+        let mc = lib.predict(&q, &opts).unwrap();
+        let gmr = tr(&sigma.trajectory.cov);
+        let extra_sigma = tr(&sigma.band.as_ref().unwrap().cov) - gmr;
+        let extra_mc = tr(&mc.band.as_ref().unwrap().cov) - gmr;
+        let ratio = extra_sigma / extra_mc;
+        assert!(
+            extra_mc > 0.0 && (0.7..1.4).contains(&ratio),
+            "at {q:?}: sigma points {extra_sigma:.4e} vs Monte Carlo {extra_mc:.4e} (ratio {ratio:.3})"
+        );
+    }
+}
+
 #[test]
 fn batch_theta_fusion_matches_single_predictions() {
     let lib = Library::train(&fast_params(), &toy_datasets(3, 4, 9)).unwrap();
