@@ -1,12 +1,16 @@
 //! SVG figures with plotters (SVG backend only; text is written as `<text>`, no system fonts).
 //!
 //! One function per figure of the paper's section 5; each takes the scenario and the run's
-//! [`Outcome`] and writes one SVG file. Colours: origin frames pink, task frames green (as the
+//! [`Outcome`] and writes one SVG file. The colours and drawing primitives are the facade's
+//! shared [`mpfuse::plot`] (feature `plot`): origin frames pink, task frames green (as the
 //! paper), datasets by a fixed palette, the fused prediction green, TP-GMM grey, ground truth black.
 
 use std::error::Error;
 use std::path::Path;
 
+use mpfuse::plot::{
+    self, BLUE_BAR, Chart2d, GREEN, GREY, PINK, RED_BAR, YELLOW, bar_chart as bar_panel, bounds,
+};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -18,53 +22,7 @@ use crate::scenario::{Scenario, Trajectory};
 type DynResult = Result<(), Box<dyn Error>>;
 type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;
 
-/// Pink of the origin frames.
-const PINK: RGBColor = RGBColor(230, 60, 160);
-/// Green of the task frames and of the fused prediction.
-const GREEN: RGBColor = RGBColor(20, 160, 60);
-/// Yellow of the single-dataset errors (Fig. 7).
-const YELLOW: RGBColor = RGBColor(230, 180, 20);
-/// Grey of TP-GMM and of demonstrations.
-const GREY: RGBColor = RGBColor(150, 150, 150);
-/// Red of the confidence intervals (Fig. 6).
-const RED_BAR: RGBColor = RGBColor(210, 50, 40);
-/// Blue of the weights (Fig. 6).
-const BLUE_BAR: RGBColor = RGBColor(40, 90, 200);
-
-/// Colour of dataset `k` (a fixed 12-colour palette, repeated beyond 12).
-pub fn dataset_colour(k: usize) -> RGBColor {
-    const P: [(u8, u8, u8); 12] = [
-        (31, 119, 180),
-        (255, 127, 14),
-        (44, 160, 44),
-        (214, 39, 40),
-        (148, 103, 189),
-        (140, 86, 75),
-        (227, 119, 194),
-        (127, 127, 127),
-        (188, 189, 34),
-        (23, 190, 207),
-        (57, 59, 121),
-        (173, 73, 74),
-    ];
-    let (r, g, b) = P[k % 12];
-    RGBColor(r, g, b)
-}
-
-/// Colour of a method in every figure: TP-GMM grey, BCM green (the paper's fused colour), the
-/// other rules fixed distinct colours.
-pub fn method_colour(method: &str) -> RGBColor {
-    match method {
-        TPGMM => GREY,
-        "BCM" => GREEN,
-        "PoE" => RGBColor(148, 103, 189),
-        "gPoE" => RGBColor(140, 86, 75),
-        "rBCM" => RGBColor(31, 119, 180),
-        "GRBCM" => RGBColor(214, 39, 40),
-        crate::outcome::PAPER_BCM => RGBColor(23, 190, 207),
-        _ => BLACK,
-    }
-}
+pub use mpfuse::plot::{dataset_colour, method_colour};
 
 fn wrap(figure: &str, r: DynResult) -> Result<(), BenchError> {
     r.map_err(|e| BenchError::Plot {
@@ -73,67 +31,24 @@ fn wrap(figure: &str, r: DynResult) -> Result<(), BenchError> {
     })
 }
 
-/// Bounds `(x_lo, x_hi, y_lo, y_hi)` of `pts`, padded by `pad` of the span, widened to the aspect
-/// ratio `w / h` so that planar figures are not distorted.
-fn bounds(pts: impl Iterator<Item = (f64, f64)>, pad: f64, aspect: f64) -> (f64, f64, f64, f64) {
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for (x, y) in pts {
-        if x.is_finite() && y.is_finite() {
-            x0 = x0.min(x);
-            x1 = x1.max(x);
-            y0 = y0.min(y);
-            y1 = y1.max(y);
-        }
-    }
-    if x0 > x1 {
-        return (0.0, 1.0, 0.0, 1.0);
-    }
-    let (mut w, mut h) = ((x1 - x0).max(1e-9), (y1 - y0).max(1e-9));
-    let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
-    w *= 1.0 + 2.0 * pad;
-    h *= 1.0 + 2.0 * pad;
-    if aspect > 0.0 {
-        if w / h < aspect {
-            w = h * aspect;
-        } else {
-            h = w / aspect;
-        }
-    }
-    (cx - w / 2.0, cx + w / 2.0, cy - h / 2.0, cy + h / 2.0)
-}
-
 fn xy(traj: &Trajectory, ax: (usize, usize)) -> Vec<(f64, f64)> {
     traj.points.iter().map(|p| (p[ax.0], p[ax.1])).collect()
 }
 
-/// Draws a frame as an arrow along its x axis of length `len` (planar axes `ax`).
-fn draw_frame<DB: DrawingBackend>(
-    chart: &mut ChartContext<
-        '_,
-        DB,
-        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
-    >,
+/// Draws a frame as an arrow along its x axis of length `len` and a dot at its origin.
+fn draw_frame(
+    chart: &mut Chart2d<'_, SVGBackend<'_>>,
     f: &Frame,
     len: f64,
     colour: RGBColor,
-) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
-    let (x, y) = (f.position[0], f.position[1]);
-    let (s, c) = f.yaw_rad.sin_cos();
-    let tip = (x + len * c, y + len * s);
-    let head = |a: f64| {
-        (
-            tip.0 - 0.35 * len * (f.yaw_rad + a).cos(),
-            tip.1 - 0.35 * len * (f.yaw_rad + a).sin(),
-        )
-    };
-    let style = colour.stroke_width(3);
-    chart.draw_series(std::iter::once(PathElement::new(vec![(x, y), tip], style)))?;
-    chart.draw_series(std::iter::once(PathElement::new(
-        vec![head(0.45), tip, head(-0.45)],
-        style,
-    )))?;
-    chart.draw_series(std::iter::once(Circle::new((x, y), 4, colour.filled())))?;
-    Ok(())
+) -> DynResult {
+    plot::draw_frame(
+        chart,
+        (f.position[0], f.position[1]),
+        f.yaw_rad,
+        len,
+        colour,
+    )
 }
 
 /// Fig. 3: every dataset's demonstrations with their origin (pink) and task frames (green).
@@ -310,58 +225,6 @@ fn fig45_inner(s: &Scenario, out: &Outcome, path: &Path, fused: bool) -> DynResu
             .draw()?;
     }
     root.present()?;
-    Ok(())
-}
-
-/// Draws `values` as vertical bars over the dataset names on a panel, with a title.
-fn bar_panel(
-    area: &Area<'_>,
-    title: &str,
-    names: &[String],
-    values: &[f64],
-    colour: RGBColor,
-    highlight: &[(usize, RGBColor)],
-    y_desc: &str,
-) -> DynResult {
-    let n = values.len().max(1);
-    let top = values
-        .iter()
-        .copied()
-        .filter(|v| v.is_finite())
-        .fold(0.0f64, f64::max)
-        .max(1e-12)
-        * 1.12;
-    let mut chart = ChartBuilder::on(area)
-        .caption(title, ("sans-serif", 14))
-        .margin(8)
-        .x_label_area_size(30)
-        .y_label_area_size(55)
-        .build_cartesian_2d(-0.5..(n as f64 - 0.5), 0.0..top)?;
-    let labels = names.to_vec();
-    chart
-        .configure_mesh()
-        .disable_x_mesh()
-        .x_labels(n)
-        .x_label_formatter(&|x| {
-            let i = x.round();
-            if (x - i).abs() < 1e-6 && i >= 0.0 {
-                labels.get(i as usize).cloned().unwrap_or_default()
-            } else {
-                String::new()
-            }
-        })
-        .y_desc(y_desc)
-        .draw()?;
-    chart.draw_series(values.iter().enumerate().map(|(i, v)| {
-        let col = highlight
-            .iter()
-            .find(|(j, _)| *j == i)
-            .map_or(colour, |(_, c)| *c);
-        Rectangle::new(
-            [(i as f64 - 0.35, 0.0), (i as f64 + 0.35, v.max(0.0))],
-            col.filled(),
-        )
-    }))?;
     Ok(())
 }
 

@@ -345,6 +345,14 @@ pub struct PredictArgs {
     pub format: Option<TrajFormat>,
     #[command(flatten)]
     pub rapid: RapidArgs,
+    /// Also draw the prediction as SVG: the fused trajectory with its ±2σ band, each expert's
+    /// own retrieval, the task frame at Q* (docs/cli.md, "Pictures").
+    #[arg(long, value_name = "SVG")]
+    pub plot: Option<PathBuf>,
+    /// The library's manifest, to draw the demonstrations of the 2–3 datasets with the largest
+    /// fusion coefficient in `--plot` (the model file keeps no demonstrations).
+    #[arg(long, value_name = "MANIFEST", requires = "plot")]
+    pub plot_manifest: Option<PathBuf>,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -474,6 +482,10 @@ pub struct CheckArgs {
     pub position_only: bool,
     #[command(flatten)]
     pub rapid: RapidArgs,
+    /// Treat a joint closer than this to a limit (degrees, >= 0) as infeasible (default: only
+    /// warn, when a joint is within 2 deg of a limit at 5 % of the waypoints or more).
+    #[arg(long, value_name = "DEG", value_parser = parse_nonneg)]
+    pub min_limit_margin: Option<f64>,
 }
 
 #[derive(Subcommand, Debug)]

@@ -112,6 +112,13 @@ pub enum MpfuseError {
     /// YuMi kinematics or collision checking failed.
     #[error(transparent)]
     Yumi(#[from] yumi_kin::YumiError),
+    /// A figure could not be drawn (feature `plot`; plotters' message). Writing it is an
+    /// [`MpfuseError::Io`].
+    #[error("drawing the figure failed: {message}")]
+    Plot {
+        /// plotters' message.
+        message: String,
+    },
     /// An argument is inconsistent with the data or the model (e.g. a task vector of the wrong length).
     #[error("{message}")]
     Invalid {

@@ -9,6 +9,9 @@
 //! deliberately leave out: [`io`] (demonstrations from CSV / NumPy `.npy`, library manifests,
 //! versioned checksummed model files, trajectory export to CSV, JSON and ABB RAPID), [`models`]
 //! (what model files hold) and one error type, [`MpfuseError`], wrapping every crate's error.
+//! With the cargo feature `plot`, `mpfuse::plot` draws SVG pictures (plotters): a prediction
+//! with its band and experts, errors per method, the paper's Fig. 6 view; mp-bench's figures
+//! use its primitives.
 //! The `mpfuse` command-line tool (crate `mpfuse-cli`) is a thin layer over this crate.
 //!
 //! Formats are specified in `docs/formats.md`. Costs are the algorithm crates'; IO is linear in
@@ -40,6 +43,8 @@
 pub mod error;
 pub mod io;
 pub mod models;
+#[cfg(feature = "plot")]
+pub mod plot;
 
 pub use mp_bcm as bcm;
 pub use mp_framework as framework;

@@ -74,7 +74,22 @@ pub struct CheckOptions {
     pub max_joint_step_rad: f64,
     /// Whether to check collisions at all (default true).
     pub check_collisions: bool,
+    /// A joint closer than this to a limit (radians, default 2° = [`LIMIT_WARNING_RAD`]) counts
+    /// as near its limit at that waypoint, for [`JointMargin::warning`].
+    pub limit_warning_rad: f64,
+    /// A joint warns when it is near its limit at least at this fraction of the waypoints
+    /// (default 0.05 = [`LIMIT_WARNING_FRACTION`]; at least one waypoint), e.g. pinned at a
+    /// limit through the final approach. Warnings do not make a trajectory infeasible.
+    pub limit_warning_fraction: f64,
+    /// A joint-limit margin smaller than this anywhere makes the trajectory infeasible
+    /// (radians; default `None`: only the IK's own limits count).
+    pub min_limit_margin_rad: Option<f64>,
 }
+
+/// Default [`CheckOptions::limit_warning_rad`]: 2°.
+pub const LIMIT_WARNING_RAD: f64 = 2.0 * std::f64::consts::PI / 180.0;
+/// Default [`CheckOptions::limit_warning_fraction`]: 5 % of the waypoints.
+pub const LIMIT_WARNING_FRACTION: f64 = 0.05;
 
 impl Default for CheckOptions {
     fn default() -> Self {
@@ -85,6 +100,9 @@ impl Default for CheckOptions {
             collision_margin_m: 0.0,
             max_joint_step_rad: 0.5,
             check_collisions: true,
+            limit_warning_rad: LIMIT_WARNING_RAD,
+            limit_warning_fraction: LIMIT_WARNING_FRACTION,
+            min_limit_margin_rad: None,
         }
     }
 }
@@ -121,6 +139,50 @@ pub struct WaypointReport {
     pub in_collision: bool,
 }
 
+/// Which limit of a joint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LimitSide {
+    /// The lower limit.
+    Lower,
+    /// The upper limit.
+    Upper,
+}
+
+impl fmt::Display for LimitSide {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            LimitSide::Lower => "lower",
+            LimitSide::Upper => "upper",
+        })
+    }
+}
+
+/// One joint's distance to its limits over a trajectory.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[non_exhaustive]
+pub struct JointMargin {
+    /// ABB axis, 1–7.
+    pub axis: usize,
+    /// Smallest distance to a limit over the waypoints, radians (negative: violated).
+    pub min_margin_rad: f64,
+    /// `min_margin_rad` as a fraction of the joint's range `upper − lower`.
+    pub min_margin_fraction: f64,
+    /// First waypoint where the smallest margin occurs.
+    pub waypoint: usize,
+    /// The limit it is closest to there.
+    pub side: LimitSide,
+    /// The near-limit threshold, [`CheckOptions::limit_warning_rad`].
+    pub near_limit_rad: f64,
+    /// Waypoints where the margin is below `near_limit_rad`.
+    pub n_near_limit: usize,
+    /// First and last of those waypoints (`None` if there are none).
+    pub near_limit_span: Option<(usize, usize)>,
+    /// Near its limit at a notable part of the trajectory (at least
+    /// [`CheckOptions::limit_warning_fraction`] of the waypoints).
+    pub warning: bool,
+}
+
 /// The feasibility of a whole trajectory for one arm.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[non_exhaustive]
@@ -131,7 +193,8 @@ pub struct FeasibilityReport {
     pub other_arm_joints: ArmJoints,
     /// Name of the scene checked against.
     pub scene: String,
-    /// Every waypoint reached, collision-free, with joint steps within the threshold.
+    /// Every waypoint reached, collision-free, with joint steps within the threshold (and
+    /// joint-limit margins of at least [`CheckOptions::min_limit_margin_rad`] if set).
     pub feasible: bool,
     /// Number of waypoints.
     pub n_waypoints: usize,
@@ -147,6 +210,12 @@ pub struct FeasibilityReport {
     pub max_rotation_error_rad: f64,
     /// Smallest joint-limit margin over the trajectory, radians.
     pub min_joint_limit_margin_rad: f64,
+    /// Per joint (ABB order): smallest margin, where, and the near-limit warning.
+    pub joint_margins: Vec<JointMargin>,
+    /// The required margin ([`CheckOptions::min_limit_margin_rad`]), radians, if any.
+    pub min_limit_margin_required_rad: Option<f64>,
+    /// A margin is below the required one (the trajectory is then not feasible).
+    pub limit_margin_violated: bool,
     /// Smallest manipulability over the trajectory.
     pub min_manipulability: f64,
     /// Largest joint change between consecutive waypoints, radians.
@@ -203,17 +272,25 @@ impl Yumi {
         for (name, v) in [
             ("collision_margin_m", options.collision_margin_m),
             ("max_joint_step_rad", options.max_joint_step_rad),
+            ("limit_warning_rad", options.limit_warning_rad),
+            ("limit_warning_fraction", options.limit_warning_fraction),
+            (
+                "min_limit_margin_rad",
+                options.min_limit_margin_rad.unwrap_or(0.0),
+            ),
         ] {
             if !v.is_finite() {
                 return Err(YumiError::InvalidParam {
-                    name: if name == "collision_margin_m" {
-                        "collision_margin_m"
-                    } else {
-                        "max_joint_step_rad"
-                    },
+                    name,
                     reason: format!("must be finite, got {v}"),
                 });
             }
+        }
+        if !(0.0..=1.0).contains(&options.limit_warning_fraction) {
+            return Err(YumiError::InvalidParam {
+                name: "limit_warning_fraction",
+                reason: format!("must be in [0, 1], got {}", options.limit_warning_fraction),
+            });
         }
         let other = options
             .other_arm
@@ -277,8 +354,52 @@ impl Yumi {
             });
             prev = Some(q);
         }
-        Ok(summarise(arm, other, scene, options, reports))
+        let limits = (self.lower(arm), self.upper(arm));
+        Ok(summarise(arm, other, scene, options, limits, reports))
     }
+}
+
+/// Per joint: the smallest margin to `lower` / `upper` over the waypoints' joints, where it
+/// occurs and how many waypoints are within `options.limit_warning_rad`.
+pub(crate) fn joint_margins(
+    (lower, upper): (ArmJoints, ArmJoints),
+    joints: &[ArmJoints],
+    options: &CheckOptions,
+) -> Vec<JointMargin> {
+    let n = joints.len();
+    let needed = ((options.limit_warning_fraction * n as f64).ceil() as usize).max(1);
+    (0..7)
+        .map(|a| {
+            let mut best = (f64::INFINITY, 0, LimitSide::Lower);
+            let mut near = Vec::new();
+            for (k, q) in joints.iter().enumerate() {
+                let (lo, hi) = (q[a] - lower[a], upper[a] - q[a]);
+                let (m, side) = if lo <= hi {
+                    (lo, LimitSide::Lower)
+                } else {
+                    (hi, LimitSide::Upper)
+                };
+                if m < best.0 {
+                    best = (m, k, side);
+                }
+                if m < options.limit_warning_rad {
+                    near.push(k);
+                }
+            }
+            let range = upper[a] - lower[a];
+            JointMargin {
+                axis: a + 1,
+                min_margin_rad: best.0,
+                min_margin_fraction: if range > 0.0 { best.0 / range } else { 0.0 },
+                waypoint: best.1,
+                side: best.2,
+                near_limit_rad: options.limit_warning_rad,
+                n_near_limit: near.len(),
+                near_limit_span: near.first().zip(near.last()).map(|(a, b)| (*a, *b)),
+                warning: near.len() >= needed,
+            }
+        })
+        .collect()
 }
 
 fn summarise(
@@ -286,6 +407,7 @@ fn summarise(
     other: ArmJoints,
     scene: &Scene,
     options: &CheckOptions,
+    limits: (ArmJoints, ArmJoints),
     waypoints: Vec<WaypointReport>,
 ) -> FeasibilityReport {
     let fold_max = |f: fn(&WaypointReport) -> f64| waypoints.iter().map(f).fold(0.0, f64::max);
@@ -302,13 +424,23 @@ fn summarise(
         .map(|(i, c)| (i, c.clone()));
     let n_reached = waypoints.iter().filter(|w| w.reached).count();
     let n_in_collision = waypoints.iter().filter(|w| w.in_collision).count();
+    let joints: Vec<ArmJoints> = waypoints.iter().map(|w| w.joints).collect();
+    let joint_margins = joint_margins(limits, &joints, options);
+    let min_margin = joint_margins
+        .iter()
+        .map(|m| m.min_margin_rad)
+        .fold(f64::INFINITY, f64::min);
+    let limit_margin_violated = options
+        .min_limit_margin_rad
+        .is_some_and(|req| min_margin < req);
     FeasibilityReport {
         arm,
         other_arm_joints: other,
         scene: scene.name.clone(),
         feasible: n_reached == waypoints.len()
             && n_in_collision == 0
-            && max_step <= options.max_joint_step_rad,
+            && max_step <= options.max_joint_step_rad
+            && !limit_margin_violated,
         n_waypoints: waypoints.len(),
         n_reached,
         n_in_collision,
@@ -316,12 +448,36 @@ fn summarise(
         max_position_error_m: fold_max(|w| w.position_error_m),
         max_rotation_error_rad: fold_max(|w| w.rotation_error_rad),
         min_joint_limit_margin_rad: fold_min(|w| w.joint_limit_margin_rad),
+        joint_margins,
+        min_limit_margin_required_rad: options.min_limit_margin_rad,
+        limit_margin_violated,
         min_manipulability: fold_min(|w| w.manipulability),
         max_joint_step_rad: max_step,
         max_joint_step_index: max_step_idx,
         joint_step_threshold_rad: options.max_joint_step_rad,
         min_clearance,
         waypoints,
+    }
+}
+
+impl JointMargin {
+    /// One line for a near-limit warning, e.g. `axis 7 is within 2.0° of its upper limit at
+    /// 34 waypoints (66–99); closest 0.00° (0.0 % of its range) at waypoint 80`.
+    pub fn warning_text(&self) -> String {
+        let span = self
+            .near_limit_span
+            .map(|(a, b)| format!(" ({a}–{b})"))
+            .unwrap_or_default();
+        format!(
+            "axis {} is within {:.1}° of its {} limit at {} waypoints{span}; closest {:.2}° ({:.1} % of its range) at waypoint {}",
+            self.axis,
+            self.near_limit_rad.to_degrees(),
+            self.side,
+            self.n_near_limit,
+            self.min_margin_rad.to_degrees(),
+            100.0 * self.min_margin_fraction,
+            self.waypoint
+        )
     }
 }
 
@@ -357,6 +513,20 @@ impl fmt::Display for FeasibilityReport {
             self.max_joint_step_index,
             self.joint_step_threshold_rad.to_degrees()
         )?;
+        for m in self.joint_margins.iter().filter(|m| m.warning) {
+            writeln!(f, "  warning: {}", m.warning_text())?;
+        }
+        if let (true, Some(req)) = (
+            self.limit_margin_violated,
+            self.min_limit_margin_required_rad,
+        ) {
+            writeln!(
+                f,
+                "  joint-limit margin {:.2} deg is below the required {:.2} deg",
+                self.min_joint_limit_margin_rad.to_degrees(),
+                req.to_degrees()
+            )?;
+        }
         match &self.min_clearance {
             Some((i, c)) => writeln!(
                 f,
@@ -391,3 +561,6 @@ impl fmt::Display for FeasibilityReport {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests;

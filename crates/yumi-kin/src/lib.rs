@@ -40,7 +40,10 @@ mod tree;
 mod yumi;
 
 pub use chain::{ChainJoint, SerialChain};
-pub use check::{CheckOptions, FeasibilityReport, Waypoint, WaypointReport};
+pub use check::{
+    CheckOptions, FeasibilityReport, JointMargin, LIMIT_WARNING_FRACTION, LIMIT_WARNING_RAD,
+    LimitSide, Waypoint, WaypointReport,
+};
 pub use collision::{AllowedCollisions, Clearance, CollisionChecker};
 pub use error::{Result, YumiError};
 pub use ik::{IkParams, IkSolution, IkTarget, IkWorkspace};

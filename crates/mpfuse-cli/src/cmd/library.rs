@@ -217,6 +217,9 @@ pub fn predict(a: &PredictArgs, json: bool) -> CliResult<ExitCode> {
             );
         }
     }
+    if let Some(svg) = &a.plot {
+        plot_prediction(&model, &pred, task, svg, a.plot_manifest.as_deref())?;
+    }
     emit_trajectory(
         &traj,
         a.output.as_deref(),
@@ -227,4 +230,25 @@ pub fn predict(a: &PredictArgs, json: bool) -> CliResult<ExitCode> {
         doc,
     )?;
     Ok(ExitCode::SUCCESS)
+}
+
+/// `predict --plot`: the prediction's picture (demonstrations from `manifest` if given).
+fn plot_prediction(
+    model: &LibraryModel,
+    pred: &mpfuse::framework::Prediction,
+    task: &[f64],
+    svg: &std::path::Path,
+    manifest: Option<&std::path::Path>,
+) -> CliResult<()> {
+    let demos = match manifest {
+        Some(m) => Some(Manifest::load(m)?.load_demos()?),
+        None => None,
+    };
+    let mut plot =
+        mpfuse::plot::PredictionPlot::from_prediction(model, pred, task, demos.as_deref())?;
+    // The CLI's trajectories are in metres (the YuMi base frame of `check` and RAPID).
+    plot.unit = Some("m".into());
+    mpfuse::plot::prediction_svg(svg, &plot).map_err(CliError::Output)?;
+    eprintln!("wrote {}", svg.display());
+    Ok(())
 }

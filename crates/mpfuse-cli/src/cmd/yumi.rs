@@ -206,7 +206,12 @@ pub fn check(a: &CheckArgs, json: bool) -> CliResult<ExitCode> {
     let waypoints = mpfuse::models::waypoints(&traj, a.rapid.z, orientation)?;
     let yumi = Yumi::new()?;
     let arm = arm_of(a.rapid.arm);
-    let report = yumi.check_trajectory(arm, &waypoints, &scene, &CheckOptions::default())?;
+    let mut options = CheckOptions::default();
+    options.min_limit_margin_rad = a.min_limit_margin.map(f64::to_radians);
+    let report = yumi.check_trajectory(arm, &waypoints, &scene, &options)?;
+    for m in report.joint_margins.iter().filter(|m| m.warning) {
+        eprintln!("warning: {}", m.warning_text());
+    }
     if json {
         let mut v = serde_json::to_value(&report).unwrap_or_default();
         v["arm"] = json!(arm.to_string());
@@ -245,6 +250,33 @@ pub fn check(a: &CheckArgs, json: bool) -> CliResult<ExitCode> {
             report.joint_step_threshold_rad.to_degrees(),
             report.max_joint_step_index
         );
+        let margins: Vec<String> = report
+            .joint_margins
+            .iter()
+            .map(|m| {
+                format!(
+                    "a{} {:.1}° ({:.0}%) @{}",
+                    m.axis,
+                    m.min_margin_rad.to_degrees(),
+                    100.0 * m.min_margin_fraction,
+                    m.waypoint
+                )
+            })
+            .collect();
+        outln!(
+            "  joint-limit margins (deg, % of range, waypoint): {}",
+            margins.join(", ")
+        );
+        if let (true, Some(req)) = (
+            report.limit_margin_violated,
+            report.min_limit_margin_required_rad,
+        ) {
+            outln!(
+                "  joint-limit margin {:.2} deg is below --min-limit-margin {:.2} deg",
+                report.min_joint_limit_margin_rad.to_degrees(),
+                req.to_degrees()
+            );
+        }
         if let Some((i, c)) = &report.min_clearance {
             outln!(
                 "  min clearance {:.4} m at waypoint {i}: {} ↔ {}",
