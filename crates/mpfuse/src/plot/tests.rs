@@ -201,10 +201,11 @@ fn prediction_draws_every_expert_demo_band_and_frame_per_panel() {
     );
     // One band polygon per panel.
     assert_eq!(count(&svg, "polygon", &[&hex(BLACK)]), 2);
-    // Task frame: top view shows x′ and y′, side view x′ and z′ (y′ is normal to it).
-    assert_eq!(svg.matches("x′").count(), 2);
-    assert_eq!(svg.matches("y′").count(), 1);
-    assert_eq!(svg.matches("z′").count(), 1);
+    // Task frame: top view shows x′ and y′, side view x′ and z′ (y′ is normal to it); the
+    // legend names all three once.
+    assert_eq!(svg.matches("x′").count(), 2 + 1);
+    assert_eq!(svg.matches("y′").count(), 1 + 1);
+    assert_eq!(svg.matches("z′").count(), 1 + 1);
     assert!(svg.contains("x [m]") && svg.contains("z [m]"));
 }
 
