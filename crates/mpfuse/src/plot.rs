@@ -485,6 +485,8 @@ where
             8
         })
         .y_label_formatter(&y_fmt)
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 15))
         .x_desc("item")
         .y_desc(format!(
             "error [{unit}]{}",
@@ -577,6 +579,8 @@ where
     chart
         .configure_mesh()
         .max_light_lines(2)
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 15))
         .x_desc("95 % interval half-width 1.96σ_k (standardised Θ units)")
         .y_desc("fusion coefficient")
         .draw()?;
