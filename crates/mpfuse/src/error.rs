@@ -115,6 +115,13 @@ pub enum MpfuseError {
     /// A cross-validation plan cannot run ([`crate::evaluate::evaluate`]).
     #[error(transparent)]
     Evaluate(#[from] crate::evaluate::EvaluateError),
+    /// A figure could not be drawn (feature `plot`; plotters' message). Writing it is an
+    /// [`MpfuseError::Io`].
+    #[error("drawing the figure failed: {message}")]
+    Plot {
+        /// plotters' message.
+        message: String,
+    },
     /// An argument is inconsistent with the data or the model (e.g. a task vector of the wrong length).
     #[error("{message}")]
     Invalid {
