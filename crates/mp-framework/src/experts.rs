@@ -30,6 +30,10 @@ pub(crate) struct ExpertOut {
     pub var: Vec<f64>,
     /// The GP's prior variance at the query (σ_f², plus the basis term).
     pub prior: Vec<f64>,
+    /// [`Gp::coverage_variance_at`] / σ_f² per entry, in `[0, 1]` (empty unless asked for).
+    pub local: Vec<f64>,
+    /// σ_f² per entry.
+    pub signal: Vec<f64>,
 }
 
 impl Expert {
@@ -89,16 +93,33 @@ impl Expert {
         Ok(())
     }
 
-    /// Prediction at the scaled query `q` for `p` entries.
-    pub(crate) fn predict(&self, q: &[f64], p: usize) -> std::result::Result<ExpertOut, GpError> {
+    /// Prediction at the scaled query `q` for `p` entries; with `coverage` also
+    /// [`ExpertOut::local`] (one small Cholesky per GP).
+    pub(crate) fn predict(
+        &self,
+        q: &[f64],
+        p: usize,
+        coverage: bool,
+    ) -> std::result::Result<ExpertOut, GpError> {
+        let cover = |g: &Gp, sf: f64| -> std::result::Result<Option<f64>, GpError> {
+            if coverage {
+                Ok(Some((g.coverage_variance_at(q)? / sf).clamp(0.0, 1.0)))
+            } else {
+                Ok(None)
+            }
+        };
         match self {
             Self::Joint(g) => {
                 let pr = g.predict(q)?;
                 let prior = g.prior_variance_at(q)?;
+                let sf = g.hyperparameters().signal_variance;
+                let local = cover(g, sf)?;
                 Ok(ExpertOut {
                     mean: pr.mean,
                     var: vec![pr.latent_variance; p],
                     prior: vec![prior; p],
+                    local: local.map_or_else(Vec::new, |l| vec![l; p]),
+                    signal: vec![sf; p],
                 })
             }
             Self::PerEntry(gs) => {
@@ -106,12 +127,19 @@ impl Expert {
                     mean: Vec::with_capacity(p),
                     var: Vec::with_capacity(p),
                     prior: Vec::with_capacity(p),
+                    local: Vec::with_capacity(p),
+                    signal: Vec::with_capacity(p),
                 };
                 for g in gs {
                     let pr = g.predict(q)?;
+                    let sf = g.hyperparameters().signal_variance;
                     out.mean.push(pr.mean[0]);
                     out.var.push(pr.latent_variance);
                     out.prior.push(g.prior_variance_at(q)?);
+                    if let Some(l) = cover(g, sf)? {
+                        out.local.push(l);
+                    }
+                    out.signal.push(sf);
                 }
                 Ok(out)
             }
@@ -174,6 +202,7 @@ impl Fitter<'_> {
         &self,
         xs: &[DMatrix<f64>],
         ys: &[DMatrix<f64>],
+        tick: &(dyn Fn() + Sync),
     ) -> Result<(Vec<Expert>, Option<SharedHyper>)> {
         let m = xs.len();
         let p = ys.first().map_or(0, DMatrix::ncols);
@@ -182,7 +211,11 @@ impl Fitter<'_> {
             (HyperMode::PerExpert, _) => {
                 let experts = (0..m)
                     .into_par_iter()
-                    .map(|k| self.fit_one(None, k, &xs[k], &ys[k]))
+                    .map(|k| {
+                        let e = self.fit_one(None, k, &xs[k], &ys[k]);
+                        tick();
+                        e
+                    })
                     .collect::<Result<Vec<_>>>()?;
                 Ok((experts, None))
             }
@@ -219,7 +252,11 @@ impl Fitter<'_> {
                 };
                 let experts = (0..m)
                     .into_par_iter()
-                    .map(|k| self.fit_one(Some(&shared), k, &xs[k], &ys[k]))
+                    .map(|k| {
+                        let e = self.fit_one(Some(&shared), k, &xs[k], &ys[k]);
+                        tick();
+                        e
+                    })
                     .collect::<Result<Vec<_>>>()?;
                 Ok((experts, Some(shared)))
             }

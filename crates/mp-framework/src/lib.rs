@@ -43,6 +43,7 @@ mod frames;
 mod library;
 mod params;
 mod predict;
+mod suggest;
 #[cfg(test)]
 mod tests;
 mod theta;
@@ -51,13 +52,15 @@ pub use data::{Dataset, Demonstration, Dims};
 pub use error::{COMMUNICATION_EXPERT, FrameworkError, Result};
 pub use experts::Expert;
 pub use frames::{Frame, FrameAssignment, FrameChoice, Orientation, TaskFrameMap, UNIT_TOLERANCE};
-pub use library::{Library, TrainReport};
+pub use library::{BOUND_TOLERANCE, BoundCounts, Library, TrainProgress, TrainReport, TrainStage};
 pub use mp_bcm::{Fused, FusionRule};
 pub use params::{
     CommunicationParams, FramePolicy, GpSettings, GpStructure, HyperMode, LengthScaleBounds,
     LibraryParams, MeanFunction, TaskScaling,
 };
 pub use predict::{
-    Band, BandMethod, ExpertPrediction, PredictOptions, Prediction, TimeGrid, Trajectory, retrieve,
+    Band, BandMethod, COMPETENCE_THRESHOLD, Competence, Diagnostics, ExpertKind, ExpertPrediction,
+    NearestDataset, PredictOptions, Prediction, TimeGrid, Trajectory, retrieve,
 };
+pub use suggest::{SuggestOptions, Suggestion, TaskBox};
 pub use theta::{CovarianceEncoding, Standardisation, ThetaCodec};

@@ -33,6 +33,98 @@ pub struct TrainReport {
     /// candidate `K`; the smallest BIC was chosen.
     #[serde(default)]
     pub k_selection: Vec<(usize, f64)>,
+    /// Fitted GP hyperparameters that ended on a bound of their search range.
+    #[serde(default)]
+    pub at_bound: BoundCounts,
+}
+
+/// How many fitted GP hyperparameters sit on a bound (relative tolerance
+/// [`BOUND_TOLERANCE`] in log space). Counted over the distinct fits: the shared sets in
+/// [`HyperMode::Shared`](crate::HyperMode::Shared) (one per Θ entry, or one), every expert's
+/// GPs in per-expert mode; the communication and augmented experts are not counted. Fixed
+/// hyperparameters (σ_f² in per-expert mode) are not counted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct BoundCounts {
+    /// Fitted length scales.
+    pub n_length_scales: usize,
+    /// Length scales at their lower or upper bound ([`Library::length_scale_bounds`]).
+    pub n_length_scales_at_bound: usize,
+    /// Fitted noise variances.
+    pub n_noise: usize,
+    /// Noise variances at the floor of [`GpSettings::noise_bounds`](crate::GpSettings::noise_bounds).
+    pub n_noise_at_floor: usize,
+}
+
+impl BoundCounts {
+    /// All fitted hyperparameters counted.
+    pub fn n_fitted(&self) -> usize {
+        self.n_length_scales + self.n_noise
+    }
+
+    /// Those on a bound.
+    pub fn n_at_bound(&self) -> usize {
+        self.n_length_scales_at_bound + self.n_noise_at_floor
+    }
+
+    /// Whether more than half of the fitted hyperparameters sit on a bound (the evidence did
+    /// not determine them: too few or too similar demonstrations).
+    pub fn mostly_at_bound(&self) -> bool {
+        2 * self.n_at_bound() > self.n_fitted()
+    }
+}
+
+/// A hyperparameter within this relative distance of a bound (`|ln v − ln b| ≤ 1e-3`) counts as
+/// on it ([`BoundCounts`]).
+pub const BOUND_TOLERANCE: f64 = 1e-3;
+
+/// The stage [`Library::train_with_progress`] reports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum TrainStage {
+    /// EM on the demonstrations (one step per dataset and candidate `K`).
+    Gmm,
+    /// The GP experts (one step per expert).
+    Experts,
+    /// GRBCM's communication expert and the augmented experts (one step each).
+    Communication,
+}
+
+/// One progress report of [`Library::train_with_progress`]: `done` of `total` steps of `stage`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TrainProgress {
+    /// The stage.
+    pub stage: TrainStage,
+    /// Steps finished (1..=total).
+    pub done: usize,
+    /// Steps of the stage.
+    pub total: usize,
+}
+
+/// Counts finished steps of one stage and reports each.
+struct Ticker<'a> {
+    f: &'a (dyn Fn(TrainProgress) + Sync),
+    stage: TrainStage,
+    total: usize,
+    done: std::sync::atomic::AtomicUsize,
+}
+
+impl<'a> Ticker<'a> {
+    fn new(f: &'a (dyn Fn(TrainProgress) + Sync), stage: TrainStage, total: usize) -> Self {
+        Self {
+            f,
+            stage,
+            total,
+            done: std::sync::atomic::AtomicUsize::new(0),
+        }
+    }
+
+    fn tick(&self) {
+        let done = self.done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        (self.f)(TrainProgress {
+            stage: self.stage,
+            done,
+            total: self.total,
+        });
+    }
 }
 
 /// The communication expert of GRBCM and the experts augmented with its data.
@@ -201,6 +293,21 @@ impl Library {
     /// [`FrameworkError::InvalidFrame`], [`FrameworkError::NotUnitOrientation`],
     /// [`FrameworkError::Gmm`], [`FrameworkError::Gp`].
     pub fn train(params: &LibraryParams, datasets: &[Dataset]) -> Result<Library> {
+        Self::train_with_progress(params, datasets, &|_| {})
+    }
+
+    /// [`Library::train`], calling `progress` after every step ([`TrainProgress`]: each
+    /// dataset's EM, each expert, each communication/augmented expert). Steps finish on rayon's
+    /// threads, so calls may come from any thread and `done` counts in completion order; the
+    /// library is identical to [`Library::train`]'s.
+    ///
+    /// # Errors
+    /// As [`Library::train`].
+    pub fn train_with_progress(
+        params: &LibraryParams,
+        datasets: &[Dataset],
+        progress: &(dyn Fn(TrainProgress) + Sync),
+    ) -> Result<Library> {
         params.validate()?;
         if datasets.is_empty() {
             return Err(FrameworkError::EmptyLibrary);
@@ -219,13 +326,18 @@ impl Library {
         check_explicit_frames(datasets, n_out)?;
         in_pool(params.n_threads, || {
             // 1. GMMs (and K).
+            let n_k = params
+                .select_k
+                .map_or(1, |(lo, hi)| hi.saturating_sub(lo) + 1);
+            let gmm_ticks = Ticker::new(progress, TrainStage::Gmm, n_k * datasets.len());
+            let tick = || gmm_ticks.tick();
             let (k, fitted, k_selection) = match params.select_k {
                 None => (
                     params.n_components,
-                    fit_gmms(params, params.n_components, datasets)?,
+                    fit_gmms(params, params.n_components, datasets, &tick)?,
                     Vec::new(),
                 ),
-                Some((lo, hi)) => select_k(params, lo, hi, datasets)?,
+                Some((lo, hi)) => select_k(params, lo, hi, datasets, &tick)?,
             };
             let mut params = params.clone();
             params.n_components = k;
@@ -272,7 +384,8 @@ impl Library {
                 params,
                 bounds: &bounds,
             };
-            let (experts, shared) = fitter.fit_all(&xs, &ys)?;
+            let expert_ticks = Ticker::new(progress, TrainStage::Experts, datasets.len());
+            let (experts, shared) = fitter.fit_all(&xs, &ys, &|| expert_ticks.tick())?;
             let prior_variance = mean_signal(&experts[0]);
             let mut lib = Library {
                 params: params.clone(),
@@ -292,6 +405,7 @@ impl Library {
                     gp_jitter: experts.iter().map(Expert::jitter).collect(),
                     communication_demos: Vec::new(),
                     k_selection,
+                    at_bound: BoundCounts::default(),
                 },
                 experts,
                 length_scale_bounds: bounds,
@@ -315,12 +429,16 @@ impl Library {
                 let cy = DMatrix::from_fn(members.len(), ys[0].ncols(), |r, c| {
                     ys[members[r].0][(members[r].1, c)]
                 });
+                let comm_ticks = Ticker::new(progress, TrainStage::Communication, xs.len() + 1);
                 let gp = lib.fit_expert(COMMUNICATION_EXPERT, &cx, &cy)?;
+                comm_ticks.tick();
                 let augmented = (0..xs.len())
                     .into_par_iter()
                     .map(|k| {
                         let (x, y) = augment(&xs[k], &ys[k], &cx, &cy, k, &members);
-                        lib.fit_expert(k, &x, &y)
+                        let e = lib.fit_expert(k, &x, &y);
+                        comm_ticks.tick();
+                        e
                     })
                     .collect::<Result<Vec<_>>>()?;
                 lib.report.communication_demos = members.clone();
@@ -332,6 +450,7 @@ impl Library {
                     y: cy,
                 });
             }
+            lib.report.at_bound = lib.bound_counts();
             Ok(lib)
         })
     }
@@ -389,7 +508,38 @@ impl Library {
         if let (Some(c), Some(a)) = (self.communication.as_mut(), augmented) {
             c.augmented.push(a);
         }
+        self.report.at_bound = self.bound_counts();
         Ok(k)
+    }
+
+    /// Counts the fitted hyperparameters on a bound ([`BoundCounts`]; also in
+    /// [`TrainReport::at_bound`]).
+    pub fn bound_counts(&self) -> BoundCounts {
+        let on = |v: f64, b: f64| (v.ln() - b.ln()).abs() <= BOUND_TOLERANCE;
+        let noise_floor = self.params.gp.noise_bounds.0;
+        let hyps: Vec<&mp_gp::Hyperparameters> = match &self.shared {
+            Some(SharedHyper::Joint(h)) => vec![h],
+            Some(SharedHyper::PerEntry(hs)) => hs.iter().collect(),
+            None => self
+                .experts
+                .iter()
+                .flat_map(|e| e.hyperparameters())
+                .collect(),
+        };
+        let mut c = BoundCounts::default();
+        for h in hyps {
+            for (l, &(lo, hi)) in h.length_scales.iter().zip(&self.length_scale_bounds) {
+                c.n_length_scales += 1;
+                if on(*l, lo) || on(*l, hi) {
+                    c.n_length_scales_at_bound += 1;
+                }
+            }
+            c.n_noise += 1;
+            if on(h.noise_variance, noise_floor) || h.noise_variance < noise_floor {
+                c.n_noise_at_floor += 1;
+            }
+        }
+        c
     }
 
     /// Fits one expert with the library's policy (shared hyperparameters are kept fixed).
@@ -624,11 +774,20 @@ fn fit_dataset(
     Ok(out)
 }
 
-fn fit_gmms(params: &LibraryParams, k: usize, datasets: &[Dataset]) -> Result<Vec<Fitted>> {
+fn fit_gmms(
+    params: &LibraryParams,
+    k: usize,
+    datasets: &[Dataset],
+    tick: &(dyn Fn() + Sync),
+) -> Result<Vec<Fitted>> {
     datasets
         .par_iter()
         .enumerate()
-        .map(|(i, d)| fit_dataset(params, k, i, d))
+        .map(|(i, d)| {
+            let f = fit_dataset(params, k, i, d);
+            tick();
+            f
+        })
         .collect()
 }
 
@@ -636,7 +795,13 @@ fn fit_gmms(params: &LibraryParams, k: usize, datasets: &[Dataset]) -> Result<Ve
 type KChoice = (usize, Vec<Fitted>, Vec<(usize, f64)>);
 
 /// `K` in `[lo, hi]` with the smallest BIC summed over all demonstrations.
-fn select_k(params: &LibraryParams, lo: usize, hi: usize, datasets: &[Dataset]) -> Result<KChoice> {
+fn select_k(
+    params: &LibraryParams,
+    lo: usize,
+    hi: usize,
+    datasets: &[Dataset],
+    tick: &(dyn Fn() + Sync),
+) -> Result<KChoice> {
     let mut best: Option<(usize, Vec<Fitted>, f64)> = None;
     let mut table = Vec::new();
     let max_k = datasets
@@ -646,7 +811,7 @@ fn select_k(params: &LibraryParams, lo: usize, hi: usize, datasets: &[Dataset]) 
         .min()
         .unwrap_or(0);
     for k in lo..=hi.min(max_k) {
-        let fitted = fit_gmms(params, k, datasets)?;
+        let fitted = fit_gmms(params, k, datasets, tick)?;
         let mut bic = 0.0;
         for (i, (f, d)) in fitted.iter().zip(datasets).enumerate() {
             for (j, (g, demo)) in f.gmms.iter().zip(&d.demos).enumerate() {

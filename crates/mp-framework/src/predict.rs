@@ -101,9 +101,37 @@ impl Trajectory {
     }
 }
 
-/// One expert's prediction, as the paper's Fig. 6 plots it.
+/// What data an expert of a [`Prediction`] was trained on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ExpertKind {
+    /// One dataset's demonstrations (every rule but GRBCM).
+    Dataset,
+    /// One dataset's demonstrations plus the communication set `D_k ∪ D_c` (GRBCM's local
+    /// experts).
+    Augmented,
+    /// The communication set `D_c` alone (GRBCM's base).
+    Communication,
+}
+
+/// One expert's prediction at `Q*` and what it contributes to the fusion (the paper's Fig. 6).
+///
+/// Three different quantities, all averaged over Θ entries as stated:
+/// - [`coefficient`](Self::coefficient): the factor the rule really multiplies the expert's
+///   mean by, `w_k = β_k σ_k⁻² σ_*²` (mean over all entries of [`Fused::weights`]). With the
+///   base's coefficient ([`Prediction::base_coefficient`]) they sum to 1 per entry, so for BCM
+///   the experts' coefficients sum to more than 1 and the prior's is negative.
+/// - [`information_share`](Self::information_share): what the expert knows beyond the prior,
+///   `(σ_k⁻² − σ_**⁻²)⁺` summed over the informative entries, as a share of the committee's
+///   total (0 for an expert that returns its prior).
+/// - [`variance_reduction`](Self::variance_reduction): `1 − σ_k²/σ_**²` on the informative
+///   entries.
+///
+/// [`weight`](Self::weight) is the older normalised share `w_k / Σ_j w_j`; it is the same for
+/// PoE, gPoE and BCM and gives an expert at its prior ≈ 1/M, so it says little by itself.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ExpertPrediction {
+    /// What the expert was trained on.
+    pub kind: ExpertKind,
     /// Predicted Θ, original (unstandardised) units, in the components' frames.
     pub theta: Vec<f64>,
     /// Latent predictive variance (Eq. (11)) in standardised units, mean over the Θ entries
@@ -111,17 +139,95 @@ pub struct ExpertPrediction {
     pub latent_variance: f64,
     /// Latent variance per Θ entry (standardised units).
     pub latent_variances: Vec<f64>,
-    /// The GP prior variance at `Q*` per Θ entry (σ_f² plus the basis term).
+    /// The GP prior variance at `Q*` per Θ entry (σ_f² plus the basis term): σ_**².
     pub prior_variances: Vec<f64>,
     /// Mean of latent / prior variance over the Θ entries that vary with `Q` (those whose
     /// fitted signal variance is at least their noise variance; all entries if none): 1 for an
     /// expert that knows nothing at `Q*` (it returns its prior), near 0 where it is informed.
     pub variance_ratio: f64,
+    /// `1 − variance_ratio`: mean of `1 − σ_k²/σ_**²` over the informative entries. With a
+    /// linear basis it stays positive far from the data (the trend is known there; see
+    /// [`local_reduction`](Self::local_reduction)).
+    pub variance_reduction: f64,
+    /// How well the expert's demonstrations cover `Q*`: the variance reduction
+    /// `1 − v/σ_f²` of a zero-mean GP with the expert's stationary kernel and noise on its
+    /// task vectors, the linear basis dropped ([`mp_gp::Gp::coverage_variance_at`]), mean over
+    /// the informative entries: ≥ ½ at the expert's own demonstrations (σ_f² ≥ σ_ω² there),
+    /// → 0 away from them whatever the trend. Equals
+    /// [`variance_reduction`](Self::variance_reduction) for a zero-mean GP. Drives
+    /// [`Competence`].
+    pub local_reduction: f64,
     /// Half-width of the 95 % interval, `1.96 √latent_variance`, standardised units.
     pub interval_95: f64,
-    /// Aggregated fusion weight ([`Fused::expert_weight`]): the expert's share of the
-    /// committee's mean (for the communication expert: its base weight, averaged over Θ).
+    /// The coefficient the rule applies to this expert's mean, `β_k σ_k⁻² σ_*²`, mean over all
+    /// Θ entries ([`Fused::weights`]; unnormalised: may sum to more than 1 over the experts).
+    /// For the communication expert (GRBCM's base): the base coefficient.
+    pub coefficient: f64,
+    /// Share of the committee's information gain over the prior,
+    /// `Σ_e (σ_{k,e}⁻² − σ_{**,e}⁻²)⁺ / Σ_j Σ_e (σ_{j,e}⁻² − σ_{**,e}⁻²)⁺` over the informative
+    /// entries `e` (the sum over `j` includes the communication expert): 0 for an expert at its
+    /// prior; the shares sum to 1 unless no expert adds anything (then all are 0).
+    pub information_share: f64,
+    /// Normalised fusion share ([`Fused::expert_weight`]: `w_k / Σ_j w_j`, averaged over Θ;
+    /// sums to 1 over the experts, the same for PoE, gPoE and BCM). For the communication expert:
+    /// its base coefficient, as [`coefficient`](Self::coefficient).
     pub weight: f64,
+}
+
+/// Counts of the numerical safeguards a prediction needed (all 0 in a well-posed query).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Diagnostics {
+    /// Exponents or eigenvalues clamped while decoding Θ (the fused one and, with a band, the
+    /// band's points).
+    pub n_decode_clamped: usize,
+    /// Expert latent variances raised to `1e-12 σ_**²` (rounding gave 0).
+    pub n_variance_floored: usize,
+    /// Θ entries whose fused precision was not positive, fused by the fallback rule instead.
+    pub n_fallback: usize,
+    /// rBCM/GRBCM `β_k` clamped to 0 (an expert less certain than the base).
+    pub n_clamped_beta: usize,
+}
+
+/// Below this best [`ExpertPrediction::local_reduction`] at `Q*`, no expert is informed there
+/// ([`Competence::informed`] is false).
+///
+/// For one demonstration at scaled distance `r` length scales (SE kernel, small noise) the local
+/// reduction is `exp(−r²)`: 0.2 means "within ≈ 1.3 length scales of a demonstration". Measured
+/// on `assets/example` (default preset, BCM): 0.99 at each of the 12 demonstrations' own task
+/// vectors; 0.19 at the README's `0.38,-0.24,1,0` (0.11 m beyond the nearest dataset's
+/// demonstrations, which lie within 0.04 m of each other, and with 171 of 180 fitted length
+/// scales on their lower bound); 0.04 at `0.45,-0.1,1,0`; 0 at `0.6,0,1,0` and at `5,5,1,0`.
+pub const COMPETENCE_THRESHOLD: f64 = 0.2;
+
+/// A dataset's nearest demonstration to `Q*`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NearestDataset {
+    /// Dataset (expert) index.
+    pub dataset: usize,
+    /// Euclidean distance in the library's scaled task space (standardised per dimension with
+    /// [`TaskScaling::Standardise`](crate::TaskScaling::Standardise), the default).
+    pub distance: f64,
+    /// Euclidean distance in the task vector's own units.
+    pub distance_raw: f64,
+    /// That demonstration's task vector (the user's units).
+    pub task: Vec<f64>,
+}
+
+/// Whether any expert knows something at `Q*` ([`Prediction::competence`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Competence {
+    /// `best_local_reduction >= threshold`.
+    pub informed: bool,
+    /// The largest [`ExpertPrediction::local_reduction`] over the fused experts (and the
+    /// communication expert).
+    pub best_local_reduction: f64,
+    /// The expert that has it (index into [`Prediction::experts`]; `None` for the communication
+    /// expert).
+    pub best_expert: Option<usize>,
+    /// The threshold used ([`COMPETENCE_THRESHOLD`]).
+    pub threshold: f64,
+    /// Every dataset, nearest first, with the distance of its nearest demonstration.
+    pub nearest: Vec<NearestDataset>,
 }
 
 /// The committee's uncertainty about Θ pushed through decode + GMR.
@@ -138,6 +244,8 @@ pub struct Band {
     pub cov: Vec<DMatrix<f64>>,
     /// Number of Θ points decoded.
     pub n_points: usize,
+    /// Exponents or eigenvalues clamped while decoding the points.
+    pub n_decode_clamped: usize,
 }
 
 /// The result of [`Library::predict`].
@@ -155,14 +263,23 @@ pub struct Prediction {
     pub n_decode_clamped: usize,
     /// The GMR trajectory of the fused GMM.
     pub trajectory: Trajectory,
-    /// Per expert (for GRBCM: the augmented experts): prediction, interval, weight.
+    /// Per expert (for GRBCM: the augmented experts, [`ExpertKind::Augmented`]): prediction,
+    /// interval, coefficient, information share.
     pub experts: Vec<ExpertPrediction>,
-    /// The communication expert's prediction (GRBCM only).
+    /// The communication expert's prediction (GRBCM only, [`ExpertKind::Communication`]).
     pub communication: Option<ExpertPrediction>,
     /// Band including the committee's uncertainty about Θ, if requested.
     pub band: Option<Band>,
     /// Expert latent variances raised to `1e-12 σ_**²` (rounding gave 0).
     pub n_variance_floored: usize,
+    /// The base's coefficient `(1 − Σβ_k) σ_b⁻² σ_*²` (mean over Θ of [`Fused::base_weight`]):
+    /// the prior's for BCM/rBCM (negative for BCM with M > 1), the communication expert's for
+    /// GRBCM, 0 for PoE/gPoE. With the experts' coefficients it sums to 1.
+    pub base_coefficient: f64,
+    /// Every safeguard count of the prediction.
+    pub diagnostics: Diagnostics,
+    /// Whether any expert is informed at `Q*`, and the nearest datasets.
+    pub competence: Competence,
 }
 
 /// Smallest latent variance passed to the fusion, relative to the prior variance.
@@ -191,7 +308,7 @@ impl Library {
         let mut n_variance_floored = 0;
         let mut predict_one = |k: usize, e: &Expert| -> Result<ExpertOut> {
             let mut out = e
-                .predict(&q, p)
+                .predict(&q, p, true)
                 .map_err(|source| FrameworkError::Gp { expert: k, source })?;
             for (v, pr) in out.var.iter_mut().zip(&out.prior) {
                 let floor = MIN_REL_VARIANCE * pr;
@@ -236,27 +353,66 @@ impl Library {
         let (gmm, n_decode_clamped) = self.decode_theta(&theta, &mean_var, task.as_ref())?;
         let trajectory = retrieve(&gmm, &times)?;
         let informative = self.informative_entries(experts);
-        let describe = |o: &ExpertOut, weight: f64| {
+        let gain = |o: &ExpertOut| -> f64 {
+            informative
+                .iter()
+                .map(|&e| (1.0 / o.var[e] - 1.0 / o.prior[e]).max(0.0))
+                .sum()
+        };
+        let total_gain: f64 =
+            outs.iter().map(gain).sum::<f64>() + comm_pred.as_ref().map_or(0.0, gain);
+        let mean_over = |v: &mut dyn Iterator<Item = f64>| {
+            let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+            s / n.max(1) as f64
+        };
+        let describe = |o: &ExpertOut, kind: ExpertKind, coefficient: f64, weight: f64| {
             let v = o.var.iter().sum::<f64>() / p as f64;
-            let ratios: Vec<f64> = informative.iter().map(|&e| o.var[e] / o.prior[e]).collect();
+            let ratio = mean_over(&mut informative.iter().map(|&e| o.var[e] / o.prior[e]));
+            let local = mean_over(&mut informative.iter().map(|&e| 1.0 - o.local[e]));
+            let g = gain(o);
             ExpertPrediction {
+                kind,
                 theta: s.invert(&o.mean),
                 latent_variance: v,
                 latent_variances: o.var.clone(),
                 prior_variances: o.prior.clone(),
-                variance_ratio: ratios.iter().sum::<f64>() / ratios.len().max(1) as f64,
+                variance_ratio: ratio,
+                variance_reduction: 1.0 - ratio,
+                local_reduction: local,
                 interval_95: 1.96 * v.sqrt(),
+                coefficient,
+                information_share: if total_gain > 0.0 {
+                    g / total_gain
+                } else {
+                    0.0
+                },
                 weight,
             }
         };
-        let experts_out = outs
+        let kind = if comm.is_some() {
+            ExpertKind::Augmented
+        } else {
+            ExpertKind::Dataset
+        };
+        let experts_out: Vec<ExpertPrediction> = outs
             .iter()
             .enumerate()
-            .map(|(k, o)| describe(o, fusion.expert_weight[k]))
+            .map(|(k, o)| {
+                let c = fusion.weights[k * p..(k + 1) * p].iter().sum::<f64>() / p as f64;
+                describe(o, kind, c, fusion.expert_weight[k])
+            })
             .collect();
-        // The communication expert's weight is the base weight of GRBCM (averaged over Θ).
-        let base_share = fusion.base_weight.iter().sum::<f64>() / p as f64;
-        let communication = comm_pred.as_ref().map(|o| describe(o, base_share));
+        // The base's coefficient: the prior's (BCM, rBCM) or the communication expert's (GRBCM).
+        let base_coefficient = fusion.base_weight.iter().sum::<f64>() / p as f64;
+        let communication = comm_pred.as_ref().map(|o| {
+            describe(
+                o,
+                ExpertKind::Communication,
+                base_coefficient,
+                base_coefficient,
+            )
+        });
+        let competence = self.competence(q_star, &experts_out, communication.as_ref());
         let band = match &opts.band {
             None => None,
             Some(method) => Some(self.band(
@@ -267,6 +423,12 @@ impl Library {
                 &trajectory,
                 &mean_var,
             )?),
+        };
+        let diagnostics = Diagnostics {
+            n_decode_clamped: n_decode_clamped + band.as_ref().map_or(0, |b| b.n_decode_clamped),
+            n_variance_floored,
+            n_fallback: fusion.n_fallback(),
+            n_clamped_beta: fusion.n_clamped_beta,
         };
         Ok(Prediction {
             theta,
@@ -279,7 +441,79 @@ impl Library {
             communication,
             band,
             n_variance_floored,
+            base_coefficient,
+            diagnostics,
+            competence,
         })
+    }
+
+    /// [`Competence`] at `q_star` from the experts' local reductions and the datasets'
+    /// demonstrations (their task vectors are the experts' training inputs).
+    fn competence(
+        &self,
+        q_star: &[f64],
+        experts: &[ExpertPrediction],
+        communication: Option<&ExpertPrediction>,
+    ) -> Competence {
+        let mut best = (f64::NEG_INFINITY, None);
+        for (k, e) in experts.iter().enumerate() {
+            if e.local_reduction > best.0 {
+                best = (e.local_reduction, Some(k));
+            }
+        }
+        if let Some(c) = communication
+            && c.local_reduction > best.0
+        {
+            best = (c.local_reduction, None);
+        }
+        let best_local_reduction = best.0.max(0.0);
+        Competence {
+            informed: best_local_reduction >= COMPETENCE_THRESHOLD,
+            best_local_reduction,
+            best_expert: best.1,
+            threshold: COMPETENCE_THRESHOLD,
+            nearest: self.nearest_datasets(q_star),
+        }
+    }
+
+    /// Every dataset with its demonstration nearest to `q_star` (scaled task space), nearest
+    /// first (ties by index).
+    pub fn nearest_datasets(&self, q_star: &[f64]) -> Vec<NearestDataset> {
+        let q = self.task_scaler.apply(q_star);
+        let mut out: Vec<NearestDataset> = self
+            .experts
+            .iter()
+            .enumerate()
+            .filter_map(|(k, e)| {
+                let x = e.gps().first()?.training_inputs();
+                let (i, d2) = (0..x.nrows())
+                    .map(|i| {
+                        let d2: f64 = x.row(i).iter().zip(&q).map(|(a, b)| (a - b).powi(2)).sum();
+                        (i, d2)
+                    })
+                    .min_by(|a, b| a.1.total_cmp(&b.1))?;
+                let row: Vec<f64> = x.row(i).iter().copied().collect();
+                let task = self.task_scaler.invert(&row);
+                let raw: f64 = task
+                    .iter()
+                    .zip(q_star)
+                    .map(|(a, b)| (a - b).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                Some(NearestDataset {
+                    dataset: k,
+                    distance: d2.sqrt(),
+                    distance_raw: raw,
+                    task,
+                })
+            })
+            .collect();
+        out.sort_by(|a, b| {
+            a.distance
+                .total_cmp(&b.distance)
+                .then(a.dataset.cmp(&b.dataset))
+        });
+        out
     }
 
     /// Fused standardised Θ at many task parameters at once (rows of `queries`, `n × task_dim`):
@@ -312,7 +546,7 @@ impl Library {
                 let q = self.task_scaler.apply(r);
                 let one = |k: usize, e: &Expert| -> Result<ExpertOut> {
                     let mut o = e
-                        .predict(&q, p)
+                        .predict(&q, p, false)
                         .map_err(|source| FrameworkError::Gp { expert: k, source })?;
                     for (v, pr) in o.var.iter_mut().zip(&o.prior) {
                         *v = v.max(MIN_REL_VARIANCE * pr);
@@ -358,7 +592,7 @@ impl Library {
         let task = self.task_frame_of(q_star)?;
         let q = self.task_scaler.apply(q_star);
         let pr = expert
-            .predict(&q, self.theta_len())
+            .predict(&q, self.theta_len(), false)
             .map_err(|source| FrameworkError::Gp { expert: k, source })?;
         let theta = self.standardisation.invert(&pr.mean);
         let mean_var = self.mean_uncertainty(&pr.var, std::slice::from_ref(expert));
@@ -472,6 +706,28 @@ impl Library {
             .collect()
     }
 
+    /// The experts of `rule`, the communication expert and the informative entries.
+    #[allow(clippy::type_complexity)]
+    pub(crate) fn committee_entries(
+        &self,
+        rule: FusionRule,
+    ) -> Result<(&[Expert], Option<&Expert>, Vec<usize>)> {
+        let (experts, comm) = self.committee(rule)?;
+        Ok((experts, comm, self.informative_entries(experts)))
+    }
+
+    /// Expert `k`'s prediction at the scaled query `q`, latent variances floored as in
+    /// [`Library::predict`].
+    pub(crate) fn expert_out(&self, k: usize, e: &Expert, q: &[f64]) -> Result<ExpertOut> {
+        let mut o = e
+            .predict(q, self.theta_len(), true)
+            .map_err(|source| FrameworkError::Gp { expert: k, source })?;
+        for (v, pr) in o.var.iter_mut().zip(&o.prior) {
+            *v = v.max(MIN_REL_VARIANCE * pr);
+        }
+        Ok(o)
+    }
+
     /// Θ entries that vary with `Q`: signal variance ≥ noise variance (all if none).
     fn informative_entries(&self, experts: &[Expert]) -> Vec<usize> {
         let p = self.theta_len();
@@ -539,7 +795,7 @@ impl Library {
         Ok((experts, comm))
     }
 
-    fn check_query(&self, q_star: &[f64]) -> Result<()> {
+    pub(crate) fn check_query(&self, q_star: &[f64]) -> Result<()> {
         if q_star.len() != self.dims.task_dim {
             return Err(FrameworkError::TaskLength {
                 expected: self.dims.task_dim,
@@ -597,11 +853,13 @@ impl Library {
                     .collect()
             }
         };
+        let mut n_decode_clamped = 0;
         let trajs = points
             .iter()
             .map(|z| {
-                let (gmm, _) =
+                let (gmm, n) =
                     self.decode_theta(&self.standardisation.invert(z), mean_var, task)?;
+                n_decode_clamped += n;
                 retrieve(&gmm, times)
             })
             .collect::<Result<Vec<_>>>()?;
@@ -637,6 +895,7 @@ impl Library {
             mean,
             cov,
             n_points: trajs.len(),
+            n_decode_clamped,
         })
     }
 }

@@ -838,3 +838,197 @@ fn error_messages_name_what_is_wrong() {
         .to_string();
     assert!(e.contains("dataset 1, demo 2, index 1"), "{e}");
 }
+
+#[test]
+fn coefficients_are_the_rules_own_and_sum_to_one_with_the_base() {
+    let sets = frame_library(9);
+    let mut p = LibraryParams::new(3);
+    p.task_frame = Some(planar_map());
+    p.communication = Some(crate::CommunicationParams::default());
+    let lib = Library::train(&p, &sets).unwrap();
+    let q = [1.1, 0.4, 0.3f64.cos(), 0.3f64.sin()];
+    let mut sums = Vec::new();
+    for rule in [
+        FusionRule::Poe,
+        FusionRule::Gpoe,
+        FusionRule::Bcm,
+        FusionRule::Grbcm,
+    ] {
+        let pred = lib.predict(&q, &PredictOptions::new(rule)).unwrap();
+        let s: f64 = pred.experts.iter().map(|e| e.coefficient).sum();
+        // Per entry Σ_k w_k + w_b = 1, so the means over entries sum to 1 too.
+        assert!(
+            (s + pred.base_coefficient - 1.0).abs() < 1e-9,
+            "{rule:?}: {s}"
+        );
+        let shares: f64 = pred
+            .experts
+            .iter()
+            .map(|e| e.information_share)
+            .sum::<f64>()
+            + pred
+                .communication
+                .as_ref()
+                .map_or(0.0, |c| c.information_share);
+        assert!((shares - 1.0).abs() < 1e-9, "{rule:?} shares {shares}");
+        let kind = if rule == FusionRule::Grbcm {
+            crate::ExpertKind::Augmented
+        } else {
+            crate::ExpertKind::Dataset
+        };
+        assert!(pred.experts.iter().all(|e| e.kind == kind));
+        sums.push((rule, s, pred.base_coefficient));
+    }
+    // PoE/gPoE have no base; BCM counts the prior 1 − M times: negative base, Σ w_k > 1.
+    assert_eq!(sums[0].2, 0.0);
+    assert!((sums[1].1 - 1.0).abs() < 1e-9);
+    assert!(sums[2].2 < 0.0 && sums[2].1 > 1.0, "{sums:?}");
+    let g = lib
+        .predict(&q, &PredictOptions::new(FusionRule::Grbcm))
+        .unwrap();
+    let c = g.communication.unwrap();
+    assert_eq!(c.kind, crate::ExpertKind::Communication);
+    assert_eq!(c.coefficient, g.base_coefficient);
+    // The dataset nearest q (dataset 0, centred at (1, 0.5)) holds most of the information.
+    let b = lib
+        .predict(&q, &PredictOptions::new(FusionRule::Bcm))
+        .unwrap();
+    assert!(b.experts[0].information_share > 0.5, "{:?}", b.experts[0]);
+    assert_eq!(b.diagnostics.n_fallback, b.fusion.n_fallback());
+    assert_eq!(b.diagnostics.n_variance_floored, b.n_variance_floored);
+}
+
+#[test]
+fn competence_at_the_data_and_far_away() {
+    let sets = frame_library(9);
+    let mut p = LibraryParams::new(3);
+    p.task_frame = Some(planar_map());
+    let lib = Library::train(&p, &sets).unwrap();
+    for (k, set) in sets.iter().enumerate() {
+        for d in &set.demos {
+            let pred = lib.predict(&d.task, &PredictOptions::default()).unwrap();
+            let c = &pred.competence;
+            assert!(c.informed, "dataset {k} at its demo: {c:?}");
+            assert_eq!(c.best_expert, Some(k));
+            assert_eq!(c.nearest[0].dataset, k);
+            assert!(c.nearest[0].distance < 1e-9 && c.nearest[0].distance_raw < 1e-9);
+            assert!(c.best_local_reduction > 0.9, "{c:?}");
+        }
+    }
+    let far = [40.0, 40.0, 1.0, 0.0];
+    let pred = lib.predict(&far, &PredictOptions::default()).unwrap();
+    let c = &pred.competence;
+    assert!(!c.informed, "{c:?}");
+    assert!(c.best_local_reduction < 1e-6);
+    // With the linear basis the plain variance reduction stays high far away (the trend is
+    // known); the local one, which competence uses, does not.
+    assert!(pred.experts.iter().any(|e| e.variance_reduction > 0.2));
+    assert_eq!(c.nearest.len(), 3);
+    assert!(c.nearest.windows(2).all(|w| w[0].distance <= w[1].distance));
+    let n = &c.nearest[0];
+    let raw: f64 = n
+        .task
+        .iter()
+        .zip(&far)
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!((raw - n.distance_raw).abs() < 1e-9 && raw > 50.0);
+    assert_eq!(c.threshold, crate::COMPETENCE_THRESHOLD);
+}
+
+#[test]
+fn bound_counts_and_progress_are_reported() {
+    let sets = frame_library(9);
+    let mut p = LibraryParams::new(3);
+    p.task_frame = Some(planar_map());
+    let calls = std::sync::Mutex::new(Vec::new());
+    let lib = Library::train_with_progress(&p, &sets, &|t| calls.lock().unwrap().push(t)).unwrap();
+    let calls = calls.into_inner().unwrap();
+    assert_eq!(lib, Library::train(&p, &sets).unwrap());
+    let n_gmm = calls
+        .iter()
+        .filter(|c| c.stage == crate::TrainStage::Gmm)
+        .count();
+    let n_exp = calls
+        .iter()
+        .filter(|c| c.stage == crate::TrainStage::Experts)
+        .count();
+    assert_eq!((n_gmm, n_exp), (3, 3));
+    assert!(calls.iter().all(|c| c.done >= 1 && c.done <= c.total));
+    let b = lib.report().at_bound;
+    assert_eq!(b, lib.bound_counts());
+    // Shared per-entry mode: one set per Θ entry, 4 length scales and a noise each.
+    let pth = lib.theta_len();
+    assert_eq!((b.n_length_scales, b.n_noise), (4 * pth, pth));
+    // Recount by hand.
+    let lsb = lib.length_scale_bounds();
+    let mut hand = 0;
+    for e in lib.experts().iter().take(1) {
+        for h in e.hyperparameters() {
+            for (l, (lo, hi)) in h.length_scales.iter().zip(lsb) {
+                if (l / lo).ln().abs() <= 1e-3 || (l / hi).ln().abs() <= 1e-3 {
+                    hand += 1;
+                }
+            }
+        }
+    }
+    assert_eq!(b.n_length_scales_at_bound, hand);
+    assert!(b.n_at_bound() <= b.n_fitted());
+}
+
+#[test]
+fn suggest_is_deterministic_inside_the_box_and_on_the_unit_circle() {
+    let sets = frame_library(9);
+    let mut p = LibraryParams::new(3);
+    p.task_frame = Some(planar_map());
+    let lib = Library::train(&p, &sets).unwrap();
+    let mut opts = crate::SuggestOptions::new(4);
+    opts.n_candidates = 64;
+    opts.refine_steps = 4;
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| lib.suggest(&opts).unwrap())
+    };
+    let a = run(1);
+    assert_eq!(a, run(3));
+    assert_eq!(a.len(), 4);
+    let range = lib.task_range();
+    for s in &a {
+        for j in 0..2 {
+            assert!(s.task[j] >= range.lo[j] - 1e-12 && s.task[j] <= range.hi[j] + 1e-12);
+        }
+        assert!((s.task[2].hypot(s.task[3]) - 1.0).abs() < 1e-12, "{s:?}");
+        assert!(s.score.is_finite() && s.score > 0.0);
+    }
+    assert!(a.windows(2).all(|w| w[0].score >= w[1].score));
+    // The top suggestion is less certain than any training demonstration's own task vector.
+    let at_demo = lib.suggest_score(&sets[0].demos[0].task).unwrap();
+    assert!(a[0].score > 2.0 * at_demo, "{} vs {at_demo}", a[0].score);
+    // A box the unit circle misses, and a box of the wrong length, are errors.
+    opts.within = Some(crate::TaskBox {
+        lo: vec![0.0, 0.0, 0.0, 0.0],
+        hi: vec![1.0, 1.0, 0.1, 0.1],
+    });
+    assert!(matches!(
+        lib.suggest(&opts),
+        Err(FrameworkError::InvalidParam { .. })
+    ));
+    opts.within = Some(crate::TaskBox {
+        lo: vec![0.0],
+        hi: vec![1.0],
+    });
+    assert!(matches!(
+        lib.suggest(&opts),
+        Err(FrameworkError::TaskLength { .. })
+    ));
+    opts.within = None;
+    opts.n = 0;
+    assert!(matches!(
+        lib.suggest(&opts),
+        Err(FrameworkError::InvalidParam { .. })
+    ));
+}

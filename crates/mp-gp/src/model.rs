@@ -379,6 +379,54 @@ impl Gp {
         Ok(v)
     }
 
+    /// Posterior variance at a query `x` (length d, scaled units) of a zero-mean GP with this
+    /// GP's stationary kernel and noise on the same training inputs — the linear basis dropped:
+    /// `σ_f² − k_gᵀ (K_g + σ_ω² I)⁻¹ k_g`, `k_g = σ_f² κ(X, x)`. A measure of how well the
+    /// training inputs cover `x` at the fitted length scales (`≤ σ_f² σ_ω² / (σ_f² + σ_ω²)` at
+    /// a training input, → `σ_f²` far from all of them), unlike
+    /// [`Prediction::latent_variance`], which with a basis stays low wherever the trend is well
+    /// determined. Equal to the latent variance without a basis. Cost `O(n³)` (one Cholesky).
+    ///
+    /// # Errors
+    /// As [`Gp::predict`]; [`GpError::NonFinite`] if the factorisation fails.
+    pub fn coverage_variance_at(&self, x: &[f64]) -> Result<f64, GpError> {
+        self.check_query(x)?;
+        let n = self.n_samples();
+        let hyp = &self.hyperparameters;
+        let sf = hyp.signal_variance;
+        let scaled = |a: usize, q: &mut dyn FnMut(usize) -> f64| -> f64 {
+            let r2: f64 = hyp
+                .length_scales
+                .iter()
+                .enumerate()
+                .map(|(dim, &l)| ((self.x[(a, dim)] - q(dim)) / l).powi(2))
+                .sum();
+            sf * self.kernel.unit(r2)
+        };
+        let jitter = self.report.jitter.max(1e-10 * sf);
+        let k = DMatrix::from_fn(n, n, |i, j| {
+            scaled(i, &mut |dim| self.x[(j, dim)])
+                + if i == j {
+                    hyp.noise_variance + jitter
+                } else {
+                    0.0
+                }
+        });
+        let ks = nalgebra::DVector::from_fn(n, |i, _| scaled(i, &mut |dim| x[dim]));
+        let v = match k.cholesky() {
+            Some(c) => {
+                let w = c
+                    .l()
+                    .solve_lower_triangular(&ks)
+                    .unwrap_or_else(|| ks.clone() * 0.0);
+                (sf - w.norm_squared()).clamp(0.0, sf)
+            }
+            None => sf,
+        };
+        check_finite_output(&[], &[v])?;
+        Ok(v)
+    }
+
     /// `k(x, x)` at a checked query.
     fn prior_at(&self, x: &[f64]) -> f64 {
         let h = &self.hyperparameters;

@@ -85,9 +85,14 @@ pub enum Cmd {
     Train(TrainArgs),
     /// Predict a trajectory for new task parameters by fusing the experts.
     #[command(
-        after_help = "Examples:\n  mpfuse predict example.mpf --task 0.38,-0.24,1,0 --fusion rbcm -o traj.csv\n  mpfuse predict example.mpf --task 0.38,-0.24,1,0 --format rapid -o MpfuseTraj.mod"
+        after_help = "Examples:\n  mpfuse predict example.mpf --task 0.38,-0.24,1,0 --fusion rbcm -o traj.csv\n  mpfuse predict example.mpf --task 0.38,-0.24,1,0 --format rapid -o MpfuseTraj.mod\n  mpfuse predict example.mpf --task 0.32,-0.28,1,0 --expert near --json\n\nCompetence: when no expert's local variance reduction at the task reaches 0.2 (no\ndemonstration within about 1.3 length scales), a warning on stderr names the nearest datasets.\n\nExit codes: 0 ok (also when not informed), 3 input error, or not informed with --strict;\n4 model-file error, 5 output not written."
     )]
     Predict(PredictArgs),
+    /// Task vectors where the committee is least certain: where one more demonstration would help most.
+    #[command(
+        after_help = "Examples:\n  mpfuse suggest example.mpf\n  mpfuse suggest example.mpf --within 0.25:0.5,-0.35:-0.1,0.9:1,-0.45:0.45 --n 3 --json\n\nWithout --within: the bounding box of the training task vectors (a declared cos/sin yaw\npair is searched by its angle over the training yaws' range, so it stays a unit vector)."
+    )]
+    Suggest(SuggestArgs),
     /// The TP-GMM baseline on the same manifest.
     #[command(subcommand)]
     Tpgmm(TpgmmCmd),
@@ -273,6 +278,11 @@ pub struct TrainArgs {
     /// `paper`).
     #[arg(long, value_enum)]
     pub hyper: Option<HyperArg>,
+    /// Also train GRBCM's communication expert (half the demonstrations, at most 8, drawn with
+    /// `--seed`) and the augmented experts, so that `predict --fusion grbcm` can run (needs at
+    /// least 4 demonstrations).
+    #[arg(long)]
+    pub grbcm: bool,
 }
 
 /// `-k`: a fixed number of components or `auto`.
@@ -327,9 +337,15 @@ pub struct PredictArgs {
     /// Task parameters Q*, comma-separated (as many as in the manifest's `task`).
     #[arg(long, value_parser = parse_list, allow_hyphen_values = true)]
     pub task: List,
-    /// Fusion rule.
+    /// Fusion rule (`grbcm` needs a model trained with `--grbcm`).
     #[arg(long, value_enum, default_value = "bcm")]
     pub fusion: FusionArg,
+    /// Retrieve this dataset's expert alone (its own Θ decoded, no fusion).
+    #[arg(long, value_name = "NAME")]
+    pub expert: Option<String>,
+    /// Exit with code 3 (after writing the output) when no expert is informed at the task.
+    #[arg(long)]
+    pub strict: bool,
     /// Number of time steps.
     #[arg(long, default_value_t = 100)]
     pub steps: usize,
@@ -345,6 +361,55 @@ pub struct PredictArgs {
     pub format: Option<TrajFormat>,
     #[command(flatten)]
     pub rapid: RapidArgs,
+}
+
+/// `--within`: `lo:hi` per task dimension, comma-separated.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Within(pub Vec<(f64, f64)>);
+
+fn parse_within(s: &str) -> Result<Within, String> {
+    s.split(',')
+        .map(|part| {
+            let (lo, hi) = part
+                .split_once(':')
+                .ok_or_else(|| format!("`{part}` is not lo:hi"))?;
+            let num = |v: &str| -> Result<f64, String> {
+                let x: f64 = v
+                    .trim()
+                    .parse()
+                    .map_err(|_| format!("`{v}` is not a number"))?;
+                if x.is_finite() {
+                    Ok(x)
+                } else {
+                    Err(format!("`{v}` is not finite"))
+                }
+            };
+            let (lo, hi) = (num(lo)?, num(hi)?);
+            if lo > hi {
+                return Err(format!("`{part}`: lo > hi"));
+            }
+            Ok((lo, hi))
+        })
+        .collect::<Result<Vec<_>, _>>()
+        .map(Within)
+}
+
+#[derive(Args, Debug)]
+pub struct SuggestArgs {
+    /// Trained library (from `mpfuse train`).
+    pub model: PathBuf,
+    /// Search box: `lo:hi` per task dimension, comma-separated (default: the training range).
+    #[arg(long, value_parser = parse_within, allow_hyphen_values = true)]
+    pub within: Option<Within>,
+    /// Number of suggestions (fewer when the most uncertain points coincide).
+    #[arg(long, default_value_t = 5, value_parser = parse_positive)]
+    pub n: usize,
+    /// Seeded candidates scored.
+    #[arg(long, default_value_t = 512, value_parser = parse_positive)]
+    pub candidates: usize,
+    /// RNG seed of the candidates.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
 }
 
 #[derive(Args, Debug, Clone)]

@@ -85,7 +85,7 @@ fn p(dir: &tempfile::TempDir, name: &str) -> String {
 /// Trains the example library once per test that needs it.
 fn trained(dir: &tempfile::TempDir) -> String {
     let model = p(dir, "example.mpf");
-    ok(&["train", &manifest(), "-o", &model, "--seed", "7"]);
+    ok(&["train", &manifest(), "-o", &model, "--seed", "7", "--grbcm"]);
     model
 }
 
@@ -160,7 +160,7 @@ fn train_predict_check_export() {
         dist * 1e3
     );
 
-    // Every rule runs (grbcm thanks to the communication expert trained by default).
+    // Every rule runs (grbcm thanks to the communication expert trained with `--grbcm`).
     for rule in ["bcm", "rbcm", "gpoe", "poe", "grbcm"] {
         let v = ok(&[
             "predict",
@@ -866,6 +866,7 @@ fn training_is_deterministic_for_any_thread_count() {
         "1",
         "--seed",
         "3",
+        "--grbcm",
     ]);
     ok(&[
         "train",
@@ -876,6 +877,7 @@ fn training_is_deterministic_for_any_thread_count() {
         "2",
         "--seed",
         "3",
+        "--grbcm",
     ]);
     // The files differ only in the recorded thread count; every prediction is bit-identical.
     let q = ["--task", "0.38,-0.24,1,0", "--steps", "15", "--json"];
@@ -1018,4 +1020,333 @@ fn inconsistent_model_metadata_is_a_model_error_not_a_panic() {
     );
     edit_export(&tp, &bad, &["input_range"], serde_json::json!([1.0, 0.0]));
     fails(&["inspect", &bad], 4, "inconsistent TP-GMM model");
+}
+
+#[test]
+fn predict_reports_coefficients_information_and_counts() {
+    let dir = tmp();
+    let model = trained(&dir);
+    let lib: mpfuse::models::LibraryModel = mpfuse::io::load_model(&model).unwrap();
+    let q = [0.32, -0.28, 1.0, 0.0];
+    for rule in ["bcm", "gpoe", "grbcm"] {
+        let v = ok(&[
+            "predict",
+            &model,
+            "--task",
+            "0.32,-0.28,1,0",
+            "--steps",
+            "5",
+            "--fusion",
+            rule,
+            "--json",
+        ])
+        .json();
+        let r = match rule {
+            "bcm" => mpfuse::bcm::FusionRule::Bcm,
+            "gpoe" => mpfuse::bcm::FusionRule::Gpoe,
+            _ => mpfuse::bcm::FusionRule::Grbcm,
+        };
+        let mut opts = mpfuse::framework::PredictOptions::new(r);
+        opts.times = mpfuse::framework::TimeGrid::Uniform { n_steps: 5 };
+        let (want, _) = lib.predict_trajectory(&q, &opts).unwrap();
+        let experts = v["experts"].as_array().unwrap();
+        for (k, e) in experts.iter().enumerate() {
+            let w = &want.experts[k];
+            assert_eq!(
+                e["coefficient"].as_f64().unwrap(),
+                w.coefficient,
+                "{rule} {k}"
+            );
+            assert_eq!(
+                e["information_share"].as_f64().unwrap(),
+                w.information_share
+            );
+            assert_eq!(
+                e["variance_reduction"].as_f64().unwrap(),
+                w.variance_reduction
+            );
+        }
+        let sum: f64 = experts
+            .iter()
+            .map(|e| e["coefficient"].as_f64().unwrap())
+            .sum();
+        let base = v["base_coefficient"].as_f64().unwrap();
+        assert!((sum + base - 1.0).abs() < 1e-9, "{rule}: {sum} + {base}");
+        let kinds: Vec<&str> = experts
+            .iter()
+            .map(|e| e["kind"].as_str().unwrap())
+            .collect();
+        match rule {
+            "bcm" => {
+                // BCM counts the prior 1 − M times: a negative base, coefficients above 1.
+                assert!(base < 0.0 && sum > 1.0, "{sum} {base}");
+                assert_eq!(v["base"], "prior");
+                assert!(kinds.iter().all(|k| *k == "dataset"));
+                assert!(v["communication"].is_null());
+            }
+            "gpoe" => assert_eq!(base, 0.0),
+            _ => {
+                assert!(kinds.iter().all(|k| *k == "dataset+communication"));
+                assert_eq!(v["communication"]["kind"], "communication");
+                assert_eq!(v["communication"]["coefficient"].as_f64().unwrap(), base);
+            }
+        }
+        let d = &v["diagnostics"];
+        for key in [
+            "n_decode_clamped",
+            "n_variance_floored",
+            "n_fallback",
+            "n_clamped_beta",
+        ] {
+            assert!(d[key].is_u64(), "{key}: {d}");
+        }
+        assert_eq!(
+            d["n_fallback"].as_u64().unwrap() as usize,
+            want.diagnostics.n_fallback
+        );
+        assert_eq!(
+            v["competence"]["informed"], true,
+            "{rule}: {}",
+            v["competence"]
+        );
+    }
+    // Text to a file: the per-expert table goes to stderr.
+    let out = p(&dir, "t.csv");
+    let o = ok(&["predict", &model, "--task", "0.32,-0.28,1,0", "-o", &out]);
+    assert!(o.stderr.contains("coefficient") && o.stderr.contains("info share"));
+    assert!(o.stderr.contains("near (dataset)") && o.stderr.contains("prior"));
+    assert!(!o.stderr.contains("not informed") && !o.stderr.contains("no expert is informed"));
+}
+
+#[test]
+fn predict_far_from_the_data_warns_and_strict_exits_3() {
+    let dir = tmp();
+    let model = trained(&dir);
+    let args = [
+        "predict", &model, "--task", "5,5,1,0", "--steps", "5", "--json",
+    ];
+    let o = ok(&args);
+    assert!(
+        o.stderr.contains("no expert is informed") && o.stderr.contains("`inner` at"),
+        "{}",
+        o.stderr
+    );
+    let v = o.json();
+    let c = &v["competence"];
+    assert_eq!(c["informed"], false);
+    assert!(c["best_local_reduction"].as_f64().unwrap() < 0.2);
+    assert_eq!(
+        c["threshold"].as_f64().unwrap(),
+        mpfuse::framework::COMPETENCE_THRESHOLD
+    );
+    let nearest = c["nearest"].as_array().unwrap();
+    assert_eq!(nearest.len(), 3);
+    // ≈ 6.9 m from the nearest demonstration (inner, around (0.4, -0.15)).
+    let d = nearest[0]["distance_task_units"].as_f64().unwrap();
+    assert!(d > 6.5 && d < 7.5, "{d}");
+    let o = run(&[&args[..], &["--strict"]].concat());
+    assert_eq!(o.code, 3, "{}", o.stderr);
+    assert!(
+        o.json()["trajectory"].is_object(),
+        "the output is still written"
+    );
+    // At a demonstration's own task vector the committee is informed, also with --strict.
+    let v = ok(&[
+        "predict",
+        &model,
+        "--task",
+        "0.3,-0.3,1,0",
+        "--strict",
+        "--json",
+    ])
+    .json();
+    assert_eq!(v["competence"]["informed"], true);
+    assert_eq!(v["competence"]["nearest"][0]["dataset"], "near");
+    assert!(v["competence"]["nearest"][0]["distance"].as_f64().unwrap() < 1e-9);
+}
+
+#[test]
+fn predict_expert_alone_and_grbcm_needs_retraining() {
+    let dir = tmp();
+    let model = trained(&dir);
+    let v = ok(&[
+        "predict",
+        &model,
+        "--task",
+        "0.32,-0.28,1,0",
+        "--steps",
+        "9",
+        "--expert",
+        "far",
+        "--json",
+    ])
+    .json();
+    assert_eq!(v["expert"], "far");
+    let lib: mpfuse::models::LibraryModel = mpfuse::io::load_model(&model).unwrap();
+    let (_, t) = lib
+        .library
+        .predict_expert(
+            1,
+            &[0.32, -0.28, 1.0, 0.0],
+            &mpfuse::framework::TimeGrid::Uniform { n_steps: 9 },
+        )
+        .unwrap();
+    let want = mpfuse::models::io_trajectory(&t, &lib.meta.columns[1..]).unwrap();
+    assert_eq!(
+        v["trajectory"]["mean"],
+        serde_json::to_value(&want.mean).unwrap()
+    );
+    fails(
+        &[
+            "predict",
+            &model,
+            "--task",
+            "0.32,-0.28,1,0",
+            "--expert",
+            "nope",
+        ],
+        2,
+        "near, far, inner",
+    );
+    // Without --grbcm no communication expert: a clear error.
+    let plain = p(&dir, "plain.mpf");
+    let t = ok(&["train", &manifest(), "-o", &plain, "--json"]).json();
+    assert_eq!(t["grbcm_available"], false);
+    fails(
+        &[
+            "predict",
+            &plain,
+            "--task",
+            "0.32,-0.28,1,0",
+            "--fusion",
+            "grbcm",
+        ],
+        3,
+        "retrain with `mpfuse train --grbcm`",
+    );
+}
+
+#[test]
+fn train_reports_hyperparameters_at_a_bound() {
+    let dir = tmp();
+    let model = p(&dir, "m.mpf");
+    let o = ok(&["train", &manifest(), "-o", &model, "--json"]);
+    let v = o.json();
+    let h = &v["hyperparameters_at_bound"];
+    let lib: mpfuse::models::LibraryModel = mpfuse::io::load_model(&model).unwrap();
+    let b = lib.library.bound_counts();
+    assert_eq!(
+        h["length_scales"].as_u64().unwrap() as usize,
+        b.n_length_scales_at_bound
+    );
+    assert_eq!(
+        h["n_length_scales"].as_u64().unwrap() as usize,
+        b.n_length_scales
+    );
+    assert_eq!(
+        h["noise_at_floor"].as_u64().unwrap() as usize,
+        b.n_noise_at_floor
+    );
+    // The example library: 45 Θ entries × 4 task dimensions, most length scales on a bound
+    // (measured 171 of 180), and the warning says so.
+    assert_eq!(b.n_length_scales, 180);
+    assert_eq!(h["mostly_at_bound"], b.mostly_at_bound());
+    assert!(b.mostly_at_bound());
+    assert!(o.stderr.contains("sit on a bound"), "{}", o.stderr);
+    let text = ok(&["train", &manifest(), "-o", &model]);
+    assert!(
+        text.stdout.contains("hyperparameters at a bound:"),
+        "{}",
+        text.stdout
+    );
+    // --grbcm with too few demonstrations is a usage error.
+    let small = write_manifest(
+        &dir,
+        &format!(
+            "format = 1\ntask_names = [\"q\"]\n[[datasets]]\nname = \"a\"\n[[datasets.demos]]\nfile = \"{d}\"\ntask = [0.0]\n[[datasets.demos]]\nfile = \"{d}\"\ntask = [1.0]\n",
+            d = demo().replace('\\', "/")
+        ),
+    );
+    fails(
+        &["train", &small, "-o", &p(&dir, "s.mpf"), "--grbcm"],
+        2,
+        "at least 4",
+    );
+}
+
+#[test]
+fn suggest_ranks_uncertain_task_vectors_inside_the_box() {
+    let dir = tmp();
+    let model = trained(&dir);
+    let v = ok(&["suggest", &model, "--n", "3", "--json"]).json();
+    let list = v["suggestions"].as_array().unwrap();
+    assert!(!list.is_empty() && list.len() <= 3);
+    let lo: Vec<f64> = v["within"]["lo"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    let hi: Vec<f64> = v["within"]["hi"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    let mut prev = f64::INFINITY;
+    for s in list {
+        let t: Vec<f64> = s["task"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        for j in 0..2 {
+            assert!(t[j] >= lo[j] - 1e-12 && t[j] <= hi[j] + 1e-12, "{t:?}");
+        }
+        assert!((t[2].hypot(t[3]) - 1.0).abs() < 1e-12, "unit yaw {t:?}");
+        let score = s["score"].as_f64().unwrap();
+        assert!(score <= prev);
+        prev = score;
+        assert!(s["nearest_dataset"].is_string());
+    }
+    // The top suggestion is far less certain than a demonstration's own task vector.
+    let lib: mpfuse::models::LibraryModel = mpfuse::io::load_model(&model).unwrap();
+    let at_demo = lib.library.suggest_score(&[0.3, -0.3, 1.0, 0.0]).unwrap();
+    assert!(list[0]["score"].as_f64().unwrap() > 10.0 * at_demo);
+    // Deterministic; a given box is respected.
+    assert_eq!(
+        ok(&["suggest", &model, "--n", "3", "--json"]).stdout,
+        ok(&["suggest", &model, "--n", "3", "--json"]).stdout
+    );
+    let w = ok(&[
+        "suggest",
+        &model,
+        "--within",
+        "0.3:0.32,-0.3:-0.28,0.9:1,-0.4:0.4",
+        "--n",
+        "2",
+        "--json",
+    ])
+    .json();
+    for s in w["suggestions"].as_array().unwrap() {
+        let x = s["task"][0].as_f64().unwrap();
+        assert!((0.3..=0.32).contains(&x), "{x}");
+    }
+    let text = ok(&["suggest", &model, "--n", "2"]).stdout;
+    assert!(
+        text.contains("1. task") && text.contains("nearest"),
+        "{text}"
+    );
+    fails(&["suggest", &model, "--within", "0:1"], 2, "intervals");
+    fails(
+        &["suggest", &model, "--within", "1:0,0:1,0:1,0:1"],
+        2,
+        "lo > hi",
+    );
+    fails(
+        &["suggest", &model, "--within", "0:1,0:1,0:0.1,0:0.1"],
+        3,
+        "unit",
+    );
 }

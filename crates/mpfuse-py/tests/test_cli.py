@@ -37,7 +37,7 @@ def assert_same(py: mpfuse.Prediction, doc: dict) -> None:
 
 def test_cli_model_predicts_identically_in_python(cli, example_manifest, tmp_path) -> None:
     model = tmp_path / "cli.mpf"
-    run(cli, "train", str(example_manifest), "-o", str(model))
+    run(cli, "train", str(example_manifest), "-o", str(model), "--grbcm")
     lib = mpfuse.Library.load(model)
     assert lib.dataset_names == ["near", "far", "inner"] or lib.n_experts == 3
     for fusion in ("bcm", "rbcm", "grbcm"):

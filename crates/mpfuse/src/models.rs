@@ -633,6 +633,18 @@ impl LibraryModel {
         manifest: &crate::io::Manifest,
         params: &mp_framework::LibraryParams,
     ) -> Result<Self> {
+        Self::train_with_progress(manifest, params, &|_| {})
+    }
+
+    /// [`LibraryModel::train`] reporting progress ([`mp_framework::Library::train_with_progress`]).
+    ///
+    /// # Errors
+    /// As [`LibraryModel::train`].
+    pub fn train_with_progress(
+        manifest: &crate::io::Manifest,
+        params: &mp_framework::LibraryParams,
+        progress: &(dyn Fn(mp_framework::TrainProgress) + Sync),
+    ) -> Result<Self> {
         let loaded = manifest.load_demos()?;
         let datasets = framework_datasets(&loaded);
         let mut params = params.clone();
@@ -647,7 +659,7 @@ impl LibraryModel {
                         })?,
                 );
         }
-        let library = mp_framework::Library::train(&params, &datasets)?;
+        let library = mp_framework::Library::train_with_progress(&params, &datasets, progress)?;
         Ok(LibraryModel {
             meta: LibraryMeta {
                 name: manifest.name.clone(),

@@ -4,10 +4,11 @@ use std::io::IsTerminal;
 use std::process::ExitCode;
 
 use mpfuse::framework::{
-    BandMethod, CommunicationParams, FusionRule, HyperMode, LibraryParams, PredictOptions, TimeGrid,
+    BandMethod, CommunicationParams, ExpertKind, ExpertPrediction, FusionRule, HyperMode,
+    LibraryParams, PredictOptions, TimeGrid, TrainProgress, TrainStage,
 };
 use mpfuse::io::Manifest;
-use mpfuse::models::LibraryModel;
+use mpfuse::models::{LibraryModel, io_trajectory};
 use serde_json::json;
 
 use super::{emit_trajectory, rapid_options};
@@ -19,7 +20,12 @@ const MAX_COMMUNICATION_DEMOS: usize = 8;
 
 pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
     let spinner = (!json && std::io::stderr().is_terminal()).then(|| {
-        let pb = indicatif::ProgressBar::new_spinner();
+        let pb = indicatif::ProgressBar::new(0);
+        if let Ok(style) =
+            indicatif::ProgressStyle::with_template("{spinner} {msg} [{bar:30}] {pos}/{len}")
+        {
+            pb.set_style(style.progress_chars("=> "));
+        }
         pb.enable_steady_tick(std::time::Duration::from_millis(100));
         pb.set_message(format!("reading {}", a.manifest.display()));
         pb
@@ -46,11 +52,16 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
         };
     }
     // A communication expert makes `--fusion grbcm` available; it needs demonstrations to spare.
-    if n_demos >= 4 {
-        params.communication = Some(CommunicationParams {
-            n_demos: (n_demos / 2).min(MAX_COMMUNICATION_DEMOS),
-            seed: a.seed,
-        });
+    if a.grbcm {
+        if n_demos < 4 {
+            return Err(CliError::Usage(format!(
+                "--grbcm needs at least 4 demonstrations for a communication set, the manifest has {n_demos}"
+            )));
+        }
+        let mut c = CommunicationParams::default();
+        c.n_demos = (n_demos / 2).min(MAX_COMMUNICATION_DEMOS);
+        c.seed = a.seed;
+        params.communication = Some(c);
     }
     if let Some(pb) = &spinner {
         pb.set_message(format!(
@@ -63,7 +74,19 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
             }
         ));
     }
-    let model = LibraryModel::train(&manifest, &params);
+    let progress = |t: TrainProgress| {
+        if let Some(pb) = &spinner {
+            let stage = match t.stage {
+                TrainStage::Gmm => "EM per dataset",
+                TrainStage::Experts => "GP experts",
+                TrainStage::Communication => "GRBCM experts",
+            };
+            pb.set_message(stage);
+            pb.set_length(t.total as u64);
+            pb.set_position(t.done as u64);
+        }
+    };
+    let model = LibraryModel::train_with_progress(&manifest, &params, &progress);
     if let Some(pb) = &spinner {
         pb.finish_and_clear();
     }
@@ -72,6 +95,18 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
     let report = model.library.report();
     let lib = &model.library;
     let k_chosen = lib.params().n_components;
+    let bounds = report.at_bound;
+    if bounds.mostly_at_bound() {
+        eprintln!(
+            "warning: {} of {} fitted GP hyperparameters sit on a bound ({} of {} length scales, {} of {} noise variances at the floor): the demonstrations do not determine them; predictions away from the data lean on the bounds",
+            bounds.n_at_bound(),
+            bounds.n_fitted(),
+            bounds.n_length_scales_at_bound,
+            bounds.n_length_scales,
+            bounds.n_noise_at_floor,
+            bounds.n_noise
+        );
+    }
     if json {
         print_json(&json!({
             "model": a.output.display().to_string(),
@@ -85,6 +120,15 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
             "log_marginal_likelihood": report.log_marginal_likelihood,
             "gmm_not_converged": report.gmm_not_converged,
             "grbcm_available": model.library.has_communication(),
+            "hyperparameters_at_bound": {
+                "length_scales": bounds.n_length_scales_at_bound,
+                "n_length_scales": bounds.n_length_scales,
+                "noise_at_floor": bounds.n_noise_at_floor,
+                "n_noise": bounds.n_noise,
+                "at_bound": bounds.n_at_bound(),
+                "n_fitted": bounds.n_fitted(),
+                "mostly_at_bound": bounds.mostly_at_bound(),
+            },
         }));
     } else {
         outln!(
@@ -105,6 +149,18 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
             );
         }
         outln!("  components' frames: {:?}", lib.frames().per_component);
+        outln!(
+            "  hyperparameters at a bound: {} of {} length scales, {} of {} noise variances at the floor{}",
+            bounds.n_length_scales_at_bound,
+            bounds.n_length_scales,
+            bounds.n_noise_at_floor,
+            bounds.n_noise,
+            if lib.has_communication() {
+                "; GRBCM available"
+            } else {
+                ""
+            }
+        );
         for (k, name) in model.meta.datasets.iter().enumerate() {
             outln!(
                 "  expert {k} `{name}`: {} demos, log marginal likelihood {:.3}",
@@ -158,7 +214,20 @@ pub fn predict(a: &PredictArgs, json: bool) -> CliResult<ExitCode> {
     if a.steps == 0 {
         return Err(CliError::Usage("--steps must be at least 1".into()));
     }
-    let mut opts = PredictOptions::new(rule_of(a.fusion));
+    if let Some(name) = &a.expert {
+        return predict_expert(a, &model, name, json);
+    }
+    let rule = rule_of(a.fusion);
+    if rule == FusionRule::Grbcm && !model.library.has_communication() {
+        return Err(mpfuse::MpfuseError::Invalid {
+            message: format!(
+                "{} has no communication expert, so GRBCM cannot run; retrain with `mpfuse train --grbcm`",
+                a.model.display()
+            ),
+        }
+        .into());
+    }
+    let mut opts = PredictOptions::new(rule);
     opts.times = TimeGrid::Uniform { n_steps: a.steps };
     opts.band = a.band.then_some(BandMethod::SigmaPoints);
     let (pred, mut traj) = model.predict_trajectory(task, &opts)?;
@@ -177,44 +246,116 @@ pub fn predict(a: &PredictArgs, json: bool) -> CliResult<ExitCode> {
         ),
     )?;
     traj.orientation = Some(rapid.orientation);
+    let name_of = |k: usize| model.meta.datasets.get(k).map_or("?", String::as_str);
+    let expert_json = |name: &str, e: &ExpertPrediction| {
+        json!({
+            "dataset": name,
+            "kind": kind_name(e.kind),
+            "coefficient": e.coefficient,
+            "information_share": e.information_share,
+            "variance_reduction": e.variance_reduction,
+            "local_reduction": e.local_reduction,
+            "weight": e.weight,
+            "interval_95": e.interval_95,
+            "latent_variance": e.latent_variance,
+        })
+    };
     let experts: Vec<serde_json::Value> = pred
         .experts
         .iter()
         .enumerate()
-        .map(|(k, e)| {
+        .map(|(k, e)| expert_json(name_of(k), e))
+        .collect();
+    let d = &pred.diagnostics;
+    if d.n_fallback > 0 {
+        eprintln!(
+            "warning: fused precision not positive for {} of {} parameters; {:?} used there",
+            d.n_fallback,
+            pred.fusion.fallback.len(),
+            pred.fusion.fallback_rule
+        );
+    }
+    let c = &pred.competence;
+    let nearest: Vec<serde_json::Value> = c
+        .nearest
+        .iter()
+        .map(|n| {
             json!({
-                "dataset": model.meta.datasets.get(k),
-                "weight": e.weight,
-                "interval_95": e.interval_95,
-                "latent_variance": e.latent_variance,
+                "dataset": name_of(n.dataset),
+                "distance": n.distance,
+                "distance_task_units": n.distance_raw,
+                "nearest_task": n.task,
             })
         })
         .collect();
-    let n_fallback = pred.fusion.fallback.iter().filter(|f| **f).count();
-    if n_fallback > 0 {
+    if !c.informed {
+        let near: Vec<String> = c
+            .nearest
+            .iter()
+            .take(3)
+            .map(|n| {
+                format!(
+                    "`{}` at {:.3} (task units; {:.2} standardised)",
+                    name_of(n.dataset),
+                    n.distance_raw,
+                    n.distance
+                )
+            })
+            .collect();
         eprintln!(
-            "warning: fused precision not positive for {n_fallback} of {} parameters; {:?} used there",
-            pred.fusion.fallback.len(),
-            pred.fusion.fallback_rule
+            "warning: no expert is informed at this task (best local variance reduction {:.3} < {}): the prediction extrapolates; nearest datasets: {}",
+            c.best_local_reduction,
+            c.threshold,
+            near.join(", ")
         );
     }
     let doc = json!({
         "fusion": format!("{:?}", pred.fusion.rule).to_lowercase(),
         "fallback_rule": format!("{:?}", pred.fusion.fallback_rule).to_lowercase(),
-        "n_fallback": n_fallback,
+        "n_fallback": d.n_fallback,
         "band": pred.band.as_ref().map(|b| b.n_points),
         "task": task,
         "experts": experts,
+        "communication": pred.communication.as_ref().map(|e| expert_json("communication", e)),
+        "base_coefficient": pred.base_coefficient,
+        "base": base_name(pred.fusion.rule),
+        "diagnostics": {
+            "n_decode_clamped": d.n_decode_clamped,
+            "n_variance_floored": d.n_variance_floored,
+            "n_fallback": d.n_fallback,
+            "n_clamped_beta": d.n_clamped_beta,
+        },
+        "competence": {
+            "informed": c.informed,
+            "best_local_reduction": c.best_local_reduction,
+            "best_expert": c.best_expert.map(name_of),
+            "threshold": c.threshold,
+            "nearest": nearest,
+        },
         "trajectory": traj,
     });
     if !json && a.output.is_some() {
-        for (k, e) in pred.experts.iter().enumerate() {
+        eprintln!(
+            "  expert                         coefficient  info share  var. reduction  local red."
+        );
+        let row = |name: &str, e: &ExpertPrediction| {
             eprintln!(
-                "  expert {k} `{}`: weight {:.3}, 95% interval ±{:.3}",
-                model.meta.datasets.get(k).map_or("?", String::as_str),
-                e.weight,
-                e.interval_95
+                "  {:<30} {:>11.3} {:>11.3} {:>15.3} {:>11.3}",
+                format!("{name} ({})", kind_name(e.kind)),
+                e.coefficient,
+                e.information_share,
+                e.variance_reduction,
+                e.local_reduction
             );
+        };
+        for (k, e) in pred.experts.iter().enumerate() {
+            row(name_of(k), e);
+        }
+        if let Some(e) = &pred.communication {
+            row("communication", e);
+        }
+        if let Some(b) = base_name(pred.fusion.rule) {
+            eprintln!("  {b:<30} {:>11.3}", pred.base_coefficient);
         }
     }
     emit_trajectory(
@@ -226,5 +367,76 @@ pub fn predict(a: &PredictArgs, json: bool) -> CliResult<ExitCode> {
         json,
         doc,
     )?;
+    if a.strict && !c.informed {
+        return Ok(ExitCode::from(crate::out::EXIT_INPUT));
+    }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `predict --expert NAME`: one dataset's expert alone.
+fn predict_expert(
+    a: &PredictArgs,
+    model: &LibraryModel,
+    name: &str,
+    json: bool,
+) -> CliResult<ExitCode> {
+    let k = model
+        .meta
+        .datasets
+        .iter()
+        .position(|d| d == name)
+        .ok_or_else(|| {
+            CliError::Usage(format!(
+                "--expert `{name}`: no such dataset; the model has {}",
+                model.meta.datasets.join(", ")
+            ))
+        })?;
+    if a.band {
+        return Err(CliError::Usage(
+            "--band fuses the committee's uncertainty and cannot be combined with --expert".into(),
+        ));
+    }
+    let task = &a.task.0;
+    let (_, t) = model
+        .library
+        .predict_expert(k, task, &TimeGrid::Uniform { n_steps: a.steps })?;
+    let mut traj = io_trajectory(&t, &model.meta.columns[1..])?;
+    let rapid = rapid_options(
+        &a.rapid,
+        model.yaw_of(task),
+        format!("expert `{name}` alone for task {task:?}"),
+    )?;
+    traj.orientation = Some(rapid.orientation);
+    let doc = json!({
+        "expert": name,
+        "task": task,
+        "trajectory": traj,
+    });
+    emit_trajectory(
+        &traj,
+        a.output.as_deref(),
+        a.format,
+        &rapid,
+        a.rapid.arm,
+        json,
+        doc,
+    )?;
+    Ok(ExitCode::SUCCESS)
+}
+
+fn kind_name(k: ExpertKind) -> &'static str {
+    match k {
+        ExpertKind::Dataset => "dataset",
+        ExpertKind::Augmented => "dataset+communication",
+        ExpertKind::Communication => "communication",
+    }
+}
+
+/// What the base coefficient belongs to.
+fn base_name(rule: FusionRule) -> Option<&'static str> {
+    match rule {
+        FusionRule::Bcm | FusionRule::Rbcm => Some("prior"),
+        FusionRule::Grbcm => Some("communication (base)"),
+        _ => None,
+    }
 }

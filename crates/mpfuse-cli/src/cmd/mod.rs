@@ -4,6 +4,7 @@ mod gmm;
 mod gp;
 mod inspect;
 mod library;
+mod suggest;
 mod tpgmm;
 mod yumi;
 
@@ -24,6 +25,7 @@ pub fn run(cli: Cli) -> CliResult<ExitCode> {
         Cmd::Gp(GpCmd::Fit(a)) => gp::fit(&a, json),
         Cmd::Train(a) => library::train(&a, json),
         Cmd::Predict(a) => library::predict(&a, json),
+        Cmd::Suggest(a) => suggest::suggest(&a, json),
         Cmd::Tpgmm(TpgmmCmd::Fit(a)) => tpgmm::fit(&a, json),
         Cmd::Tpgmm(TpgmmCmd::Reproduce(a)) => tpgmm::reproduce(&a, json),
         Cmd::Check(a) => yumi::check(&a, json),
