@@ -18,6 +18,8 @@ use crate::out::{CliError, CliResult, print_json, save_model};
 /// Largest communication subset drawn for GRBCM.
 const MAX_COMMUNICATION_DEMOS: usize = 8;
 
+// `CommunicationParams` becomes `#[non_exhaustive]`: built by `default()`, then assigned.
+#[allow(clippy::field_reassign_with_default)]
 pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
     let spinner = (!json && std::io::stderr().is_terminal()).then(|| {
         let pb = indicatif::ProgressBar::new(0);
