@@ -355,7 +355,7 @@ pub fn run_framework(
             let (traj, std) = traj_of(&pred.trajectory);
             let mut m = scored(name, s, i, traj, std);
             m.fallback = pred.fusion.n_fallback() > 0;
-            m.weights = pred.experts.iter().map(|e| e.weight).collect();
+            m.weights = pred.experts.iter().map(|e| e.coefficient).collect();
             m.weight_identity_err = weight_identity_error(&pred.fusion);
             if rule == FusionRule::Bcm {
                 bcm_experts = pred.experts.clone();
@@ -378,6 +378,8 @@ pub fn run_framework(
                         1.96 * (e.prior_variances.iter().sum::<f64>() / n).sqrt()
                     }),
                     weight: bcm_experts.get(k).map_or(f64::NAN, |e| e.weight),
+                    coefficient: bcm_experts.get(k).map_or(f64::NAN, |e| e.coefficient),
+                    information_share: bcm_experts.get(k).map_or(f64::NAN, |e| e.information_share),
                     error,
                 })
             })
@@ -452,7 +454,7 @@ pub fn run_paper_bcm(
         let (traj, std) = traj_of(&pred.trajectory);
         let mut m = scored(PAPER_BCM, s, i, traj, std);
         m.fallback = pred.fusion.n_fallback() > 0;
-        m.weights = pred.experts.iter().map(|e| e.weight).collect();
+        m.weights = pred.experts.iter().map(|e| e.coefficient).collect();
         m.weight_identity_err = weight_identity_error(&pred.fusion);
         out.push(m);
     }

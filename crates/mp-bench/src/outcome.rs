@@ -24,9 +24,20 @@ pub struct ExpertView {
     /// The same half width of the expert's prior at the query, `1.96 √(mean prior variance)`
     /// (σ_f² plus the linear basis term): the interval of an expert that knows nothing there.
     pub prior_interval: f64,
-    /// Its share of the BCM fused mean (Eq. (20)): `w_k = σ_k⁻² / σ_*⁻²` normalised over the
-    /// experts and averaged over Θ entries (sums to 1 over the experts).
+    /// Its normalised share of the BCM fused mean, `w_k / Σ_j w_j` averaged over Θ entries
+    /// (sums to 1 over the experts; a monotone function of σ_k⁻², so of the interval, by
+    /// construction).
     pub weight: f64,
+    /// The coefficient BCM really applies to its mean, `σ_k⁻² σ_*²`, mean over Θ
+    /// ([`ExpertPrediction::coefficient`](mpfuse::framework::ExpertPrediction::coefficient); the
+    /// experts' sum exceeds 1, the prior's is negative).
+    #[serde(default)]
+    pub coefficient: f64,
+    /// Its share of the committee's information over the prior
+    /// ([`ExpertPrediction::information_share`](mpfuse::framework::ExpertPrediction::information_share)):
+    /// 0 for an expert at its prior.
+    #[serde(default)]
+    pub information_share: f64,
     /// The trajectory error of this expert alone (see [`MethodResult::error`]).
     pub error: f64,
 }

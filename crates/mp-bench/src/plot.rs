@@ -365,7 +365,8 @@ fn bar_panel(
     Ok(())
 }
 
-/// Fig. 6: per test frame, each expert's confidence interval (red) and BCM weight (blue).
+/// Fig. 6: per test frame, each expert's confidence interval (red), the coefficient BCM applies
+/// to its mean (blue) and its share of the information over the prior (blue).
 pub fn fig6_weights(out: &Outcome, path: &Path) -> Result<(), BenchError> {
     wrap("fig6", fig6_inner(out, path))
 }
@@ -376,18 +377,19 @@ fn fig6_inner(out: &Outcome, path: &Path) -> DynResult {
     root.fill(&WHITE)?;
     let (top, body) = root.split_vertically(40);
     top.draw(&Text::new(
-        "Fig. 6: confidence interval (red, mean 1.96σ_k over Θ) and BCM weight (blue, mean σ_k⁻²/σ_*⁻²) per dataset",
+        "Fig. 6: confidence interval (red, mean 1.96σ_k over Θ), BCM coefficient σ_k⁻² σ_*² and information share (blue) per dataset",
         (10, 12),
         ("sans-serif", 17),
     ))?;
     for (q, row) in out
         .queries
         .iter()
-        .zip(body.split_evenly((n.max(1), 2)).chunks(2))
+        .zip(body.split_evenly((n.max(1), 3)).chunks(3))
     {
         let names: Vec<String> = q.experts.iter().map(|e| e.dataset.clone()).collect();
         let iv: Vec<f64> = q.experts.iter().map(|e| e.interval).collect();
-        let w: Vec<f64> = q.experts.iter().map(|e| e.weight).collect();
+        let w: Vec<f64> = q.experts.iter().map(|e| e.coefficient).collect();
+        let share: Vec<f64> = q.experts.iter().map(|e| e.information_share).collect();
         bar_panel(
             &row[0],
             &format!("{}: confidence interval", q.label),
@@ -399,12 +401,21 @@ fn fig6_inner(out: &Outcome, path: &Path) -> DynResult {
         )?;
         bar_panel(
             &row[1],
-            &format!("{}: weight", q.label),
+            &format!("{}: BCM coefficient", q.label),
             &names,
             &w,
             BLUE_BAR,
             &[],
-            "weight",
+            "coefficient",
+        )?;
+        bar_panel(
+            &row[2],
+            &format!("{}: information share", q.label),
+            &names,
+            &share,
+            BLUE_BAR,
+            &[],
+            "share",
         )?;
     }
     root.present()?;

@@ -125,7 +125,8 @@ fn end_of_expert(s: &Scenario, test_idx: usize, traj: &crate::scenario::Trajecto
     crate::geom::dist(traj.end(), &s.tests[test_idx].true_target.position)
 }
 
-/// Per query and expert: confidence interval, BCM weight, and the weight under every rule.
+/// Per query and expert: confidence interval, error alone, and the coefficient every rule
+/// really applies to the expert's mean.
 fn weight_table(s: &Scenario, out: &Outcome) -> Table {
     let rules: Vec<String> = out
         .queries
@@ -142,7 +143,7 @@ fn weight_table(s: &Scenario, out: &Outcome) -> Table {
         .iter()
         .map(|s| s.to_string())
         .collect();
-    header.extend(rules.iter().map(|r| format!("w {r}")));
+    header.extend(rules.iter().map(|r| format!("coef {r}")));
     let mut rows = Vec::new();
     let scale = if s.unit == "m" { 1000.0 } else { 1.0 };
     for q in &out.queries {
@@ -166,7 +167,7 @@ fn weight_table(s: &Scenario, out: &Outcome) -> Table {
     Table {
         name: format!("{}_weights", s.name),
         caption: format!(
-            "{}: each expert's confidence interval (mean 1.96σ_k over Θ, standardised units), its error alone, and its share of the fused mean under each rule (mp-bcm expert_weight, sums to 1)",
+            "{}: each expert's confidence interval (mean 1.96σ_k over Θ, standardised units), its error alone, and the coefficient each rule applies to its mean (β_k σ_k⁻² σ_*², mean over Θ; with the base's it sums to 1, so BCM's exceed 1 in sum)",
             s.name
         ),
         header,
@@ -350,8 +351,8 @@ pub fn spearman(x: &[f64], y: &[f64]) -> f64 {
 fn correlation_table(s: &Scenario, out: &Outcome) -> Table {
     let header = [
         "query",
-        "ρ(interval, BCM weight)",
         "ρ(interval, error)",
+        "ρ(information share, error)",
         "BCM error",
         "best expert (error)",
         "experts better than BCM",
@@ -364,14 +365,14 @@ fn correlation_table(s: &Scenario, out: &Outcome) -> Table {
         .iter()
         .map(|q| {
             let iv: Vec<f64> = q.experts.iter().map(|e| e.interval).collect();
-            let w: Vec<f64> = q.experts.iter().map(|e| e.weight).collect();
+            let share: Vec<f64> = q.experts.iter().map(|e| e.information_share).collect();
             let er: Vec<f64> = q.experts.iter().map(|e| e.error).collect();
             let bcm = q.method("BCM").map_or(f64::NAN, |m| m.error);
             let best = q.experts.iter().min_by(|a, b| a.error.total_cmp(&b.error));
             vec![
                 q.label.clone(),
-                f(spearman(&iv, &w), 2),
                 f(spearman(&iv, &er), 2),
+                f(spearman(&share, &er), 2),
                 f(bcm, 3),
                 best.map_or("—".into(), |b| {
                     format!("{} ({})", b.dataset, f(b.error, 3))
@@ -383,7 +384,7 @@ fn correlation_table(s: &Scenario, out: &Outcome) -> Table {
     Table {
         name: format!("{}_correlations", s.name),
         caption: format!(
-            "{}: Spearman rank correlation over the experts of the confidence interval with the BCM weight (paper: wide interval, low weight → −1) and with the expert's own error (paper: error ∝ interval → +1)",
+            "{}: Spearman rank correlation over the experts of the expert's own error with its confidence interval (paper: error ∝ interval → +1) and with its share of the information over the prior (an informed expert errs less → −1). The normalised weight is not shown: it is a monotone function of the interval, so ρ(interval, weight) = −1 by construction",
             s.name
         ),
         header,
