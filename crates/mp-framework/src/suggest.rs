@@ -156,10 +156,10 @@ impl Library {
     /// angle, so every candidate is on the unit circle (the default range: the training yaws'
     /// range, without wrap-around). `n_candidates` seeded uniform candidates
     /// ([`ChaCha8Rng`], drawn sequentially) are scored in parallel; the best `4 n` are refined
-    /// by a pattern search (`refine_steps` steps, halving the step on no improvement) inside the
-    /// box — the best `4 n` that are at least 10 % of the box apart; the refined points are
-    /// ranked and points closer than 5 % of the box to a better one dropped (so fewer than `n`
-    /// may come back). Identical for any thread count.
+    /// by a pattern search (`refine_steps` steps of 1 % of the box, halving on no improvement,
+    /// within 2.5 % of the starting point) — the best `4 n` that are at least 10 % of the box
+    /// apart; the refined points are ranked and the best `n` returned (fewer only if fewer
+    /// than `n` candidates are 10 % apart). Identical for any thread count.
     ///
     /// # Errors
     /// [`FrameworkError::TaskLength`] for a box of the wrong length,
@@ -216,14 +216,16 @@ impl Library {
             .par_iter()
             .map(|(u0, s0)| {
                 let (mut u, mut s) = (u0.clone(), *s0);
-                let mut step = 0.1;
+                // A trust region of 2.5 % of the box around the seed keeps the refined points of
+                // seeds ≥ 10 % apart at least 5 % apart.
+                let mut step = 0.01;
                 for _ in 0..opts.refine_steps {
                     let mut best: Option<(Vec<f64>, f64)> = None;
                     for i in (0..u.len()).filter(|&i| width[i] > 0.0 && !space.is_sin(i)) {
                         for sign in [1.0, -1.0] {
                             let mut v = u.clone();
                             v[i] += sign * step * width[i];
-                            if !space.contains(&v) {
+                            if !space.contains(&v) || dist2(&v, u0) > 0.025 * 0.025 {
                                 continue;
                             }
                             let sv = score(&v)?.0;
