@@ -508,3 +508,37 @@ fn packing_with_a_basis_round_trips_and_names_its_entries() {
     assert_eq!(h.name_of(6), Hyperparameter::SlopeVariance);
     assert_eq!(hyp(3).n_packed(), 5);
 }
+
+#[test]
+fn coverage_variance_drops_the_basis_and_returns_to_the_prior_far_away() {
+    let (x, y) = toy(6, 2, 1);
+    for kernel in KERNELS {
+        // Without a basis it is the latent variance.
+        let plain = GpParams::fixed(kernel, &hyp(2))
+            .output_scaling(OutputScaling::None)
+            .fit(&x, &y)
+            .unwrap();
+        for q in [row(&x, 0), vec![0.3, -0.2], vec![5.0, 5.0]] {
+            let lat = plain.predict(&q).unwrap().latent_variance;
+            assert_close(plain.coverage_variance_at(&q).unwrap(), lat, 1e-9, "no basis");
+        }
+        // With a basis: far away the latent variance stays below the prior (trend known) ...
+        let b = GpParams::fixed(kernel, &with_basis(2, 1.0, 1.0))
+            .output_scaling(OutputScaling::None)
+            .fit(&x, &y)
+            .unwrap();
+        let sf = b.hyperparameters().signal_variance;
+        let far = [40.0, 40.0];
+        let prior = b.prior_variance_at(&far).unwrap();
+        assert!(b.predict(&far).unwrap().latent_variance < 0.5 * prior);
+        // ... while the coverage variance returns to σ_f², and is the zero-mean GP's everywhere.
+        assert_close(b.coverage_variance_at(&far).unwrap(), sf, 1e-9, "far");
+        for q in [row(&x, 0), vec![0.3, -0.2]] {
+            let want = plain.coverage_variance_at(&q).unwrap();
+            assert_close(b.coverage_variance_at(&q).unwrap(), want, 1e-6, "zero-mean GP");
+        }
+        let at = b.coverage_variance_at(&row(&x, 0)).unwrap();
+        let noise = b.hyperparameters().noise_variance;
+        assert!(at <= sf * noise / (sf + noise) + 1e-12, "{at}");
+    }
+}
