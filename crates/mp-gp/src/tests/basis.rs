@@ -520,7 +520,12 @@ fn coverage_variance_drops_the_basis_and_returns_to_the_prior_far_away() {
             .unwrap();
         for q in [row(&x, 0), vec![0.3, -0.2], vec![5.0, 5.0]] {
             let lat = plain.predict(&q).unwrap().latent_variance;
-            assert_close(plain.coverage_variance_at(&q).unwrap(), lat, 1e-9, "no basis");
+            assert_close(
+                plain.coverage_variance_at(&q).unwrap(),
+                lat,
+                1e-9,
+                "no basis",
+            );
         }
         // With a basis: far away the latent variance stays below the prior (trend known) ...
         let b = GpParams::fixed(kernel, &with_basis(2, 1.0, 1.0))
@@ -535,7 +540,12 @@ fn coverage_variance_drops_the_basis_and_returns_to_the_prior_far_away() {
         assert_close(b.coverage_variance_at(&far).unwrap(), sf, 1e-9, "far");
         for q in [row(&x, 0), vec![0.3, -0.2]] {
             let want = plain.coverage_variance_at(&q).unwrap();
-            assert_close(b.coverage_variance_at(&q).unwrap(), want, 1e-6, "zero-mean GP");
+            assert_close(
+                b.coverage_variance_at(&q).unwrap(),
+                want,
+                1e-6,
+                "zero-mean GP",
+            );
         }
         let at = b.coverage_variance_at(&row(&x, 0)).unwrap();
         let noise = b.hyperparameters().noise_variance;
