@@ -79,8 +79,9 @@ pub struct MethodResult {
     pub lateral_error: f64,
     /// Whether the fusion had to fall back (non-positive fused precision).
     pub fallback: bool,
-    /// Each expert's share of the fused mean under this rule (mp-bcm's `expert_weight`: `w_k`
-    /// over `Σ_j w_j`, averaged over Θ entries; sums to 1); empty for TP-GMM.
+    /// The coefficient this rule applies to each expert's mean, `β_k σ_k⁻² σ_*²` averaged over Θ
+    /// entries ([`ExpertPrediction::coefficient`](mpfuse::framework::ExpertPrediction::coefficient):
+    /// with the base's it sums to 1, so BCM's sum to more than 1); empty for TP-GMM.
     pub weights: Vec<f64>,
     /// Largest violation over Θ entries of `Σ_k w_k + w_b = 1` (0 for TP-GMM).
     pub weight_identity_err: f64,

@@ -53,10 +53,10 @@ fn every_reduced_scenario_runs_and_keeps_its_invariants() {
                 assert!(m.lateral_error <= m.end_error + 1e-15);
                 assert_eq!(m.traj.len(), s.tests[q.test_idx].truth.len());
                 if m.method != TPGMM {
-                    // Every rule: expert weights plus the base weight sum to one per Θ entry, and
-                    // the aggregated shares sum to one over the experts — or to zero when rBCM /
-                    // GRBCM clamp every β_k (all experts at or above the base's variance) and the
-                    // base alone gives the prediction.
+                    // Every rule: expert weights plus the base weight sum to one per Θ entry.
+                    // `weights` are the coefficients the rule applies (mean over Θ): they sum to
+                    // one without a base (PoE, gPoE), to more than one for BCM (the prior's
+                    // coefficient is negative), to anything for rBCM/GRBCM.
                     assert!(
                         m.weight_identity_err < 1e-9,
                         "{} {}: {}",
@@ -66,17 +66,24 @@ fn every_reduced_scenario_runs_and_keeps_its_invariants() {
                     );
                     assert_eq!(m.weights.len(), s.datasets.len());
                     let total: f64 = m.weights.iter().sum();
-                    let all_clamped =
-                        matches!(m.method.as_str(), "rBCM" | "GRBCM") && total.abs() < 1e-12;
-                    assert!(
-                        (total - 1.0).abs() < 1e-9 || all_clamped,
-                        "{} {} shares sum {total}",
-                        q.label,
-                        m.method
-                    );
+                    match m.method.as_str() {
+                        "PoE" | "gPoE" => assert!(
+                            (total - 1.0).abs() < 1e-9,
+                            "{} {} coefficients sum {total}",
+                            q.label,
+                            m.method
+                        ),
+                        "BCM" => assert!(
+                            total > 1.0 - 1e-9,
+                            "{} BCM coefficients sum {total}",
+                            q.label
+                        ),
+                        _ => {}
+                    }
                     assert!(m.weights.iter().all(|w| *w >= -1e-12));
                 }
-                // PoE and gPoE have the same weights (β_k constant): only the variance differs.
+                // PoE and gPoE apply the same coefficients (β_k constant cancels): only the
+                // variance differs.
                 if m.method == "gPoE" {
                     let poe = q.method("PoE").unwrap();
                     for (a, b) in m.weights.iter().zip(&poe.weights) {

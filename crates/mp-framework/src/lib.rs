@@ -11,8 +11,11 @@
 //! every expert's Θ prediction with its variance is fused by mp-bcm (BCM Eqs. (20)-(21) by
 //! default; PoE, gPoE, rBCM, GRBCM) → decoded GMM → GMR trajectory, plus an optional band that
 //! carries the committee's uncertainty about Θ through decode + GMR ([`BandMethod`]).
-//! [`Prediction`] exposes what the paper's Fig. 6 plots: every expert's prediction, interval
-//! and weight, the rule that ran and fallbacks. [`Library::fuse_theta_batch`] fuses Θ at many
+//! [`Prediction`] exposes what the paper's Fig. 6 plots: every expert's prediction, interval,
+//! the coefficient the rule really applies to it and its share of the information over the
+//! prior ([`ExpertPrediction`]), the prior's/base's coefficient, the safeguard counts
+//! ([`Diagnostics`]) and whether any expert is informed at `Q*` ([`Competence`]).
+//! [`Library::suggest`] ranks the task vectors where the committee is least certain. [`Library::fuse_theta_batch`] fuses Θ at many
 //! `Q*` at once (mp-bcm's flat batch API); [`Library::add_dataset`] adds an expert without
 //! retraining the others (the Θ standardisation is frozen at the first training).
 //!
