@@ -11,8 +11,11 @@
 //! every expert's Θ prediction with its variance is fused by mp-bcm (BCM Eqs. (20)-(21) by
 //! default; PoE, gPoE, rBCM, GRBCM) → decoded GMM → GMR trajectory, plus an optional band that
 //! carries the committee's uncertainty about Θ through decode + GMR ([`BandMethod`]).
-//! [`Prediction`] exposes what the paper's Fig. 6 plots: every expert's prediction, interval
-//! and weight, the rule that ran and fallbacks. [`Library::fuse_theta_batch`] fuses Θ at many
+//! [`Prediction`] exposes what the paper's Fig. 6 plots: every expert's prediction, interval,
+//! the coefficient the rule really applies to it and its share of the information over the
+//! prior ([`ExpertPrediction`]), the prior's/base's coefficient, the safeguard counts
+//! ([`Diagnostics`]) and whether any expert is informed at `Q*` ([`Competence`]).
+//! [`Library::suggest`] ranks the task vectors where the committee is least certain. [`Library::fuse_theta_batch`] fuses Θ at many
 //! `Q*` at once (mp-bcm's flat batch API); [`Library::add_dataset`] adds an expert without
 //! retraining the others (the Θ standardisation is frozen at the first training).
 //!
@@ -43,6 +46,7 @@ mod frames;
 mod library;
 mod params;
 mod predict;
+mod suggest;
 #[cfg(test)]
 mod tests;
 mod theta;
@@ -51,13 +55,15 @@ pub use data::{Dataset, Demonstration, Dims};
 pub use error::{COMMUNICATION_EXPERT, FrameworkError, Result};
 pub use experts::Expert;
 pub use frames::{Frame, FrameAssignment, FrameChoice, Orientation, TaskFrameMap, UNIT_TOLERANCE};
-pub use library::{Library, TrainReport};
+pub use library::{BOUND_TOLERANCE, BoundCounts, Library, TrainProgress, TrainReport, TrainStage};
 pub use mp_bcm::{Fused, FusionRule};
 pub use params::{
     CommunicationParams, FramePolicy, GpSettings, GpStructure, HyperMode, LengthScaleBounds,
     LibraryParams, MeanFunction, TaskScaling,
 };
 pub use predict::{
-    Band, BandMethod, ExpertPrediction, PredictOptions, Prediction, TimeGrid, Trajectory, retrieve,
+    Band, BandMethod, COMPETENCE_THRESHOLD, Competence, Diagnostics, ExpertKind, ExpertPrediction,
+    NearestDataset, PredictOptions, Prediction, TimeGrid, Trajectory, retrieve,
 };
+pub use suggest::{SuggestOptions, Suggestion, TaskBox};
 pub use theta::{CovarianceEncoding, Standardisation, ThetaCodec};
