@@ -362,9 +362,9 @@ fn sigma_point_band_agrees_with_monte_carlo() {
     let lib = Library::train(&fast_params(), &toy_datasets(3, 4, 2)).unwrap();
     let tr = |c: &[DMatrix<f64>]| c.iter().map(|m| m.trace()).sum::<f64>();
     for q in [[0.6, 0.0], [3.0, 2.0]] {
-        let mut opts = PredictOptions::default();
-        opts.times = TimeGrid::Uniform { n_steps: 20 };
-        opts.band = Some(crate::BandMethod::SigmaPoints);
+        let mut opts = PredictOptions::default()
+            .with_times(TimeGrid::Uniform { n_steps: 20 })
+            .with_band(Some(crate::BandMethod::SigmaPoints));
         let sigma = lib.predict(&q, &opts).unwrap();
         opts.band = Some(crate::BandMethod::Sampling {
             n_samples: 4000,

@@ -645,4 +645,9 @@ pub struct EvaluateArgs {
     /// Do not run the TP-GMM baseline (it runs when the manifest has frames).
     #[arg(long)]
     pub no_tpgmm: bool,
+    /// Draw pictures (SVG): `FILE` the RMS error of each method per held-out demonstration,
+    /// `FILE` with `-end` before the extension the end-point errors, with `-fig6` the paper's
+    /// Fig. 6 view (each expert's BCM coefficient against its 95 % interval, every fold).
+    #[arg(long, value_name = "FILE")]
+    pub plot: Option<PathBuf>,
 }

@@ -206,3 +206,33 @@ fn bad_plans_and_flags_are_errors() {
     let o = run(&["evaluate", "no-such.toml"]);
     assert_eq!(o.code, 3, "{}", o.stderr);
 }
+
+/// `--plot`: three well-formed SVGs; one dot per held-out demonstration and method (+ one legend
+/// dot per method) in the two error charts, and one per expert and fold (+ legend) in Fig. 6.
+#[test]
+fn plot_writes_the_error_charts_and_the_fig6_view() {
+    let dir = tempfile::tempdir().unwrap();
+    let svg = dir.path().join("ev.svg");
+    let o = ok(&["evaluate", &manifest(), "--plot", &svg.display().to_string()]);
+    assert!(o.stderr.contains("wrote"), "{}", o.stderr);
+    let circles = |name: &str| {
+        let text = std::fs::read_to_string(dir.path().join(name)).unwrap();
+        let mut reader = quick_xml::Reader::from_str(&text);
+        loop {
+            match reader.read_event() {
+                Ok(quick_xml::events::Event::Eof) => break,
+                Ok(_) => {}
+                Err(e) => panic!("{name}: not well-formed XML: {e}"),
+            }
+        }
+        text.matches("<circle").count()
+    };
+    // The example: 12 demonstrations, 3 datasets, 9 methods (5 rules, 3 experts, TP-GMM).
+    assert_eq!(circles("ev.svg"), 12 * 9 + 9);
+    assert_eq!(circles("ev-end.svg"), 12 * 9 + 9);
+    assert_eq!(circles("ev-fig6.svg"), 12 * 3 + 3);
+    // An unwritable picture is an output error (exit 5).
+    let bad = dir.path().join("no/such/dir/ev.svg");
+    let o = run(&["evaluate", &manifest(), "--plot", &bad.display().to_string()]);
+    assert_eq!(o.code, 5, "{}", o.stderr);
+}

@@ -425,6 +425,25 @@ pub struct MethodScore {
     /// [`EvaluateOptions::keep_trajectories`].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub trajectory: Option<Vec<Vec<f64>>>,
+    /// For a fusion rule: each expert's part in the prediction (the paper's Fig. 6 view), in the
+    /// fold library's expert order; empty for single experts and TP-GMM.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub committee: Vec<CommitteeMember>,
+}
+
+/// One expert's part in a committee prediction (see
+/// [`ExpertPrediction`](mp_framework::ExpertPrediction)).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[non_exhaustive]
+pub struct CommitteeMember {
+    /// The expert's dataset.
+    pub expert: String,
+    /// The coefficient the rule applies to it (mean over Θ entries; BCM's sum to more than 1).
+    pub coefficient: f64,
+    /// Half-width of its 95 % interval (standardised Θ units).
+    pub interval_95: f64,
+    /// Its share of the information the committee adds over the prior (0 at its prior).
+    pub information_share: f64,
 }
 
 /// A held-out demonstration and every method's result on it.
@@ -1024,13 +1043,27 @@ impl Ctx<'_> {
             message: message.to_string(),
         };
         for &rule in self.rules {
+            let mut committee = Vec::new();
             let (outcome, trajectory) = match lib {
                 Err(m) => (untrained(m), None),
                 Ok(lib) => {
                     let mut po = PredictOptions::new(rule);
                     po.times = TimeGrid::Given(times.clone());
                     match lib.predict(&d.demo.task, &po) {
-                        Ok(p) => compare(&p.trajectory.mean, &truth, p.fusion.n_fallback(), keep),
+                        Ok(p) => {
+                            committee = p
+                                .experts
+                                .iter()
+                                .zip(experts)
+                                .map(|(e, &j)| CommitteeMember {
+                                    expert: data.names[j].clone(),
+                                    coefficient: e.coefficient,
+                                    interval_95: e.interval_95,
+                                    information_share: e.information_share,
+                                })
+                                .collect();
+                            compare(&p.trajectory.mean, &truth, p.fusion.n_fallback(), keep)
+                        }
                         Err(e) => (
                             Outcome::Failed {
                                 message: format!("prediction: {e}"),
@@ -1044,6 +1077,7 @@ impl Ctx<'_> {
                 method: rule_name(rule).into(),
                 outcome,
                 trajectory,
+                committee,
             });
         }
         if self.opts.experts {
@@ -1082,6 +1116,7 @@ impl Ctx<'_> {
                     method: expert_method(name),
                     outcome,
                     trajectory,
+                    committee: Vec::new(),
                 });
             }
         }
@@ -1116,6 +1151,7 @@ impl Ctx<'_> {
                 method: TPGMM.into(),
                 outcome,
                 trajectory,
+                committee: Vec::new(),
             });
         }
         HeldOut {

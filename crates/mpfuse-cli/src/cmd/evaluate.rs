@@ -1,6 +1,7 @@
 //! `mpfuse evaluate`: cross-validation of a library on its own demonstrations.
 
 use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use mpfuse::evaluate::{EvalData, EvaluateOptions, Evaluation, Folds, MethodSummary, TpGmmMode};
@@ -8,7 +9,7 @@ use mpfuse::framework::{CommunicationParams, FusionRule, LibraryParams};
 use mpfuse::io::Manifest;
 
 use crate::cli::{Components, EvaluateArgs, FoldsArg, FusionArg, PresetArg};
-use crate::out::{CliResult, print_json, write_output};
+use crate::out::{CliError, CliResult, print_json, write_output};
 
 /// Largest communication subset drawn for GRBCM (as `mpfuse train`).
 const MAX_COMMUNICATION_DEMOS: usize = 8;
@@ -47,7 +48,8 @@ pub fn evaluate(a: &EvaluateArgs, json: bool) -> CliResult<ExitCode> {
     if a.components == Components::Auto {
         params.select_k = Some((2, 10));
     }
-    // As `mpfuse train`: a communication expert (for GRBCM) when there are demonstrations to spare.
+    // A communication expert (as `mpfuse train --grbcm`) when there are demonstrations to spare,
+    // so that GRBCM is scored too.
     if n_demos >= 4 {
         let mut c = CommunicationParams::default();
         c.n_demos = (n_demos / 2).min(MAX_COMMUNICATION_DEMOS);
@@ -96,6 +98,9 @@ pub fn evaluate(a: &EvaluateArgs, json: bool) -> CliResult<ExitCode> {
     let ev = ev?;
     if let Some(path) = &a.csv {
         write_output(Some(path), &ev.to_csv()?)?;
+    }
+    if let Some(path) = &a.plot {
+        plot(&ev, path)?;
     }
     if json {
         let mut doc = serde_json::to_value(&ev).unwrap_or_default();
@@ -231,4 +236,80 @@ fn notes_of(s: &MethodSummary) {
             s.n_fallback
         );
     }
+}
+
+/// `path` with `suffix` before its extension (`out.svg` → `out-end.svg`).
+fn sibling(path: &Path, suffix: &str) -> PathBuf {
+    let stem = path
+        .file_stem()
+        .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
+    let ext = path
+        .extension()
+        .map_or_else(|| "svg".to_string(), |e| e.to_string_lossy().into_owned());
+    path.with_file_name(format!("{stem}{suffix}.{ext}"))
+}
+
+/// `evaluate --plot`: the errors per held-out demonstration (RMS and end point; methods scored
+/// on every held-out demonstration) and the Fig. 6 view of BCM's committee over all folds.
+fn plot(ev: &Evaluation, path: &Path) -> CliResult<()> {
+    use mpfuse::evaluate::Outcome;
+    use mpfuse::plot::{CoefficientPoint, MethodErrors};
+    let held: Vec<_> = ev.held_out().map(|(_, h)| h).collect();
+    let items: Vec<String> = held
+        .iter()
+        .map(|h| format!("{} #{}", h.dataset, h.demo + 1))
+        .collect();
+    let unit = ev.columns.join(", ");
+    let mut omitted = Vec::new();
+    let errors = |end: bool, omitted: &mut Vec<String>| -> Vec<MethodErrors> {
+        ev.methods
+            .iter()
+            .filter_map(|m| {
+                let v: Option<Vec<f64>> = held
+                    .iter()
+                    .map(|h| match h.outcome(m) {
+                        Some(Outcome::Ok { rms, end: e, .. }) => Some(if end { *e } else { *rms }),
+                        _ => None,
+                    })
+                    .collect();
+                if v.is_none() && !end {
+                    omitted.push(m.clone());
+                }
+                v.map(|v| MethodErrors::new(m.clone(), v))
+            })
+            .collect()
+    };
+    let rms = errors(false, &mut omitted);
+    let end = errors(true, &mut Vec::new());
+    if !omitted.is_empty() {
+        eprintln!(
+            "note: not drawn (no score on every held-out demonstration): {}",
+            omitted.join(", ")
+        );
+    }
+    if rms.is_empty() {
+        return Err(CliError::Usage(
+            "--plot: no method was scored on every held-out demonstration".into(),
+        ));
+    }
+    let end_path = sibling(path, "-end");
+    mpfuse::plot::errors_svg(path, &items, &rms, &format!("RMS over time, {unit}"))
+        .map_err(CliError::Output)?;
+    mpfuse::plot::errors_svg(&end_path, &items, &end, &format!("end point, {unit}"))
+        .map_err(CliError::Output)?;
+    let points: Vec<CoefficientPoint> = held
+        .iter()
+        .flat_map(|h| h.scores.iter().filter(|s| s.method == "bcm"))
+        .flat_map(|s| s.committee.iter())
+        .filter(|c| c.coefficient.is_finite() && c.interval_95.is_finite())
+        .map(|c| CoefficientPoint::new(c.expert.clone(), c.interval_95, c.coefficient))
+        .collect();
+    let mut written = vec![path.display().to_string(), end_path.display().to_string()];
+    if !points.is_empty() {
+        let fig6 = sibling(path, "-fig6");
+        mpfuse::plot::coefficients_svg(&fig6, &points).map_err(CliError::Output)?;
+        written.push(fig6.display().to_string());
+    }
+    eprintln!("wrote {}", written.join(", "));
+    Ok(())
 }
