@@ -354,10 +354,15 @@ pub struct PredictArgs {
     /// Number of time steps.
     #[arg(long, default_value_t = 100)]
     pub steps: usize,
-    /// Widen the covariances by the committee's own uncertainty about Θ (sigma points through
-    /// decode + GMR) instead of the fused GMM's GMR covariance alone.
-    #[arg(long)]
+    /// The default: the output covariance is the band — the fused GMM's GMR covariance plus the
+    /// committee's own uncertainty about Θ (sigma points through decode + GMR), which grows where
+    /// the experts know nothing. Accepted for scripts written for older versions.
+    #[arg(long, overrides_with = "no_band")]
     pub band: bool,
+    /// Output the fused GMM's GMR covariance alone (the spread of the demonstrations around one
+    /// GMM, ≈ constant however far the task is from the data; `2P` fewer decodes).
+    #[arg(long)]
+    pub no_band: bool,
     /// Output file (default stdout).
     #[arg(short, long)]
     pub output: Option<PathBuf>,

@@ -904,18 +904,37 @@ fn json_export_predicts_exactly_like_the_model_file() {
     assert_eq!(a, b, "floats round-trip exactly through the JSON export");
 }
 
+/// The band is the default output covariance (`--band` only restates it, `--no-band` gives the
+/// GMR covariance alone); it is at least the GMR covariance everywhere, and the committee's share
+/// of it grows away from the demonstrations.
 #[test]
 fn band_adds_the_committees_uncertainty() {
     let dir = tmp();
     let model = trained(&dir);
-    let q = ["--task", "0.38,-0.24,1,0", "--steps", "9", "--json"];
-    let plain = ok(&[&["predict", model.as_str()][..], &q[..]].concat()).json();
-    let band = ok(&[&["predict", model.as_str(), "--band"][..], &q[..]].concat()).json();
+    let predict = |task: &str, extra: &[&str]| {
+        let q = ["--task", task, "--steps", "9", "--json"];
+        ok(&[&["predict", model.as_str()][..], &q[..], extra].concat()).json()
+    };
+    let near = "0.38,-0.24,1,0";
+    let plain = predict(near, &["--no-band"]);
+    let band = predict(near, &[]);
+    assert_eq!(band, predict(near, &["--band"]), "--band is the default");
     assert!(plain["band"].is_null());
+    assert!(plain["covariance"].as_str().unwrap().starts_with("gmr"));
+    assert!(band["covariance"].as_str().unwrap().starts_with("band"));
     assert!(
         band["band"].as_u64().unwrap() > 0,
         "number of Θ points decoded"
     );
+    let trace = |doc: &Value| -> f64 {
+        (0..9)
+            .map(|s| {
+                (0..3)
+                    .map(|d| doc["trajectory"]["covariance"][s][d][d].as_f64().unwrap())
+                    .sum::<f64>()
+            })
+            .sum()
+    };
     for s in 0..9 {
         for d in 0..3 {
             let v0 = plain["trajectory"]["covariance"][s][d][d].as_f64().unwrap();
@@ -926,6 +945,16 @@ fn band_adds_the_committees_uncertainty() {
             );
         }
     }
+    // The committee's share (band − GMR) grows away from the data: 0.2 m from the nearest
+    // dataset it is > 3× what it is at the README's task (measured 6.3×; 0.11 m away).
+    let far = "0.6,0,1,0";
+    let (far_plain, far_band) = (predict(far, &["--no-band"]), predict(far, &[]));
+    let extra_near = trace(&band) - trace(&plain);
+    let extra_far = trace(&far_band) - trace(&far_plain);
+    assert!(
+        extra_far > 3.0 * extra_near,
+        "committee's share {extra_far:.3e} far vs {extra_near:.3e} near"
+    );
 }
 
 /// Rewrites one field of a JSON model export (`path` of object keys under `"model"`).

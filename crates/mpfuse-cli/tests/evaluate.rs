@@ -213,7 +213,12 @@ fn bad_plans_and_flags_are_errors() {
 fn plot_writes_the_error_charts_and_the_fig6_view() {
     let dir = tempfile::tempdir().unwrap();
     let svg = dir.path().join("ev.svg");
-    let o = ok(&["evaluate", &manifest(), "--plot", &svg.display().to_string()]);
+    let o = ok(&[
+        "evaluate",
+        &manifest(),
+        "--plot",
+        &svg.display().to_string(),
+    ]);
     assert!(o.stderr.contains("wrote"), "{}", o.stderr);
     let circles = |name: &str| {
         let text = std::fs::read_to_string(dir.path().join(name)).unwrap();
@@ -233,6 +238,11 @@ fn plot_writes_the_error_charts_and_the_fig6_view() {
     assert_eq!(circles("ev-fig6.svg"), 12 * 3 + 3);
     // An unwritable picture is an output error (exit 5).
     let bad = dir.path().join("no/such/dir/ev.svg");
-    let o = run(&["evaluate", &manifest(), "--plot", &bad.display().to_string()]);
+    let o = run(&[
+        "evaluate",
+        &manifest(),
+        "--plot",
+        &bad.display().to_string(),
+    ]);
     assert_eq!(o.code, 5, "{}", o.stderr);
 }

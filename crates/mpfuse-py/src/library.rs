@@ -4,8 +4,8 @@
 use std::path::PathBuf;
 
 use mpfuse::framework::{
-    BandMethod, Dataset, Demonstration, ExpertPrediction, FusionRule, Library, PredictOptions,
-    Prediction, TimeGrid,
+    BandMethod, Dataset, Demonstration, ExpertKind, ExpertPrediction, FusionRule, Library,
+    PredictOptions, Prediction, TimeGrid,
 };
 use mpfuse::io::Manifest;
 use mpfuse::models::{LibraryMeta, LibraryModel};
@@ -111,6 +111,44 @@ fn expert_dict<'py>(
     d.set_item("latent_variance", e.latent_variance)?;
     d.set_item("interval_95", e.interval_95)?;
     d.set_item("weight", e.weight)?;
+    d.set_item(
+        "kind",
+        match e.kind {
+            ExpertKind::Dataset => "dataset",
+            ExpertKind::Augmented => "augmented",
+            ExpertKind::Communication => "communication",
+        },
+    )?;
+    d.set_item("coefficient", e.coefficient)?;
+    d.set_item("information_share", e.information_share)?;
+    d.set_item("variance_reduction", e.variance_reduction)?;
+    d.set_item("local_reduction", e.local_reduction)?;
+    Ok(d)
+}
+
+/// The competence of a prediction (dataset indices become names).
+fn competence_dict<'py>(
+    py: Python<'py>,
+    p: &Prediction,
+    meta: &LibraryMeta,
+) -> PyResult<Bound<'py, PyDict>> {
+    let c = &p.competence;
+    let name = |k: usize| meta.datasets.get(k).cloned();
+    let d = PyDict::new(py);
+    d.set_item("informed", c.informed)?;
+    d.set_item("best_local_reduction", c.best_local_reduction)?;
+    d.set_item("best_expert", c.best_expert.and_then(name))?;
+    d.set_item("threshold", c.threshold)?;
+    let nearest = PyList::empty(py);
+    for n in &c.nearest {
+        let nd = PyDict::new(py);
+        nd.set_item("dataset", name(n.dataset))?;
+        nd.set_item("distance", n.distance)?;
+        nd.set_item("distance_task_units", n.distance_raw)?;
+        nd.set_item("task", array1(py, n.task.clone()))?;
+        nearest.append(nd)?;
+    }
+    d.set_item("nearest", nearest)?;
     Ok(d)
 }
 
@@ -144,6 +182,8 @@ fn prediction_dict<'py>(
     d.set_item("n_clamped_beta", p.fusion.n_clamped_beta)?;
     d.set_item("n_variance_floored", p.n_variance_floored)?;
     d.set_item("n_decode_clamped", p.n_decode_clamped)?;
+    d.set_item("base_coefficient", p.base_coefficient)?;
+    d.set_item("competence", competence_dict(py, p, meta)?)?;
     let experts = PyList::empty(py);
     for (k, e) in p.experts.iter().enumerate() {
         experts.append(expert_dict(

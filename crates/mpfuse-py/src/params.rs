@@ -61,7 +61,7 @@ pub(crate) fn library_params(
     p.gp.kernel = kernel_of(&kw.kernel)?;
     p.communication = match kw.communication {
         None => None,
-        // As `mpfuse train`: a communication expert when there are demonstrations to spare.
+        // As `mpfuse train --grbcm`: a communication expert when there are demonstrations to spare.
         Some(None) => (n_demos >= 4).then(|| {
             CommunicationParams::new((n_demos / 2).min(MAX_AUTO_COMMUNICATION_DEMOS), kw.seed)
         }),

@@ -21,6 +21,9 @@ def run(cli: str, *args: str) -> str:
 
 
 def cli_predict(cli: str, model: Path, steps: int, *extra: str) -> dict:
+    # The CLI's default covariance is the band; Python's `predict` gives it with band=True.
+    if "--band" not in extra:
+        extra = (*extra, "--no-band")
     out = run(cli, "--json", "predict", str(model), "--task", TASK_ARG, "--steps", str(steps), *extra)
     return json.loads(out)
 

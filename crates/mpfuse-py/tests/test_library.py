@@ -40,6 +40,31 @@ def test_train_predict_reaches_the_task() -> None:
     assert w.shape == (2,) and mu.shape == (2, 3) and cov.shape == (2, 3, 3)
 
 
+def test_diagnostics_and_competence() -> None:
+    """The rule's real coefficients (BCM's exceed one in sum against a negative prior
+    coefficient), information shares, and competence: informed at a demonstration, not far away."""
+    lib = small_library()
+    p = lib.predict([0.2], steps=10)
+    coef = sum(e.coefficient for e in p.experts)
+    assert coef + p.base_coefficient == pytest.approx(1.0, abs=1e-9)
+    assert coef > 1.0 and p.base_coefficient < 0.0
+    assert all(e.kind == "dataset" for e in p.experts)
+    assert sum(e.information_share for e in p.experts) == pytest.approx(1.0, abs=1e-9)
+    assert p.experts[0].information_share > p.experts[1].information_share
+    assert p.competence.informed and p.competence.best_expert == "low"
+    assert p.competence.nearest[0].dataset == "low"
+    assert p.competence.nearest[0].distance_task_units == pytest.approx(0.0, abs=1e-12)
+    far = lib.predict([40.0], steps=10)
+    assert not far.competence.informed
+    assert far.competence.best_local_reduction < far.competence.threshold
+    assert far.competence.nearest[0].dataset == "high"
+    assert far.competence.nearest[0].distance_task_units == pytest.approx(38.8)
+    # PoE and gPoE apply coefficients that sum to one with no base
+    g = lib.predict([0.2], steps=10, fusion="gpoe")
+    assert sum(e.coefficient for e in g.experts) == pytest.approx(1.0, abs=1e-9)
+    assert g.base_coefficient == pytest.approx(0.0, abs=1e-12)
+
+
 def test_band_rules_times_and_batches() -> None:
     lib = small_library(communication=4)
     assert lib.has_communication

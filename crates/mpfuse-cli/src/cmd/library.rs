@@ -231,7 +231,7 @@ pub fn predict(a: &PredictArgs, json: bool) -> CliResult<ExitCode> {
     }
     let mut opts = PredictOptions::new(rule);
     opts.times = TimeGrid::Uniform { n_steps: a.steps };
-    opts.band = a.band.then_some(BandMethod::SigmaPoints);
+    opts.band = (!a.no_band).then_some(BandMethod::SigmaPoints);
     let (pred, mut traj) = model.predict_trajectory(task, &opts)?;
     let yaw = model.yaw_of(task);
     let rapid = rapid_options(
@@ -316,6 +316,11 @@ pub fn predict(a: &PredictArgs, json: bool) -> CliResult<ExitCode> {
         "fallback_rule": format!("{:?}", pred.fusion.fallback_rule).to_lowercase(),
         "n_fallback": d.n_fallback,
         "band": pred.band.as_ref().map(|b| b.n_points),
+        "covariance": if pred.band.is_some() {
+            "band: GMR covariance of the fused GMM + the committee's uncertainty about Θ"
+        } else {
+            "gmr: GMR covariance of the fused GMM alone (--no-band)"
+        },
         "task": task,
         "experts": experts,
         "communication": pred.communication.as_ref().map(|e| expert_json("communication", e)),
@@ -419,7 +424,7 @@ fn predict_expert(
         })?;
     if a.band {
         return Err(CliError::Usage(
-            "--band fuses the committee's uncertainty and cannot be combined with --expert".into(),
+            "--band fuses the committee's uncertainty and cannot be combined with --expert (one expert's trajectory carries its GMR covariance)".into(),
         ));
     }
     let task = &a.task.0;

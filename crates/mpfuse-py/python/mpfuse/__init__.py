@@ -25,10 +25,12 @@ from .gaussian_process import GaussianProcess
 from .library import (
     FUSION_RULES,
     Band,
+    Competence,
     Dataset,
     Demonstration,
     ExpertPrediction,
     Library,
+    NearestDataset,
     Prediction,
 )
 from .mixture import ConvergenceWarning, GaussianMixture, NotFittedError
@@ -37,6 +39,7 @@ from .yumi import FeasibilityReport, IkResult, Yumi
 
 __all__ = [
     "Band",
+    "Competence",
     "ConvergenceWarning",
     "Dataset",
     "Demonstration",
@@ -51,6 +54,7 @@ __all__ = [
     "InternalError",
     "Library",
     "ModelFileError",
+    "NearestDataset",
     "MpfuseError",
     "NotConvergedError",
     "NotFittedError",

@@ -79,8 +79,46 @@ class ExpertPrediction:
     latent_variance: float
     #: Half-width of the 95 % interval, 1.96 √latent_variance (standardised units).
     interval_95: float
-    #: The expert's share of the committee's mean (sums to one over the experts).
+    #: The expert's normalised share of the committee's mean (sums to one over the experts; a
+    #: monotone function of the interval, the same for PoE, gPoE and BCM).
     weight: float
+    #: ``"dataset"``, ``"augmented"`` (dataset ∪ communication set, GRBCM) or ``"communication"``.
+    kind: str
+    #: The coefficient the rule really applies to the expert's mean, β_k σ_k⁻² σ_*² (mean over Θ;
+    #: with ``Prediction.base_coefficient`` they sum to one, so BCM's sum to more than one).
+    coefficient: float
+    #: The expert's share of the information the committee adds over the prior (0 at its prior).
+    information_share: float
+    #: 1 − σ_k²/σ_**², mean over the Θ entries that vary with the task.
+    variance_reduction: float
+    #: The same for the expert's data alone (its linear basis dropped): what drives competence.
+    local_reduction: float
+
+
+@dataclass
+class NearestDataset:
+    """A dataset near the query: its demonstration nearest in task space."""
+
+    dataset: Optional[str]
+    #: Distance in standardised task units, and in the task vector's own units.
+    distance: float
+    distance_task_units: float
+    #: That demonstration's task vector.
+    task: np.ndarray
+
+
+@dataclass
+class Competence:
+    """Whether any expert is informed at the query (``mpfuse predict`` warns when not)."""
+
+    informed: bool
+    #: The best expert's local variance reduction, and that expert.
+    best_local_reduction: float
+    best_expert: Optional[str]
+    #: The threshold on ``best_local_reduction`` (``informed`` if at least this).
+    threshold: float
+    #: The nearest datasets, nearest first.
+    nearest: list[NearestDataset]
 
 
 @dataclass
@@ -119,6 +157,10 @@ class Prediction:
     theta_var: np.ndarray
     #: The fused GMM as (weights (K,), means (K, D), covariances (K, D, D)).
     gmm: tuple[np.ndarray, np.ndarray, np.ndarray]
+    #: The prior's (BCM, rBCM) or communication expert's (GRBCM) coefficient; negative for BCM.
+    base_coefficient: float
+    #: Whether the committee knows anything at the query.
+    competence: Competence
     #: The communication expert's prediction (GRBCM only).
     communication: Optional[ExpertPrediction] = None
     #: The band (``band=True`` only).
@@ -128,6 +170,9 @@ class Prediction:
     def _from_native(cls, d: dict[str, Any]) -> "Prediction":
         d = dict(d)
         d["experts"] = [ExpertPrediction(**e) for e in d["experts"]]
+        c = dict(d["competence"])
+        c["nearest"] = [NearestDataset(**n) for n in c["nearest"]]
+        d["competence"] = Competence(**c)
         if d["communication"] is not None:
             d["communication"] = ExpertPrediction(**d["communication"])
         if d["band"] is not None:
@@ -183,8 +228,9 @@ class Library:
         kernel : ``"se"``, ``"matern32"`` or ``"matern52"``.
         seed : seed of every random choice (expert k uses seed + k).
         n_threads : rayon threads for training (0: all cores); results do not depend on it.
-        communication : None (no GRBCM), ``"auto"`` (as ``mpfuse train``: half the
-            demonstrations, at most 8, when there are ≥ 4), or a number of demonstrations.
+        communication : None (no GRBCM, as ``mpfuse train``), ``"auto"`` (as ``mpfuse train
+            --grbcm``: half the demonstrations, at most 8, when there are ≥ 4), or a number of
+            demonstrations.
         columns, task_names, name : metadata stored in the model file (defaults ``t, x, y[, z]``).
         """
         if isinstance(datasets, Dataset):
@@ -213,7 +259,8 @@ class Library:
         communication: Union[None, str, int] = "auto",
     ) -> "Library":
         """Trains on a library manifest (TOML or JSON), exactly as ``mpfuse train`` does with
-        the same settings (``communication="auto"`` is the CLI's choice)."""
+        the same settings (``communication="auto"`` is ``mpfuse train --grbcm``, ``None`` plain
+        ``mpfuse train``)."""
         return cls(
             _native.NativeLibrary.from_manifest(
                 str(path), int(n_components), str(preset), str(hyper), str(kernel),
