@@ -1,8 +1,8 @@
 //! The mpfuse command-line tool: from demonstration files to a checked YuMi trajectory without
 //! writing Rust.
 //!
-//! Subcommands: `gmm fit|regress`, `gp fit`, `train`, `predict`, `tpgmm fit|reproduce`, `check`,
-//! `yumi fk|ik`, `inspect`. `--json` gives machine-readable output on stdout; messages go to
+//! Subcommands: `gmm fit|regress`, `gp fit`, `train`, `predict`, `evaluate`, `suggest`,
+//! `tpgmm fit|reproduce`, `check`, `yumi fk|ik`, `inspect`. `--json` gives machine-readable output on stdout; messages go to
 //! stderr. Exit codes (see `docs/cli.md`): 0 ok, 1 check failed / not feasible / IK not converged,
 //! 2 usage error, 3 input or data error, 4 model-file error, 5 output could not be written.
 
