@@ -82,6 +82,19 @@ impl Default for TpGmmParams {
 }
 
 impl TpGmmParams {
+    /// The defaults with `n_components` components.
+    ///
+    /// ```
+    /// let p = mp_tpgmm::TpGmmParams::new(5);
+    /// assert_eq!(p.n_components, 5);
+    /// ```
+    pub fn new(n_components: usize) -> Self {
+        Self {
+            n_components,
+            ..Self::default()
+        }
+    }
+
     /// pbdlib-python's TP-GMM (nag92/pbdlib-python at 4124b95) with issue 12's settings: K = 3,
     /// [`TpGmmInit::SampleBins`] (`GMM.init_hmm_kbins`, `pbdlib/gmm.py:374`) with `1e-5 · I`
     /// added to the initial covariances (`gmm.py:415`), EM (`GMM.em`, `gmm.py:275`) adding

@@ -108,11 +108,8 @@ impl Default for EvaluateOptions {
 impl EvaluateOptions {
     /// Leave-one-demonstration-out with `library` parameters, default rules, experts on,
     /// TP-GMM automatic (mp-tpgmm's default parameters with the library's `K`), seed 0.
-    // Field assignment after `default()`: the parameter structs are to become `#[non_exhaustive]`.
-    #[allow(clippy::field_reassign_with_default)]
     pub fn new(library: LibraryParams) -> Self {
-        let mut tpgmm_params = TpGmmParams::default();
-        tpgmm_params.n_components = library.n_components;
+        let tpgmm_params = TpGmmParams::new(library.n_components);
         Self {
             folds: Folds::Demo,
             rules: None,
@@ -943,8 +940,6 @@ struct Ctx<'a> {
 }
 
 impl Ctx<'_> {
-    // Field assignment after `default()`: the parameter structs are to become `#[non_exhaustive]`.
-    #[allow(clippy::field_reassign_with_default)]
     fn run_fold(&self, index: usize, plan: &Plan) -> Fold {
         let data = self.data;
         // The fold's library: datasets that kept at least 2 demonstrations.

@@ -5,24 +5,11 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use mpfuse::evaluate::{EvalData, EvaluateOptions, Evaluation, Folds, MethodSummary, TpGmmMode};
-use mpfuse::framework::{CommunicationParams, FusionRule, LibraryParams};
 use mpfuse::io::Manifest;
 
-use crate::cli::{Components, EvaluateArgs, FoldsArg, FusionArg, PresetArg};
+use super::{communication, library_params, rule_of};
+use crate::cli::{EvaluateArgs, FoldsArg, PresetArg};
 use crate::out::{CliError, CliResult, print_json, write_output};
-
-/// Largest communication subset drawn for GRBCM (as `mpfuse train`).
-const MAX_COMMUNICATION_DEMOS: usize = 8;
-
-fn rule_of(f: FusionArg) -> FusionRule {
-    match f {
-        FusionArg::Bcm => FusionRule::Bcm,
-        FusionArg::Rbcm => FusionRule::Rbcm,
-        FusionArg::Gpoe => FusionRule::Gpoe,
-        FusionArg::Poe => FusionRule::Poe,
-        FusionArg::Grbcm => FusionRule::Grbcm,
-    }
-}
 
 fn preset_name(p: PresetArg) -> &'static str {
     match p {
@@ -31,30 +18,15 @@ fn preset_name(p: PresetArg) -> &'static str {
     }
 }
 
-// Field assignment after `default()`: the parameter structs are to become `#[non_exhaustive]`.
-#[allow(clippy::field_reassign_with_default)]
 pub fn evaluate(a: &EvaluateArgs, json: bool) -> CliResult<ExitCode> {
     let manifest = Manifest::load(&a.manifest)?;
     let data = EvalData::from_manifest(&manifest)?;
     let n_demos = data.n_demos();
-    let k = match a.components {
-        Components::Fixed(k) => k,
-        Components::Auto => 3,
-    };
-    let mut params = match a.preset {
-        PresetArg::Default => LibraryParams::new(k),
-        PresetArg::Paper => LibraryParams::paper(k),
-    };
-    if a.components == Components::Auto {
-        params.select_k = Some((2, 10));
-    }
+    let mut params = library_params(a.preset, a.components);
     // A communication expert (as `mpfuse train --grbcm`) when there are demonstrations to spare,
     // so that GRBCM is scored too.
     if n_demos >= 4 {
-        let mut c = CommunicationParams::default();
-        c.n_demos = (n_demos / 2).min(MAX_COMMUNICATION_DEMOS);
-        c.seed = a.seed;
-        params.communication = Some(c);
+        params.communication = Some(communication(n_demos, a.seed));
     }
     let mut opts = EvaluateOptions::new(params);
     opts.folds = match a.folds {

@@ -4,22 +4,17 @@ use std::io::IsTerminal;
 use std::process::ExitCode;
 
 use mpfuse::framework::{
-    BandMethod, CommunicationParams, ExpertKind, ExpertPrediction, FusionRule, HyperMode,
-    LibraryParams, PredictOptions, TimeGrid, TrainProgress, TrainStage,
+    BandMethod, ExpertKind, ExpertPrediction, FusionRule, HyperMode, PredictOptions, TimeGrid,
+    TrainProgress, TrainStage,
 };
 use mpfuse::io::Manifest;
 use mpfuse::models::{LibraryModel, io_trajectory};
 use serde_json::json;
 
-use super::{emit_trajectory, rapid_options};
-use crate::cli::{Components, FusionArg, HyperArg, PredictArgs, PresetArg, TrainArgs};
+use super::{communication, emit_trajectory, library_params, rapid_options, rule_of};
+use crate::cli::{HyperArg, PredictArgs, TrainArgs};
 use crate::out::{CliError, CliResult, print_json, save_model};
 
-/// Largest communication subset drawn for GRBCM.
-const MAX_COMMUNICATION_DEMOS: usize = 8;
-
-// `CommunicationParams` becomes `#[non_exhaustive]`: built by `default()`, then assigned.
-#[allow(clippy::field_reassign_with_default)]
 pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
     let spinner = (!json && std::io::stderr().is_terminal()).then(|| {
         let pb = indicatif::ProgressBar::new(0);
@@ -34,17 +29,8 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
     });
     let manifest = Manifest::load(&a.manifest)?;
     let n_demos: usize = manifest.datasets.iter().map(|d| d.demos.len()).sum();
-    let k = match a.components {
-        Components::Fixed(k) => k,
-        Components::Auto => 3,
-    };
-    let mut params = match a.preset {
-        PresetArg::Default => LibraryParams::new(k),
-        PresetArg::Paper => LibraryParams::paper(k),
-    };
-    if a.components == Components::Auto {
-        params.select_k = Some((2, 10));
-    }
+    let mut params = library_params(a.preset, a.components);
+    let k = params.n_components;
     params.seed = a.seed;
     params.n_threads = a.threads;
     if let Some(h) = a.hyper {
@@ -60,10 +46,7 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
                 "--grbcm needs at least 4 demonstrations for a communication set, the manifest has {n_demos}"
             )));
         }
-        let mut c = CommunicationParams::default();
-        c.n_demos = (n_demos / 2).min(MAX_COMMUNICATION_DEMOS);
-        c.seed = a.seed;
-        params.communication = Some(c);
+        params.communication = Some(communication(n_demos, a.seed));
     }
     if let Some(pb) = &spinner {
         pb.set_message(format!(
@@ -182,16 +165,6 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
         }
     }
     Ok(ExitCode::SUCCESS)
-}
-
-fn rule_of(f: FusionArg) -> FusionRule {
-    match f {
-        FusionArg::Bcm => FusionRule::Bcm,
-        FusionArg::Rbcm => FusionRule::Rbcm,
-        FusionArg::Gpoe => FusionRule::Gpoe,
-        FusionArg::Poe => FusionRule::Poe,
-        FusionArg::Grbcm => FusionRule::Grbcm,
-    }
 }
 
 pub fn predict(a: &PredictArgs, json: bool) -> CliResult<ExitCode> {

@@ -12,10 +12,50 @@ mod yumi;
 use std::path::Path;
 use std::process::ExitCode;
 
+use mpfuse::framework::{CommunicationParams, FusionRule, LibraryParams};
 use mpfuse::io::{RapidOptions, Trajectory};
 
-use crate::cli::{Cli, Cmd, GmmCmd, GpCmd, RapidArgs, TpgmmCmd, TrajFormat, YumiCmd};
+use crate::cli::{
+    Cli, Cmd, Components, FusionArg, GmmCmd, GpCmd, PresetArg, RapidArgs, TpgmmCmd, TrajFormat,
+    YumiCmd,
+};
 use crate::out::{CliError, CliResult, print_json, write_output};
+
+/// Largest communication subset drawn for GRBCM (`train --grbcm`, `evaluate`).
+const MAX_COMMUNICATION_DEMOS: usize = 8;
+
+/// The library parameters of `--preset` and `-k` (`auto`: K by BIC in `2..=10`, starting at 3).
+fn library_params(preset: PresetArg, components: Components) -> LibraryParams {
+    let k = match components {
+        Components::Fixed(k) => k,
+        Components::Auto => 3,
+    };
+    let mut params = match preset {
+        PresetArg::Default => LibraryParams::new(k),
+        PresetArg::Paper => LibraryParams::paper(k),
+    };
+    if components == Components::Auto {
+        params.select_k = Some((2, 10));
+    }
+    params
+}
+
+/// GRBCM's communication set for a library of `n_demos` demonstrations: half of them, at most
+/// [`MAX_COMMUNICATION_DEMOS`].
+fn communication(n_demos: usize, seed: u64) -> CommunicationParams {
+    CommunicationParams::new((n_demos / 2).min(MAX_COMMUNICATION_DEMOS), seed)
+}
+
+/// The fusion rule of `--fusion`.
+fn rule_of(f: FusionArg) -> FusionRule {
+    match f {
+        FusionArg::Bcm => FusionRule::Bcm,
+        FusionArg::Rbcm => FusionRule::Rbcm,
+        FusionArg::Gpoe => FusionRule::Gpoe,
+        FusionArg::Poe => FusionRule::Poe,
+        FusionArg::Grbcm => FusionRule::Grbcm,
+    }
+}
 
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> CliResult<ExitCode> {
