@@ -126,6 +126,18 @@ pub enum ExpertKind {
     Communication,
 }
 
+impl ExpertKind {
+    /// The name the CLI's JSON and the Python bindings print: `dataset`,
+    /// `dataset+communication` or `communication`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ExpertKind::Dataset => "dataset",
+            ExpertKind::Augmented => "dataset+communication",
+            ExpertKind::Communication => "communication",
+        }
+    }
+}
+
 /// One expert's prediction at `Q*` and what it contributes to the fusion (the paper's Fig. 6).
 ///
 /// Three different quantities, all averaged over Θ entries as stated:

@@ -4,8 +4,8 @@
 use std::path::PathBuf;
 
 use mpfuse::framework::{
-    BandMethod, Dataset, Demonstration, ExpertKind, ExpertPrediction, FusionRule, Library,
-    PredictOptions, Prediction, TimeGrid,
+    BandMethod, Dataset, Demonstration, ExpertPrediction, FusionRule, Library, PredictOptions,
+    Prediction, TimeGrid,
 };
 use mpfuse::io::Manifest;
 use mpfuse::models::{LibraryMeta, LibraryModel};
@@ -111,14 +111,7 @@ fn expert_dict<'py>(
     d.set_item("latent_variance", e.latent_variance)?;
     d.set_item("interval_95", e.interval_95)?;
     d.set_item("weight", e.weight)?;
-    d.set_item(
-        "kind",
-        match e.kind {
-            ExpertKind::Dataset => "dataset",
-            ExpertKind::Augmented => "augmented",
-            ExpertKind::Communication => "communication",
-        },
-    )?;
+    d.set_item("kind", e.kind.name())?;
     d.set_item("coefficient", e.coefficient)?;
     d.set_item("information_share", e.information_share)?;
     d.set_item("variance_reduction", e.variance_reduction)?;

@@ -4,8 +4,8 @@ use std::io::IsTerminal;
 use std::process::ExitCode;
 
 use mpfuse::framework::{
-    BandMethod, ExpertKind, ExpertPrediction, FusionRule, HyperMode, PredictOptions, TimeGrid,
-    TrainProgress, TrainStage,
+    BandMethod, ExpertPrediction, FusionRule, HyperMode, PredictOptions, TimeGrid, TrainProgress,
+    TrainStage,
 };
 use mpfuse::io::Manifest;
 use mpfuse::models::{LibraryModel, io_trajectory};
@@ -225,7 +225,7 @@ pub fn predict(a: &PredictArgs, json: bool) -> CliResult<ExitCode> {
     let expert_json = |name: &str, e: &ExpertPrediction| {
         json!({
             "dataset": name,
-            "kind": kind_name(e.kind),
+            "kind": e.kind.name(),
             "coefficient": e.coefficient,
             "information_share": e.information_share,
             "variance_reduction": e.variance_reduction,
@@ -321,7 +321,7 @@ pub fn predict(a: &PredictArgs, json: bool) -> CliResult<ExitCode> {
         let row = |name: &str, e: &ExpertPrediction| {
             eprintln!(
                 "  {:<30} {:>11.3} {:>11.3} {:>15.3} {:>11.3}",
-                format!("{name} ({})", kind_name(e.kind)),
+                format!("{name} ({})", e.kind.name()),
                 e.coefficient,
                 e.information_share,
                 e.variance_reduction,
@@ -426,14 +426,6 @@ fn predict_expert(
         doc,
     )?;
     Ok(ExitCode::SUCCESS)
-}
-
-fn kind_name(k: ExpertKind) -> &'static str {
-    match k {
-        ExpertKind::Dataset => "dataset",
-        ExpertKind::Augmented => "dataset+communication",
-        ExpertKind::Communication => "communication",
-    }
 }
 
 /// What the base coefficient belongs to.

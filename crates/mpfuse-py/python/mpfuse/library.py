@@ -82,7 +82,7 @@ class ExpertPrediction:
     #: The expert's normalised share of the committee's mean (sums to one over the experts; a
     #: monotone function of the interval, the same for PoE, gPoE and BCM).
     weight: float
-    #: ``"dataset"``, ``"augmented"`` (dataset ∪ communication set, GRBCM) or ``"communication"``.
+    #: ``"dataset"``, ``"dataset+communication"`` (GRBCM's augmented experts) or ``"communication"``.
     kind: str
     #: The coefficient the rule really applies to the expert's mean, β_k σ_k⁻² σ_*² (mean over Θ;
     #: with ``Prediction.base_coefficient`` they sum to one, so BCM's sum to more than one).
