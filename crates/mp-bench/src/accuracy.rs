@@ -19,7 +19,7 @@
 use std::time::Instant;
 
 use mpfuse::framework::{
-    self as fw, FramePolicy, FusionRule, GpStructure, HyperMode, Library, LibraryParams,
+    self as fw, FramePolicy, FusionRule, GmrRefit, GpStructure, HyperMode, Library, LibraryParams,
     MeanFunction, Orientation, PredictOptions, TaskFrameMap, TaskScaling, TimeGrid,
 };
 use mpfuse::tpgmm::{
@@ -36,6 +36,8 @@ use crate::scenario::{Demo, Scenario, TaskEncoding, TestCase, Trajectory, cluste
 
 /// Name of the TP-GMM row trained on every demonstration.
 pub const TPGMM_ALL: &str = "TP-GMM (all demos)";
+/// The same with the `K` that [`DEFAULT_BIC`] chose (a comparison at equal `K`).
+pub const TPGMM_ALL_BIC_K: &str = "TP-GMM (all demos), K of default + BIC";
 /// Name of the row with the mean over the per-dataset TP-GMMs' errors.
 pub const TPGMM_PER_DATASET_MEAN: &str = "TP-GMM per dataset (mean)";
 /// Name of the row with the best per-dataset TP-GMM per query (an oracle: it knows the truth).
@@ -306,7 +308,8 @@ pub struct Configuration {
 
 /// The ablation: the paper preset ([`LibraryParams::paper`]), then each of the framework's
 /// switches turned on alone, then the default ([`LibraryParams::new`]), the default with `K`
-/// by BIC and the default with the frames combined by a product ([`FramePolicy::Product`]).
+/// by BIC, the default with each other GMR refit ([`GmrRefit`]) and the default with the frames
+/// combined by a product ([`FramePolicy::Product`]).
 pub fn configurations(k: usize, seed: u64) -> Vec<Configuration> {
     let c = |name: &str, p: LibraryParams| Configuration {
         name: name.into(),
@@ -346,14 +349,39 @@ pub fn configurations(k: usize, seed: u64) -> Vec<Configuration> {
             p
         }),
         c("paper + K by BIC in [2, 8]", {
-            let mut p = paper;
+            let mut p = paper.clone();
             p.select_k = bic;
+            p
+        }),
+        c("paper + GMR refit, end anchored", {
+            let mut p = paper;
+            p.gmr_refit = GmrRefit::AnchorEnd;
             p
         }),
         c(DEFAULT, LibraryParams::new(k)),
         c(DEFAULT_BIC, {
             let mut p = LibraryParams::new(k);
             p.select_k = bic;
+            p
+        }),
+        c("default, EM mixture (no GMR refit)", {
+            let mut p = LibraryParams::new(k);
+            p.gmr_refit = GmrRefit::None;
+            p
+        }),
+        c("default, GMR refit of means only (end anchored)", {
+            let mut p = LibraryParams::new(k);
+            p.gmr_refit = GmrRefit::AnchorEndMeansOnly;
+            p
+        }),
+        c("default, GMR refit without anchor", {
+            let mut p = LibraryParams::new(k);
+            p.gmr_refit = GmrRefit::LeastSquares;
+            p
+        }),
+        c("default, GMR refit, both ends anchored", {
+            let mut p = LibraryParams::new(k);
+            p.gmr_refit = GmrRefit::AnchorBothEnds;
             p
         }),
         c("default, frames combined by product (TP-GMM's rule)", {
@@ -503,6 +531,9 @@ pub struct MethodEval {
     pub loo: Vec<Score>,
     /// Training time on the whole library (ms; the only non-deterministic number).
     pub train_ms: f64,
+    /// Components per GMM of the model trained on the whole library (the framework's may be
+    /// chosen by BIC).
+    pub k: usize,
     /// Largest relative change of any prediction when the positions of the task vector are
     /// rescaled ([`unit_change`]); framework default only.
     pub unit_change: Option<f64>,
@@ -630,6 +661,7 @@ pub fn eval_framework(
         probes,
         loo: loo_scores,
         train_ms,
+        k: lib.params().n_components,
         unit_change: None,
     })
 }
@@ -787,6 +819,7 @@ pub fn eval_tpgmm_all(case: &Case, seed: u64, loo: bool) -> Result<MethodEval, B
             .collect(),
         loo: loo_scores,
         train_ms,
+        k: case.n_components,
         unit_change: None,
     })
 }
@@ -873,6 +906,7 @@ pub fn eval_tpgmm_per_dataset(
             probes: probe_scores(combine(&probes, Score::mean)),
             loo: loo_mean,
             train_ms,
+            k: case.n_components,
             unit_change: None,
         },
         MethodEval {
@@ -881,6 +915,7 @@ pub fn eval_tpgmm_per_dataset(
             probes: probe_scores(combine(&probes, Score::best)),
             loo: loo_best,
             train_ms,
+            k: case.n_components,
             unit_change: None,
         },
     ])
@@ -946,6 +981,15 @@ pub fn evaluate(case: Case, opts: &HarnessOptions) -> Result<CaseReport, BenchEr
         methods.push(e);
     }
     methods.push(eval_tpgmm_all(&case, opts.seed, opts.loo)?);
+    if let Some(bic) = methods.iter().find(|m| m.method == DEFAULT_BIC)
+        && bic.k != case.n_components
+    {
+        let mut same_k = case.clone();
+        same_k.n_components = bic.k;
+        let mut e = eval_tpgmm_all(&same_k, opts.seed, opts.loo)?;
+        e.method = TPGMM_ALL_BIC_K.into();
+        methods.push(e);
+    }
     methods.extend(eval_tpgmm_per_dataset(&case, opts.seed, opts.loo)?);
     Ok(CaseReport { case, methods })
 }

@@ -29,18 +29,16 @@ fn paper_cfg(k: usize) -> Configuration {
 }
 
 /// The issue's first target ("the default beats TP-GMM trained on every demonstration on mean RMS
-/// and mean end error") on the reduced clustered scenario and the reduced section 5.1 — as far as
-/// it holds, and no further. Measured (full size, docs/results.md): the default beats TP-GMM on
-/// mean RMS on four of five scenarios but on mean end error on one (by 8–25 % behind elsewhere:
-/// the per-demonstration GMM's end-point floor, see docs/paper-notes.md). So this asserts:
-/// the default beats the paper preset on both metrics on both scenarios by a wide margin, and
-/// stays within 1.25× TP-GMM's RMS and 1.3× its end error, so that a regression shows up.
-/// Measured at this reduced size: clustered RMS 0.0119 vs TP-GMM 0.0113 m, end 0.0046 vs 0.0038 m;
-/// §5.1 RMS 1.50 vs 1.23, end 0.198 vs 0.281 (paper preset 2.27 / 3.40). The missed part of the
-/// target is reported as missed in the issue.
+/// and mean end error") on reduced scenarios of three characters, as far as it holds and no
+/// further. Measured at this reduced size (RMS / end; §5.1 in its units, others mm): nutplates
+/// default 8.54 / 1.48 vs TP-GMM 9.72 / 3.33 (both beaten: asserted); clustered 11.96 / 0.35 vs
+/// 11.31 / 3.84 and §5.1 1.48 / 0.20 vs 1.23 / 0.28 (end beaten, RMS 6 % and 20 % behind:
+/// asserted as the end beaten and the RMS within 1.25×). Without the GMR refit (the EM mixture)
+/// the end error is 3.3×, 13× and 1.0× TP-GMM's: the end assertions fail. The default also beats
+/// the paper preset on both metrics by a wide margin everywhere.
 #[test]
-fn default_beats_the_paper_preset_and_stays_near_tpgmm() {
-    for name in [CaseName::Clustered, CaseName::Sec51] {
+fn default_beats_tpgmm_where_measured_and_the_paper_preset_everywhere() {
+    for name in [CaseName::Nutplates, CaseName::Clustered, CaseName::Sec51] {
         let case = accuracy::case(name, &quick());
         let fw = accuracy::eval_framework(&case, &default_cfg(case.n_components), false).unwrap();
         let pp = accuracy::eval_framework(&case, &paper_cfg(case.n_components), false).unwrap();
@@ -57,7 +55,12 @@ fn default_beats_the_paper_preset_and_stays_near_tpgmm() {
             t.end
         );
         assert!(f.rms < 0.8 * p.rms && f.end < 0.5 * p.end, "{msg}");
-        assert!(f.end < 1.3 * t.end && f.rms < 1.25 * t.rms, "{msg}");
+        assert!(f.end < 0.8 * t.end, "{msg}");
+        if name == CaseName::Nutplates {
+            assert!(f.rms < t.rms, "{msg}");
+        } else {
+            assert!(f.rms < 1.25 * t.rms, "{msg}");
+        }
     }
 }
 
@@ -120,15 +123,20 @@ fn harness_is_deterministic_and_outside_shares_the_clustered_leave_one_out() {
     assert_eq!(without_times(&a), without_times(&b));
     let n_methods = accuracy::configurations(5, 7).len() + 3;
     for r in &a {
-        assert_eq!(r.methods.len(), n_methods);
+        // Plus TP-GMM at the K that BIC chose when it differs from the case's.
+        let bic_k = r.method(accuracy::DEFAULT_BIC).unwrap().k;
+        let extra = usize::from(bic_k != r.case.n_components);
+        assert_eq!(r.methods.len(), n_methods + extra);
+        assert_eq!(r.method(accuracy::TPGMM_ALL_BIC_K).is_some(), extra == 1);
         for m in &r.methods {
             assert_eq!(m.tests.len(), r.case.scenario.tests.len());
             assert_eq!(m.probes.len(), r.case.probes.len());
             // Leave-one-out for the presets and TP-GMM, not for the single switches.
-            let n_loo = if m.method.starts_with("paper +") || m.method.contains("product") {
-                0
-            } else {
+            let presets = [accuracy::PAPER, DEFAULT, accuracy::DEFAULT_BIC];
+            let n_loo = if presets.contains(&m.method.as_str()) || m.method.starts_with("TP-GMM") {
                 r.case.scenario.n_demos()
+            } else {
+                0
             };
             assert_eq!(m.loo.len(), n_loo, "{}", m.method);
         }
@@ -166,6 +174,7 @@ fn eval(method: &str, rms: f64, end: f64, probe_end: f64, ratio: Option<f64>) ->
         }],
         loo: Vec::new(),
         train_ms: 1.0,
+        k: 3,
         unit_change: Some(2e-6),
     }
 }

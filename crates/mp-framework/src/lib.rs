@@ -58,8 +58,8 @@ pub use frames::{Frame, FrameAssignment, FrameChoice, Orientation, TaskFrameMap,
 pub use library::{BOUND_TOLERANCE, BoundCounts, Library, TrainProgress, TrainReport, TrainStage};
 pub use mp_bcm::{Fused, FusionRule};
 pub use params::{
-    CommunicationParams, FramePolicy, GpSettings, GpStructure, HyperMode, LengthScaleBounds,
-    LibraryParams, MeanFunction, TaskScaling,
+    CommunicationParams, FramePolicy, GmrRefit, GpSettings, GpStructure, HyperMode,
+    LengthScaleBounds, LibraryParams, MeanFunction, TaskScaling,
 };
 pub use predict::{
     Band, BandMethod, COMPETENCE_THRESHOLD, Competence, Diagnostics, ExpertKind, ExpertPrediction,

@@ -1,7 +1,7 @@
 //! Training: demonstrations → GMMs → frames → Θ → standardisation → GP experts.
 
 use chacha20::ChaCha8Rng;
-use mp_gmm::{Gaussian, Gmm, GmmParams, Init};
+use mp_gmm::{Gaussian, Gmm, GmmParams, Init, RefitTerms};
 use nalgebra::DMatrix;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -12,7 +12,7 @@ use crate::data::{Dataset, Demonstration, Dims, validate_dataset};
 use crate::error::{COMMUNICATION_EXPERT, FrameworkError, Result};
 use crate::experts::{Expert, Fitter, SharedHyper};
 use crate::frames::{Frame, FrameAssignment, FrameChoice};
-use crate::params::{FramePolicy, LibraryParams, TaskScaling};
+use crate::params::{FramePolicy, GmrRefit, LibraryParams, TaskScaling};
 use crate::theta::{Standardisation, ThetaCodec};
 
 /// What training did, per expert and overall.
@@ -768,11 +768,27 @@ fn fit_dataset(
         };
         let (mut gmm, report) = gmm_params.fit(&d.samples).map_err(err)?.into_parts();
         gmm.sort_components_by(0).map_err(err)?;
+        let gmm = refit(params.gmr_refit, gmm, &d.samples).map_err(err)?;
         out.gmms.push(gmm);
         out.iters.push(report.n_iter);
         out.converged.push(report.converged);
     }
     Ok(out)
+}
+
+/// `gmm` with its regression terms refitted to its demonstration as `how` says
+/// ([`GmrRefit`]).
+fn refit(how: GmrRefit, gmm: Gmm, samples: &DMatrix<f64>) -> mp_gmm::Result<Gmm> {
+    let t = samples.column(0);
+    let (first, last) = (t.imin(), t.imax());
+    let (anchors, terms): (&[usize], _) = match how {
+        GmrRefit::None => return Ok(gmm),
+        GmrRefit::LeastSquares => (&[], RefitTerms::MeansAndSlopes),
+        GmrRefit::AnchorEnd => (&[last], RefitTerms::MeansAndSlopes),
+        GmrRefit::AnchorEndMeansOnly => (&[last], RefitTerms::Means),
+        GmrRefit::AnchorBothEnds => (&[first, last], RefitTerms::MeansAndSlopes),
+    };
+    gmm.gmr(&[0])?.refit(samples, anchors, terms)
 }
 
 fn fit_gmms(

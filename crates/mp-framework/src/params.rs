@@ -31,6 +31,30 @@ pub enum FramePolicy {
     Product,
 }
 
+/// How each demonstration's GMM regression terms are set after EM (mp-gmm's
+/// [`Gmr::refit`](mp_gmm::Gmr::refit)).
+///
+/// EM maximises the likelihood of `[t, x]`, not the error of the path GMR retrieves from the
+/// mixture; with a few components that path misses the demonstration, most at its end (the
+/// hole). The retrieved mean is linear in the components' output means and regression slopes,
+/// so the terms that retrieve the demonstration best are a small least-squares problem;
+/// anchors are met exactly. Weights, time marginals and conditional covariances stay EM's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum GmrRefit {
+    /// EM's mixture as it is (the paper).
+    #[default]
+    None,
+    /// Means and slopes by least squares over the demonstration's samples, no anchor.
+    LeastSquares,
+    /// Means and slopes by least squares, the demonstration's last sample (latest time)
+    /// retrieved exactly. [`LibraryParams::new`]'s choice.
+    AnchorEnd,
+    /// Means only (slopes stay EM's), the last sample retrieved exactly (an ablation).
+    AnchorEndMeansOnly,
+    /// Means and slopes, the first and the last samples retrieved exactly.
+    AnchorBothEnds,
+}
+
 /// How the GP experts cover the entries of Θ.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub enum GpStructure {
@@ -259,6 +283,9 @@ pub struct LibraryParams {
     pub gmm_max_iter: usize,
     /// EM tolerance on the mean log-likelihood (default 1e-3).
     pub gmm_tol: f64,
+    /// How the output means are set after EM (default [`GmrRefit::AnchorEnd`]; the paper's is
+    /// [`GmrRefit::None`]).
+    pub gmr_refit: GmrRefit,
     /// GP settings.
     pub gp: GpSettings,
     /// Per-expert or shared hyperparameters (default [`HyperMode::Shared`]; the paper's is
@@ -307,6 +334,7 @@ impl Default for LibraryParams {
             gmm_reg_covar: 1e-6,
             gmm_max_iter: 100,
             gmm_tol: 1e-3,
+            gmr_refit: GmrRefit::AnchorEnd,
             gp: GpSettings::default(),
             hyper_mode: HyperMode::Shared,
             prior_variance: 1.0,
@@ -343,6 +371,7 @@ impl LibraryParams {
         Self {
             n_components,
             frames: FramePolicy::Global,
+            gmr_refit: GmrRefit::None,
             gp_structure: GpStructure::Joint,
             mean: MeanFunction::Zero,
             task_scaling: TaskScaling::Raw,

@@ -632,5 +632,7 @@ fn check_result(means: &[f64], covs: &[f64]) -> Result<()> {
     }
 }
 
+mod refit;
+pub use refit::RefitTerms;
 #[cfg(test)]
 mod tests;

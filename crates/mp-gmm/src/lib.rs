@@ -43,7 +43,7 @@ pub use em::{FitReport, FittedGmm, GmmParams, Init, JitterEvent, MIN_COMPONENT_M
 pub use error::{GmmError, Result};
 pub use gaussian::{Conditional, Gaussian};
 pub use gmm::Gmm;
-pub use gmr::{Gmr, GmrBatch, GmrCovariance, GmrPrediction};
+pub use gmr::{Gmr, GmrBatch, GmrCovariance, GmrPrediction, RefitTerms};
 
 #[cfg(test)]
 mod proptests;

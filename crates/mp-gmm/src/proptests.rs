@@ -129,4 +129,32 @@ proptest! {
         let run = |t| rayon::ThreadPoolBuilder::new().num_threads(t).build().unwrap().install(|| params.fit(&data).unwrap());
         prop_assert_eq!(run(1), run(2));
     }
+
+    #[test]
+    fn gmr_refit_never_raises_the_retrieval_error_and_keeps_covariances_spd((g, s) in arb_mixture()) {
+        prop_assume!(g.dim() >= 2);
+        let data = g.sample(&mut ChaCha8Rng::seed_from_u64(s ^ 5), 40 * g.n_components());
+        let gmr = g.gmr(&[0]).unwrap();
+        let sse = |m: &Gmm| {
+            let r = m.gmr(&[0]).unwrap();
+            (0..data.nrows()).map(|i| {
+                let p = r.predict(&[data[(i, 0)]]).unwrap();
+                (0..p.mean.len()).map(|j| (data[(i, j + 1)] - p.mean[j]).powi(2)).sum::<f64>()
+            }).sum::<f64>()
+        };
+        let before = sse(&g);
+        for terms in [crate::RefitTerms::Means, crate::RefitTerms::MeansAndSlopes] {
+            let fit = gmr.refit(&data, &[], terms).unwrap();
+            prop_assert!(sse(&fit) <= before * (1.0 + 1e-8) + 1e-12, "{:?}: {} > {}", terms, sse(&fit), before);
+            for c in fit.components() {
+                prop_assert!(is_spd(c.cov()));
+            }
+        }
+        let last = data.nrows() - 1;
+        let fit = gmr.refit(&data, &[last], crate::RefitTerms::MeansAndSlopes).unwrap();
+        let p = fit.gmr(&[0]).unwrap().predict(&[data[(last, 0)]]).unwrap();
+        for j in 0..p.mean.len() {
+            prop_assert!((p.mean[j] - data[(last, j + 1)]).abs() <= 1e-7 * (1.0 + data[(last, j + 1)].abs()));
+        }
+    }
 }

@@ -283,6 +283,11 @@ pub struct TrainArgs {
     /// `paper`).
     #[arg(long, value_enum)]
     pub hyper: Option<HyperArg>,
+    /// How each demonstration's GMM is refitted to its path after EM (default: the preset's;
+    /// `end` for `default`, `none` for `paper`): least-squares GMR means and slopes with the
+    /// last sample retrieved exactly.
+    #[arg(long, value_enum)]
+    pub gmr_refit: Option<RefitArg>,
     /// Also train GRBCM's communication expert (half the demonstrations, at most 8, drawn with
     /// `--seed`) and the augmented experts, so that `predict --fusion grbcm` can run (needs at
     /// least 4 demonstrations).
@@ -310,6 +315,21 @@ fn parse_components(s: &str) -> Result<Components, String> {
             "`{s}` is neither a number of components nor `auto`"
         )),
     }
+}
+
+/// `--gmr-refit` (mp-framework's `GmrRefit`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum RefitArg {
+    /// EM's mixture as it is (the paper).
+    None,
+    /// Least-squares GMR means and slopes, no anchor.
+    LeastSquares,
+    /// Least squares with the last sample retrieved exactly.
+    End,
+    /// Means only, the last sample retrieved exactly.
+    EndMeans,
+    /// Least squares with the first and last samples retrieved exactly.
+    BothEnds,
 }
 
 /// `--preset`.
@@ -635,6 +655,9 @@ pub struct EvaluateArgs {
     /// Modelling preset (as `mpfuse train`).
     #[arg(long, value_enum, default_value = "default")]
     pub preset: PresetArg,
+    /// GMR refit after EM (as `mpfuse train`).
+    #[arg(long, value_enum)]
+    pub gmr_refit: Option<RefitArg>,
     /// RNG seed of every fold.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,

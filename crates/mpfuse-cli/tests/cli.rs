@@ -96,7 +96,7 @@ fn train_predict_check_export() {
 
     let info = ok(&["inspect", &model, "--json"]).json();
     assert_eq!(info["kind"], "library");
-    assert_eq!(info["format_version"], 2);
+    assert_eq!(info["format_version"], 3);
     assert_eq!(info["summary"]["n_experts"], 3);
     assert_eq!(info["summary"]["task_dim"], 4);
 
@@ -715,23 +715,26 @@ fn bad_model_files_are_model_errors() {
 
     let newer = p(&dir, "newer.mpf");
     let mut n = bytes.clone();
-    n[8] = 3;
+    n[8] = 4;
     std::fs::write(&newer, &n).unwrap();
     fails(
         &["predict", &newer, task[0], task[1]],
         4,
-        "format version 3 is newer",
+        "format version 4 is newer",
     );
-    // A file of the previous format (version 1, before task frames and per-entry experts).
-    let older = p(&dir, "older.mpf");
-    let mut o = bytes.clone();
-    o[8] = 1;
-    std::fs::write(&older, &o).unwrap();
-    fails(
-        &["predict", &older, task[0], task[1]],
-        4,
-        "written by an older mpfuse",
-    );
+    // Libraries of the previous formats (version 1, before task frames and per-entry experts;
+    // version 2, before the GMR refit).
+    for v in [1u8, 2] {
+        let older = p(&dir, "older.mpf");
+        let mut o = bytes.clone();
+        o[8] = v;
+        std::fs::write(&older, &o).unwrap();
+        fails(
+            &["predict", &older, task[0], task[1]],
+            4,
+            "written by an older mpfuse",
+        );
+    }
 
     let huge = p(&dir, "huge.mpf");
     let mut h = bytes.clone();

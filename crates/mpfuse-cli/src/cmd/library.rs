@@ -29,7 +29,7 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
     });
     let manifest = Manifest::load(&a.manifest)?;
     let n_demos: usize = manifest.datasets.iter().map(|d| d.demos.len()).sum();
-    let mut params = library_params(a.preset, a.components);
+    let mut params = library_params(a.preset, a.components, a.gmr_refit);
     let k = params.n_components;
     params.seed = a.seed;
     params.n_threads = a.threads;

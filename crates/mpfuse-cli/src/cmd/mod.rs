@@ -12,12 +12,12 @@ mod yumi;
 use std::path::Path;
 use std::process::ExitCode;
 
-use mpfuse::framework::{CommunicationParams, FusionRule, LibraryParams};
+use mpfuse::framework::{CommunicationParams, FusionRule, GmrRefit, LibraryParams};
 use mpfuse::io::{RapidOptions, Trajectory};
 
 use crate::cli::{
-    Cli, Cmd, Components, FusionArg, GmmCmd, GpCmd, PresetArg, RapidArgs, TpgmmCmd, TrajFormat,
-    YumiCmd,
+    Cli, Cmd, Components, FusionArg, GmmCmd, GpCmd, PresetArg, RapidArgs, RefitArg, TpgmmCmd,
+    TrajFormat, YumiCmd,
 };
 use crate::out::{CliError, CliResult, print_json, write_output};
 
@@ -25,7 +25,11 @@ use crate::out::{CliError, CliResult, print_json, write_output};
 const MAX_COMMUNICATION_DEMOS: usize = 8;
 
 /// The library parameters of `--preset` and `-k` (`auto`: K by BIC in `2..=10`, starting at 3).
-fn library_params(preset: PresetArg, components: Components) -> LibraryParams {
+fn library_params(
+    preset: PresetArg,
+    components: Components,
+    refit: Option<RefitArg>,
+) -> LibraryParams {
     let k = match components {
         Components::Fixed(k) => k,
         Components::Auto => 3,
@@ -36,6 +40,15 @@ fn library_params(preset: PresetArg, components: Components) -> LibraryParams {
     };
     if components == Components::Auto {
         params.select_k = Some((2, 10));
+    }
+    if let Some(r) = refit {
+        params.gmr_refit = match r {
+            RefitArg::None => GmrRefit::None,
+            RefitArg::LeastSquares => GmrRefit::LeastSquares,
+            RefitArg::End => GmrRefit::AnchorEnd,
+            RefitArg::EndMeans => GmrRefit::AnchorEndMeansOnly,
+            RefitArg::BothEnds => GmrRefit::AnchorBothEnds,
+        };
     }
     params
 }

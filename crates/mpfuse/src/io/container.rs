@@ -27,11 +27,15 @@ use crate::error::{MpfuseError, Result};
 pub const MAGIC: [u8; 8] = *b"MPFUSE\x00M";
 /// The container format version this build writes and the only one it reads. Version 2
 /// (issue 12): libraries store frames, per-entry experts and task scaling, and GP
-/// hyperparameters a linear basis; version 1 files are refused with
-/// [`ModelFileError::OlderVersion`] (retrain from the manifest).
-pub const FORMAT_VERSION: u16 = 2;
+/// hyperparameters a linear basis. Version 3 (issue 12, GMR refit): library parameters say how
+/// each demonstration's mixture was refitted to its path (`GmrRefit`); GMM, GP and TP-GMM
+/// payloads are unchanged, so their version-2 files still read. Files older than their kind's
+/// [`PayloadKind::oldest_readable_version`] are refused with [`ModelFileError::OlderVersion`]
+/// (retrain from the manifest).
+pub const FORMAT_VERSION: u16 = 3;
 
-/// The oldest container format version this build reads.
+/// The oldest container format version this build reads for any payload kind (libraries need
+/// a newer one: [`PayloadKind::oldest_readable_version`]).
 pub const OLDEST_READABLE_VERSION: u16 = 2;
 /// Size of the fixed header in bytes.
 pub const HEADER_LEN: usize = 24;
@@ -75,6 +79,15 @@ impl PayloadKind {
     /// The kind for a header code, if known.
     pub fn from_code(code: u16) -> Option<Self> {
         Self::ALL.into_iter().find(|k| k.code() == code)
+    }
+
+    /// The oldest container version whose payload of this kind this build reads: 3 for
+    /// libraries (their parameters gained the GMR refit), 2 for the others.
+    pub fn oldest_readable_version(self) -> u16 {
+        match self {
+            PayloadKind::Library => 3,
+            PayloadKind::Gmm | PayloadKind::Gp | PayloadKind::TpGmm => OLDEST_READABLE_VERSION,
+        }
     }
 
     /// A short lower-case name (`gmm`, `gp`, `library`, `tp-gmm`), as used in JSON exports.
@@ -303,6 +316,13 @@ pub fn parse_header(head: &[u8], file_len: u64) -> Result<Header, ModelFileError
     }
     let code = u16_at(10);
     let kind = PayloadKind::from_code(code).ok_or(ModelFileError::UnknownKind { code })?;
+    if version < kind.oldest_readable_version() {
+        return Err(ModelFileError::OlderVersion {
+            found: version,
+            oldest: kind.oldest_readable_version(),
+            supported: FORMAT_VERSION,
+        });
+    }
     let mut len8 = [0u8; 8];
     len8.copy_from_slice(&head[12..20]);
     let payload_len = u64::from_le_bytes(len8);
@@ -524,6 +544,13 @@ pub fn import_json<T: ModelPayload>(text: &str) -> Result<T, ModelFileError> {
         return Err(ModelFileError::OlderVersion {
             found: export.mpfuse_format,
             oldest: OLDEST_READABLE_VERSION,
+            supported: FORMAT_VERSION,
+        });
+    }
+    if export.kind == T::KIND && export.mpfuse_format < T::KIND.oldest_readable_version() {
+        return Err(ModelFileError::OlderVersion {
+            found: export.mpfuse_format,
+            oldest: T::KIND.oldest_readable_version(),
             supported: FORMAT_VERSION,
         });
     }

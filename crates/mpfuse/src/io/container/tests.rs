@@ -19,6 +19,43 @@ impl ModelPayload for Other {
     const KIND: PayloadKind = PayloadKind::Gp;
 }
 
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+struct LibToy(u8);
+
+impl ModelPayload for LibToy {
+    const KIND: PayloadKind = PayloadKind::Library;
+}
+
+/// Libraries written before the GMR refit (version 2) are refused with a typed error that says
+/// to retrain, in binary and in JSON; version 3 reads.
+#[test]
+fn version_2_libraries_are_refused() {
+    let mut bytes = encode(&LibToy(7)).unwrap();
+    assert_eq!(decode::<LibToy>(&bytes).unwrap(), LibToy(7));
+    bytes[8..10].copy_from_slice(&2u16.to_le_bytes());
+    let err = decode::<LibToy>(&bytes).unwrap_err();
+    assert_eq!(
+        err,
+        ModelFileError::OlderVersion {
+            found: 2,
+            oldest: 3,
+            supported: 3
+        }
+    );
+    assert!(err.to_string().contains("retrain"), "{err}");
+    let text = to_json(&LibToy(7)).unwrap();
+    let old = text.replace("\"mpfuse_format\": 3", "\"mpfuse_format\": 2");
+    assert_ne!(old, text);
+    assert!(matches!(
+        import_json::<LibToy>(&old),
+        Err(ModelFileError::OlderVersion {
+            found: 2,
+            oldest: 3,
+            ..
+        })
+    ));
+}
+
 fn toy() -> Toy {
     Toy {
         name: "toy".into(),
@@ -57,7 +94,7 @@ fn json_round_trip_and_kind_check() {
         import_json::<Other>(&text),
         Err(ModelFileError::WrongKind { .. })
     ));
-    let newer = text.replace("\"mpfuse_format\": 2", "\"mpfuse_format\": 9");
+    let newer = text.replace("\"mpfuse_format\": 3", "\"mpfuse_format\": 9");
     assert!(matches!(
         import_json::<Toy>(&newer),
         Err(ModelFileError::NewerVersion { found: 9, .. })
@@ -109,12 +146,13 @@ fn newer_and_zero_version() {
     assert_eq!(
         err,
         ModelFileError::NewerVersion {
-            found: 3,
-            supported: 2
+            found: 4,
+            supported: 3
         }
     );
     assert!(err.to_string().contains("newer"));
-    // A version-1 file (before frames and per-entry experts) gets its own typed error.
+    // A version-1 file (before frames and per-entry experts) gets its own typed error; the
+    // toy payload (a GMM kind) still reads at version 2.
     bytes[8..10].copy_from_slice(&1u16.to_le_bytes());
     let err = decode::<Toy>(&bytes).unwrap_err();
     assert_eq!(
@@ -122,10 +160,12 @@ fn newer_and_zero_version() {
         ModelFileError::OlderVersion {
             found: 1,
             oldest: 2,
-            supported: 2
+            supported: 3
         }
     );
     assert!(err.to_string().contains("retrain"), "{err}");
+    bytes[8..10].copy_from_slice(&2u16.to_le_bytes());
+    assert_eq!(decode::<Toy>(&bytes).unwrap(), toy());
     bytes[8..10].copy_from_slice(&0u16.to_le_bytes());
     assert_eq!(
         decode::<Toy>(&bytes).unwrap_err(),
