@@ -128,3 +128,29 @@ mod gmr {
         });
     }
 }
+
+mod refit {
+    use super::*;
+    use mpfuse::gmm::RefitTerms;
+
+    /// The GMR refit of one demonstration's mixture (the framework's per-demo step after EM):
+    /// 100 samples `[t, x, y]`, K in {3, 5, 8}, means and slopes, last sample anchored.
+    #[divan::bench(args = [3, 5, 8], sample_count = 200)]
+    fn n100_d3(bencher: Bencher, k: usize) {
+        let mut data = trajectory_data(100, k);
+        let mut rows: Vec<usize> = (0..data.nrows()).collect();
+        rows.sort_by(|&a, &b| data[(a, 0)].total_cmp(&data[(b, 0)]));
+        data = data.select_rows(rows.iter());
+        let gmm = GmmParams::new(k)
+            .init(Init::TimeBins { dim: 0 })
+            .fit(&data)
+            .expect("fit")
+            .into_gmm();
+        let gmr = gmm.gmr(&[0]).expect("gmr");
+        let last = data.nrows() - 1;
+        bencher.bench_local(|| {
+            gmr.refit(divan::black_box(&data), &[last], RefitTerms::MeansAndSlopes)
+                .expect("refit")
+        });
+    }
+}

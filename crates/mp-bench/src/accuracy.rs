@@ -20,7 +20,7 @@ use std::time::Instant;
 
 use mpfuse::framework::{
     self as fw, FramePolicy, FusionRule, GmrRefit, GpStructure, HyperMode, Library, LibraryParams,
-    MeanFunction, Orientation, PredictOptions, TaskFrameMap, TaskScaling, TimeGrid,
+    MeanFunction, Orientation, PredictOptions, TaskFrameMap, TaskScaling, ThetaEnd, TimeGrid,
 };
 use mpfuse::tpgmm::{
     Frame as TpFrame, Reproduction, TpDemonstration, TpGmm, TpGmmParams, reproduce_per_dataset,
@@ -354,14 +354,24 @@ pub fn configurations(k: usize, seed: u64) -> Vec<Configuration> {
             p
         }),
         c("paper + GMR refit, end anchored", {
-            let mut p = paper;
+            let mut p = paper.clone();
             p.gmr_refit = GmrRefit::AnchorEnd;
+            p
+        }),
+        c("paper + end point in Θ", {
+            let mut p = paper;
+            p.theta_end = ThetaEnd::EndPoint;
             p
         }),
         c(DEFAULT, LibraryParams::new(k)),
         c(DEFAULT_BIC, {
             let mut p = LibraryParams::new(k);
             p.select_k = bic;
+            p
+        }),
+        c("default, last component's mean in Θ (not the end point)", {
+            let mut p = LibraryParams::new(k);
+            p.theta_end = ThetaEnd::ComponentMean;
             p
         }),
         c("default, EM mixture (no GMR refit)", {

@@ -31,10 +31,12 @@ fn paper_cfg(k: usize) -> Configuration {
 /// The issue's first target ("the default beats TP-GMM trained on every demonstration on mean RMS
 /// and mean end error") on reduced scenarios of three characters, as far as it holds and no
 /// further. Measured at this reduced size (RMS / end; §5.1 in its units, others mm): nutplates
-/// default 8.54 / 1.48 vs TP-GMM 9.72 / 3.33 (both beaten: asserted); clustered 11.96 / 0.35 vs
-/// 11.31 / 3.84 and §5.1 1.48 / 0.20 vs 1.23 / 0.28 (end beaten, RMS 6 % and 20 % behind:
-/// asserted as the end beaten and the RMS within 1.25×). Without the GMR refit (the EM mixture)
-/// the end error is 3.3×, 13× and 1.0× TP-GMM's: the end assertions fail. The default also beats
+/// default 8.7 / 0.2 vs TP-GMM 9.7 / 3.3 (both beaten: asserted); clustered 12.0 / 0.3 vs
+/// 11.3 / 3.8 and §5.1 1.51 / 0.000 vs 1.23 / 0.28 (end beaten more than 10×, RMS 6 % and 23 %
+/// behind: asserted as the end below 0.2× TP-GMM's and the RMS within 1.25×; at full size the
+/// default beats TP-GMM's RMS on both, docs/results.md). Either half of the end-point fix alone
+/// fails it on the nutplates: without the GMR refit (EM's mixture) the end is 1.4× TP-GMM's,
+/// with the last component's mean in Θ instead of the end point 0.45×. The default also beats
 /// the paper preset on both metrics by a wide margin everywhere.
 #[test]
 fn default_beats_tpgmm_where_measured_and_the_paper_preset_everywhere() {
@@ -55,7 +57,7 @@ fn default_beats_tpgmm_where_measured_and_the_paper_preset_everywhere() {
             t.end
         );
         assert!(f.rms < 0.8 * p.rms && f.end < 0.5 * p.end, "{msg}");
-        assert!(f.end < 0.8 * t.end, "{msg}");
+        assert!(f.end < 0.2 * t.end, "{msg}");
         if name == CaseName::Nutplates {
             assert!(f.rms < t.rms, "{msg}");
         } else {

@@ -2,7 +2,7 @@
 
 use chacha20::ChaCha8Rng;
 use mp_gmm::{Gaussian, Gmm, GmmParams, Init, RefitTerms};
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DVector};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rayon::prelude::*;
@@ -12,7 +12,7 @@ use crate::data::{Dataset, Demonstration, Dims, validate_dataset};
 use crate::error::{COMMUNICATION_EXPERT, FrameworkError, Result};
 use crate::experts::{Expert, Fitter, SharedHyper};
 use crate::frames::{Frame, FrameAssignment, FrameChoice};
-use crate::params::{FramePolicy, GmrRefit, LibraryParams, TaskScaling};
+use crate::params::{FramePolicy, GmrRefit, LibraryParams, TaskScaling, ThetaEnd};
 use crate::theta::{Standardisation, ThetaCodec};
 
 /// What training did, per expert and overall.
@@ -347,19 +347,20 @@ impl Library {
             // 2. Frames, Θ, standardisation, task scaling.
             let task_frames = task_frames(params, &demos, n_out)?;
             let frames = assign_frames(params, datasets, &fitted, task_frames.as_deref(), n_out);
+            let end = end_time(params, &frames, time_range(datasets));
             let mut thetas: Vec<Vec<Vec<f64>>> = Vec::with_capacity(datasets.len());
             let mut at = 0;
             for f in &fitted {
                 let mut rows = Vec::with_capacity(f.gmms.len());
                 for g in &f.gmms {
                     let tf = task_frames.as_ref().map(|t| &t[at]);
-                    rows.push(encode_demo(&frames, &codec, g, tf)?);
+                    rows.push(encode_demo(&frames, &codec, g, tf, end)?);
                     at += 1;
                 }
                 thetas.push(rows);
             }
             let all: Vec<Vec<f64>> = thetas.iter().flatten().cloned().collect();
-            let standardisation = Standardisation::fit(&all);
+            let standardisation = Standardisation::fit_theta(&all);
             let task_rows: Vec<Vec<f64>> = demos.iter().map(|d| d.task.clone()).collect();
             let task_scaler = match params.task_scaling {
                 TaskScaling::Raw => Standardisation::identity(dims.task_dim),
@@ -482,7 +483,7 @@ impl Library {
             .enumerate()
             .map(|(i, g)| {
                 let tf = task_frames.as_ref().map(|t| &t[i]);
-                encode_demo(&self.frames, &self.codec, g, tf)
+                encode_demo(&self.frames, &self.codec, g, tf, self.end_time())
             })
             .collect::<Result<Vec<_>>>()?;
         let x = task_matrix(&self.task_scaler, &dataset.demos);
@@ -714,6 +715,12 @@ impl Library {
     /// Time range `[t_min, t_max]` of the training demonstrations (default retrieval grid).
     pub fn time_range(&self) -> (f64, f64) {
         self.time_range
+    }
+
+    /// The time `T` at which Θ stores the retrieved end point instead of the last component's
+    /// mean ([`ThetaEnd::EndPoint`]), or `None`.
+    pub fn end_time(&self) -> Option<f64> {
+        end_time(&self.params, &self.frames, self.time_range)
     }
 
     /// Whether GRBCM can run (a communication expert was trained).
@@ -977,15 +984,22 @@ fn assign_frames(
     fa
 }
 
-/// Θ of one demonstration: its GMM in each block's frame(s), encoded and concatenated.
+/// Θ of one demonstration: its GMM in each block's frame(s), encoded and concatenated; with
+/// `end` ([`ThetaEnd::EndPoint`]), the last component's output mean replaced by the
+/// retrieved end point at time `end`.
 fn encode_demo(
     fa: &FrameAssignment,
     codec: &ThetaCodec,
     gmm: &Gmm,
     task: Option<&Frame>,
+    end: Option<f64>,
 ) -> Result<Vec<f64>> {
     if fa.product.is_empty() {
-        return codec.encode(&localise(fa, gmm, task)?);
+        let gmm = match end {
+            Some(t) => end_to_theta(gmm, t)?,
+            None => gmm.clone(),
+        };
+        return codec.encode(&localise(fa, &gmm, task)?);
     }
     let mut theta = Vec::with_capacity(codec.len() * fa.product.len());
     for &choice in &fa.product {
@@ -997,6 +1011,61 @@ fn encode_demo(
         theta.extend(codec.encode(&localise(&one, gmm, task)?)?);
     }
     Ok(theta)
+}
+
+/// Responsibility floor of the last component when decoding its mean from the end point.
+const END_H_FLOOR: f64 = 0.5;
+
+/// The time at which Θ stores the end point, if it does ([`ThetaEnd::EndPoint`], not with the
+/// product of frames): the library's last time.
+pub(crate) fn end_time(
+    params: &LibraryParams,
+    fa: &FrameAssignment,
+    time_range: (f64, f64),
+) -> Option<f64> {
+    (params.theta_end == ThetaEnd::EndPoint && fa.product.is_empty()).then_some(time_range.1)
+}
+
+/// `gmm` (base frame) with the last component's output mean replaced by the value `e` that
+/// [`end_from_theta`] maps back to it: the retrieved end point `x̂(t)` when `h_K(t)` is above
+/// the floor, `(x̂(t) + (h̃ − h) μ_K) / (1 + h̃ − h)` with `h̃ = max(h, floor)` otherwise
+/// (so the round trip is exact either way).
+pub(crate) fn end_to_theta(gmm: &Gmm, t: f64) -> Result<Gmm> {
+    let p = gmm.gmr(&[0]).and_then(|g| g.predict(&[t]));
+    let p = p.map_err(FrameworkError::Decode)?;
+    let last = gmm.n_components() - 1;
+    let h = p.h[last];
+    let hf = h.max(END_H_FLOOR);
+    let mu = gmm.components()[last].mean();
+    let e = DVector::from_fn(p.mean.len(), |j, _| {
+        (p.mean[j] + (hf - h) * mu[j + 1]) / (1.0 + hf - h)
+    });
+    with_last_output_mean(gmm, &e)
+}
+
+/// The inverse of [`end_to_theta`]: `gmm` (base frame) whose last component's output "mean"
+/// is the stored end point `e`, with the mean that makes GMR retrieve `e` at `t`
+/// (`μ_K = e + (e − x̂_e(t)) / h̃`, `x̂_e` the retrieval with `e` in place of the mean).
+pub(crate) fn end_from_theta(gmm: &Gmm, t: f64) -> Result<Gmm> {
+    let p = gmm.gmr(&[0]).and_then(|g| g.predict(&[t]));
+    let p = p.map_err(FrameworkError::Decode)?;
+    let last = gmm.n_components() - 1;
+    let hf = p.h[last].max(END_H_FLOOR);
+    let e = gmm.components()[last].mean();
+    let mu = DVector::from_fn(p.mean.len(), |j, _| e[j + 1] + (e[j + 1] - p.mean[j]) / hf);
+    with_last_output_mean(gmm, &mu)
+}
+
+/// `gmm` with the output part (all but time) of the last component's mean set to `x`.
+fn with_last_output_mean(gmm: &Gmm, x: &DVector<f64>) -> Result<Gmm> {
+    let last = gmm.n_components() - 1;
+    let mut comps = gmm.components().to_vec();
+    let mut mean = comps[last].mean().clone();
+    for j in 0..x.len() {
+        mean[j + 1] = x[j];
+    }
+    comps[last] = Gaussian::new(mean, comps[last].cov().clone()).map_err(FrameworkError::Decode)?;
+    Gmm::new(gmm.weights().to_vec(), comps).map_err(FrameworkError::Decode)
 }
 
 /// Summed population variance of the rows' coordinates.

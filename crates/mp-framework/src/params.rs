@@ -55,6 +55,27 @@ pub enum GmrRefit {
     AnchorBothEnds,
 }
 
+/// What Θ stores for the last component's output mean.
+///
+/// The end of a movement (the hole) is what an assembly primitive must hit, but with the
+/// component mean in Θ the end is an emergent sum `Σ_k h_k(T) ξ̂_k(T)` of entries that the GPs
+/// predict independently, so small errors in the slopes and time means of the last components
+/// add up at the end. Storing the retrieved end point instead makes it an entry of its own: the
+/// GPs predict it directly (in the last component's frame, where it barely varies across the
+/// library) and decoding solves for the mean that retrieves it. An exact reparametrisation: a
+/// demonstration's Θ decodes to the same mixture either way.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum ThetaEnd {
+    /// The last component's output mean `μ_K` (the paper).
+    #[default]
+    ComponentMean,
+    /// The path's retrieved end point `x̂(T)` at the library's last time `T`, in the last
+    /// component's frame; decoding sets `μ_K` so that GMR retrieves it (`μ_K` enters `x̂(T)`
+    /// linearly, through `h_K(T)`, floored at 0.5 with a matching encoding). Not used with [`FramePolicy::Product`].
+    /// [`LibraryParams::new`]'s choice.
+    EndPoint,
+}
+
 /// How the GP experts cover the entries of Θ.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub enum GpStructure {
@@ -286,6 +307,9 @@ pub struct LibraryParams {
     /// How the output means are set after EM (default [`GmrRefit::AnchorEnd`]; the paper's is
     /// [`GmrRefit::None`]).
     pub gmr_refit: GmrRefit,
+    /// What Θ stores for the last component's mean (default [`ThetaEnd::EndPoint`]; the
+    /// paper's is [`ThetaEnd::ComponentMean`]).
+    pub theta_end: ThetaEnd,
     /// GP settings.
     pub gp: GpSettings,
     /// Per-expert or shared hyperparameters (default [`HyperMode::Shared`]; the paper's is
@@ -335,6 +359,7 @@ impl Default for LibraryParams {
             gmm_max_iter: 100,
             gmm_tol: 1e-3,
             gmr_refit: GmrRefit::AnchorEnd,
+            theta_end: ThetaEnd::EndPoint,
             gp: GpSettings::default(),
             hyper_mode: HyperMode::Shared,
             prior_variance: 1.0,
@@ -372,6 +397,7 @@ impl LibraryParams {
             n_components,
             frames: FramePolicy::Global,
             gmr_refit: GmrRefit::None,
+            theta_end: ThetaEnd::ComponentMean,
             gp_structure: GpStructure::Joint,
             mean: MeanFunction::Zero,
             task_scaling: TaskScaling::Raw,

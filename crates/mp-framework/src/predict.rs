@@ -13,7 +13,7 @@ use crate::data::check_finite;
 use crate::error::{COMMUNICATION_EXPERT, FrameworkError, Result};
 use crate::experts::{Expert, ExpertOut};
 use crate::frames::{Frame, FrameChoice};
-use crate::library::{Library, globalise};
+use crate::library::{Library, end_from_theta, globalise};
 
 /// Where the trajectory is retrieved.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -658,7 +658,11 @@ impl Library {
         let fa = &self.frames;
         if fa.product.is_empty() {
             let (local, n) = self.codec.decode(theta)?;
-            return Ok((globalise(fa, &local, task)?, n));
+            let gmm = globalise(fa, &local, task)?;
+            return Ok(match self.end_time() {
+                Some(t) => (end_from_theta(&gmm, t)?, n),
+                None => (gmm, n),
+            });
         }
         let (b, d) = (self.codec.len(), self.dims.dim);
         let k = self.codec.n_components;

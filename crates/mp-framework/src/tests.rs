@@ -72,6 +72,10 @@ fn standardisation_round_trips() {
     let z: Vec<Vec<f64>> = rows.iter().map(|r| s.apply(r)).collect();
     let var0: f64 = z.iter().map(|r| r[0] * r[0]).sum::<f64>() / 3.0;
     assert!((var0 - 1.0).abs() < 1e-12);
+    // For Θ a shared entry keeps a prior of its own size: 1e-6 (1 + |5|), not 1.
+    let t = Standardisation::fit_theta(&rows);
+    assert!((t.scale[1] - 6e-6).abs() < 1e-18, "{}", t.scale[1]);
+    assert_eq!((t.scale[0], t.scale[2]), (s.scale[0], s.scale[2]));
 }
 
 fn cases() -> u32 {
@@ -1060,4 +1064,49 @@ fn suggest_is_deterministic_inside_the_box_and_on_the_unit_circle() {
         lib.suggest(&opts),
         Err(FrameworkError::InvalidParam { .. })
     ));
+}
+
+/// [`crate::ThetaEnd::EndPoint`] is an exact reparametrisation: the stored value is GMR's
+/// retrieval at `T`, and decoding gives back the mixture, also when the last component's
+/// responsibility at `T` is below the floor.
+#[test]
+fn end_point_in_theta_round_trips_exactly() {
+    use crate::library::{end_from_theta, end_to_theta};
+    let g = example_gmm();
+    for t in [1.0, 0.7, 0.45, 0.2, -3.0] {
+        let h_last = g.gmr(&[0]).unwrap().predict(&[t]).unwrap().h[1];
+        let stored = end_to_theta(&g, t).unwrap();
+        let back = end_from_theta(&stored, t).unwrap();
+        for (a, b) in back.components().iter().zip(g.components()) {
+            assert!(
+                (a.mean() - b.mean()).amax() < 1e-9,
+                "t = {t} (h_K = {h_last:.2e})"
+            );
+            assert_eq!(a.cov(), b.cov());
+        }
+        assert_eq!(back.weights(), g.weights());
+        if h_last >= 0.5 {
+            let x = g.gmr(&[0]).unwrap().predict(&[t]).unwrap().mean;
+            let e = stored.components()[1].mean();
+            assert!(
+                (e[1] - x[0]).abs() < 1e-12 && (e[2] - x[1]).abs() < 1e-12,
+                "t = {t}"
+            );
+        }
+    }
+    // A library with the end point in Θ stores it at the library's last time; the paper preset
+    // does not.
+    let sets = toy_datasets(2, 4, 3);
+    let mut p = fast_params();
+    p.theta_end = crate::ThetaEnd::EndPoint;
+    let lib = Library::train(&p, &sets).unwrap();
+    assert_eq!(lib.end_time(), Some(1.0));
+    assert_eq!(
+        Library::train(&fast_params(), &sets).unwrap().end_time(),
+        None
+    );
+    let pred = lib
+        .predict(&[0.3, 0.1], &PredictOptions::default())
+        .unwrap();
+    assert!(pred.trajectory.mean.iter().all(|v| v.is_finite()));
 }

@@ -260,38 +260,61 @@ fn read_lower(tri: &[f64], d: usize, off: f64, lower_only: bool) -> DMatrix<f64>
     m
 }
 
+/// Relative floor of [`Standardisation::fit_theta`]'s scales.
+const SCALE_FLOOR: f64 = 1e-6;
+
+/// Per-column mean and population standard deviation of `rows`.
+fn moments(rows: &[Vec<f64>]) -> (Vec<f64>, Vec<f64>) {
+    let p = rows.first().map_or(0, Vec::len);
+    let n = rows.len().max(1) as f64;
+    let mut mean = vec![0.0; p];
+    for t in rows {
+        mean.iter_mut().zip(t).for_each(|(m, v)| *m += v / n);
+    }
+    let mut var = vec![0.0; p];
+    for t in rows {
+        for ((s, v), m) in var.iter_mut().zip(t).zip(&mean) {
+            *s += (v - m) * (v - m) / n;
+        }
+    }
+    (mean, var.into_iter().map(f64::sqrt).collect())
+}
+
 /// The library-wide centring and scaling of Θ, shared by every expert so that all experts share
 /// one GP prior `N(0, σ_f²)` in standardised units (the committee's Eqs. (20)-(21) assume it).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Standardisation {
     /// Per-entry mean of Θ over all training demonstrations.
     pub mean: Vec<f64>,
-    /// Per-entry population standard deviation (1 for a numerically constant entry).
+    /// Per-entry population standard deviation (for a numerically constant entry: 1 with
+    /// [`Standardisation::fit`], `1e-6 (1 + |mean|)` with [`Standardisation::fit_theta`]).
     pub scale: Vec<f64>,
 }
 
 impl Standardisation {
     /// Mean and population deviation of every column of `thetas` (rows are demonstrations).
     pub fn fit(thetas: &[Vec<f64>]) -> Self {
-        let p = thetas.first().map_or(0, Vec::len);
-        let n = thetas.len().max(1) as f64;
-        let mut mean = vec![0.0; p];
-        for t in thetas {
-            mean.iter_mut().zip(t).for_each(|(m, v)| *m += v / n);
-        }
-        let mut var = vec![0.0; p];
-        for t in thetas {
-            for ((s, v), m) in var.iter_mut().zip(t).zip(&mean) {
-                *s += (v - m) * (v - m) / n;
-            }
-        }
-        let scale = var
+        let (mean, sd) = moments(thetas);
+        let scale = sd
             .into_iter()
             .zip(&mean)
-            .map(|(v, m)| {
-                let s = v.sqrt();
-                if s > 1e-12 * (1.0 + m.abs()) { s } else { 1.0 }
-            })
+            .map(|(s, m)| if s > 1e-12 * (1.0 + m.abs()) { s } else { 1.0 })
+            .collect();
+        Self { mean, scale }
+    }
+
+    /// As [`Standardisation::fit`] with every scale floored at `1e-6 (1 + |mean|)` instead, for
+    /// Θ: an entry that every demonstration shares (e.g. the end point in its task frame when
+    /// the demonstrations end exactly on it) then keeps a prior variance of that size in its own
+    /// units, not of 1 (a square metre for a position). Task parameters keep
+    /// [`Standardisation::fit`]: a task dimension constant in training must not turn a new
+    /// value into a huge input.
+    pub fn fit_theta(thetas: &[Vec<f64>]) -> Self {
+        let (mean, sd) = moments(thetas);
+        let scale = sd
+            .into_iter()
+            .zip(&mean)
+            .map(|(s, m)| s.max(SCALE_FLOOR * (1.0 + m.abs())))
             .collect();
         Self { mean, scale }
     }

@@ -288,6 +288,11 @@ pub struct TrainArgs {
     /// last sample retrieved exactly.
     #[arg(long, value_enum)]
     pub gmr_refit: Option<RefitArg>,
+    /// What Θ stores for the last component (default: the preset's; `end-point` for
+    /// `default`, `component-mean` for `paper`): the retrieved end point, which the experts
+    /// then predict directly, or the component's mean.
+    #[arg(long, value_enum)]
+    pub theta_end: Option<ThetaEndArg>,
     /// Also train GRBCM's communication expert (half the demonstrations, at most 8, drawn with
     /// `--seed`) and the augmented experts, so that `predict --fusion grbcm` can run (needs at
     /// least 4 demonstrations).
@@ -330,6 +335,15 @@ pub enum RefitArg {
     EndMeans,
     /// Least squares with the first and last samples retrieved exactly.
     BothEnds,
+}
+
+/// `--theta-end` (mp-framework's `ThetaEnd`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ThetaEndArg {
+    /// The last component's mean (the paper).
+    ComponentMean,
+    /// The retrieved end point, in the last component's frame.
+    EndPoint,
 }
 
 /// `--preset`.
@@ -658,6 +672,9 @@ pub struct EvaluateArgs {
     /// GMR refit after EM (as `mpfuse train`).
     #[arg(long, value_enum)]
     pub gmr_refit: Option<RefitArg>,
+    /// What Θ stores for the last component (as `mpfuse train`).
+    #[arg(long, value_enum)]
+    pub theta_end: Option<ThetaEndArg>,
     /// RNG seed of every fold.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,

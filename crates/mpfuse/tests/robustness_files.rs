@@ -91,6 +91,9 @@ fn model_file_truncated_on_disk_at_every_length() {
     assert_eq!(io::load_model::<GmmModel>(&p).unwrap(), gmm_model());
 }
 
+/// Every flip is an error, except one that turns the format version into an older version that
+/// still reads this kind (a GMM file of version 3 flipped to 2: the GMM payload did not change
+/// between them), which decodes to the same model.
 #[test]
 fn every_single_bit_flip_of_a_model_file_is_an_error() {
     let bytes = io::encode(&gmm_model()).unwrap();
@@ -98,6 +101,14 @@ fn every_single_bit_flip_of_a_model_file_is_an_error() {
         let mut b = bytes.clone();
         b[bit / 8] ^= 1 << (bit % 8);
         let r = io::decode::<GmmModel>(&b);
+        let version = u16::from_le_bytes([b[8], b[9]]);
+        if (8..10).contains(&(bit / 8))
+            && (io::PayloadKind::Gmm.oldest_readable_version()..io::FORMAT_VERSION)
+                .contains(&version)
+        {
+            assert_eq!(r.unwrap(), gmm_model(), "version {version}");
+            continue;
+        }
         assert!(
             r.is_err(),
             "flip of bit {bit} (byte {}) went unnoticed",

@@ -22,7 +22,7 @@ pub fn evaluate(a: &EvaluateArgs, json: bool) -> CliResult<ExitCode> {
     let manifest = Manifest::load(&a.manifest)?;
     let data = EvalData::from_manifest(&manifest)?;
     let n_demos = data.n_demos();
-    let mut params = library_params(a.preset, a.components, a.gmr_refit);
+    let mut params = library_params(a.preset, a.components, a.gmr_refit, a.theta_end);
     // A communication expert (as `mpfuse train --grbcm`) when there are demonstrations to spare,
     // so that GRBCM is scored too.
     if n_demos >= 4 {

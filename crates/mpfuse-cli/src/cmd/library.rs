@@ -29,7 +29,7 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
     });
     let manifest = Manifest::load(&a.manifest)?;
     let n_demos: usize = manifest.datasets.iter().map(|d| d.demos.len()).sum();
-    let mut params = library_params(a.preset, a.components, a.gmr_refit);
+    let mut params = library_params(a.preset, a.components, a.gmr_refit, a.theta_end);
     let k = params.n_components;
     params.seed = a.seed;
     params.n_threads = a.threads;
@@ -101,6 +101,9 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
             "k_selection": report.k_selection,
             "preset": format!("{:?}", a.preset).to_lowercase(),
             "frames": lib.frames().per_component,
+            "gmr_refit": lib.params().gmr_refit,
+            "theta_end": lib.params().theta_end,
+            "end_time": lib.end_time(),
             "datasets": model.meta.datasets,
             "log_marginal_likelihood": report.log_marginal_likelihood,
             "gmm_not_converged": report.gmm_not_converged,
@@ -134,6 +137,14 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
             );
         }
         outln!("  components' frames: {:?}", lib.frames().per_component);
+        outln!(
+            "  GMR refit: {:?}; Θ's last component: {}",
+            lib.params().gmr_refit,
+            match lib.end_time() {
+                Some(t) => format!("the retrieved end point at t = {t}"),
+                None => "its mean".into(),
+            }
+        );
         outln!(
             "  hyperparameters at a bound: {} of {} length scales, {} of {} noise variances at the floor{}",
             bounds.n_length_scales_at_bound,

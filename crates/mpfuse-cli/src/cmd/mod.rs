@@ -12,12 +12,12 @@ mod yumi;
 use std::path::Path;
 use std::process::ExitCode;
 
-use mpfuse::framework::{CommunicationParams, FusionRule, GmrRefit, LibraryParams};
+use mpfuse::framework::{CommunicationParams, FusionRule, GmrRefit, LibraryParams, ThetaEnd};
 use mpfuse::io::{RapidOptions, Trajectory};
 
 use crate::cli::{
-    Cli, Cmd, Components, FusionArg, GmmCmd, GpCmd, PresetArg, RapidArgs, RefitArg, TpgmmCmd,
-    TrajFormat, YumiCmd,
+    Cli, Cmd, Components, FusionArg, GmmCmd, GpCmd, PresetArg, RapidArgs, RefitArg, ThetaEndArg,
+    TpgmmCmd, TrajFormat, YumiCmd,
 };
 use crate::out::{CliError, CliResult, print_json, write_output};
 
@@ -29,6 +29,7 @@ fn library_params(
     preset: PresetArg,
     components: Components,
     refit: Option<RefitArg>,
+    theta_end: Option<ThetaEndArg>,
 ) -> LibraryParams {
     let k = match components {
         Components::Fixed(k) => k,
@@ -48,6 +49,12 @@ fn library_params(
             RefitArg::End => GmrRefit::AnchorEnd,
             RefitArg::EndMeans => GmrRefit::AnchorEndMeansOnly,
             RefitArg::BothEnds => GmrRefit::AnchorBothEnds,
+        };
+    }
+    if let Some(e) = theta_end {
+        params.theta_end = match e {
+            ThetaEndArg::ComponentMean => ThetaEnd::ComponentMean,
+            ThetaEndArg::EndPoint => ThetaEnd::EndPoint,
         };
     }
     params
