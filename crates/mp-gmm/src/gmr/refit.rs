@@ -100,22 +100,32 @@ impl Gmr {
         };
         let p = k * per;
         // H (N×P): h_k and h_k (t − μ_k^I) per component; R (N×O): residuals of the retrieval.
+        // Both from batched calls: the responsibilities of the input marginal (Eq. (2)) and the
+        // retrieval of every row.
+        let inputs = DMatrix::from_fn(n, di, |i, j| data[(i, self.input_dims[j])]);
+        let resp = self
+            .gmm
+            .marginal(&self.input_dims)?
+            .responsibilities(&inputs)?;
+        let flat: Vec<f64> = (0..n)
+            .flat_map(|i| (0..di).map(move |j| (i, j)))
+            .map(|(i, j)| inputs[(i, j)])
+            .collect();
+        let mut retrieved = super::GmrBatch::default();
+        self.predict_batch_into(&flat, &mut retrieved)?;
+        let means = retrieved.means_row_major();
         let mut h = DMatrix::zeros(n, p);
         let mut r = DMatrix::zeros(n, o);
-        let mut x_in = vec![0.0; di];
         for i in 0..n {
-            for (j, &c) in self.input_dims.iter().enumerate() {
-                x_in[j] = data[(i, c)];
-            }
-            let pred = self.predict(&x_in)?;
             for c in 0..k {
-                h[(i, c * per)] = pred.h[c];
+                let hc = resp[(i, c)];
+                h[(i, c * per)] = hc;
                 for j in 1..per {
-                    h[(i, c * per + j)] = pred.h[c] * (x_in[j - 1] - self.mu_in[c * di + j - 1]);
+                    h[(i, c * per + j)] = hc * (inputs[(i, j - 1)] - self.mu_in[c * di + j - 1]);
                 }
             }
             for (j, &c) in self.output_dims.iter().enumerate() {
-                r[(i, j)] = data[(i, c)] - pred.mean[j];
+                r[(i, j)] = data[(i, c)] - means[i * o + j];
             }
         }
         let m = anchors.len();
