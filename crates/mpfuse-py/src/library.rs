@@ -88,6 +88,8 @@ fn kwargs(
     seed: u64,
     n_threads: usize,
     communication: Option<&Bound<'_, PyAny>>,
+    gmr_refit: Option<String>,
+    theta_end: Option<String>,
 ) -> PyResult<TrainKwargs> {
     Ok(TrainKwargs {
         n_components,
@@ -97,6 +99,8 @@ fn kwargs(
         seed,
         n_threads,
         communication: communication_of(communication)?,
+        gmr_refit: gmr_refit.unwrap_or_else(|| "preset".into()),
+        theta_end: theta_end.unwrap_or_else(|| "preset".into()),
     })
 }
 
@@ -261,7 +265,7 @@ impl NativeLibrary {
 impl NativeLibrary {
     /// Trains a library on `datasets`: a list of `(name, [(samples, task), ...])`.
     #[staticmethod]
-    #[pyo3(signature = (datasets, n_components, preset, hyper, kernel, seed, n_threads, communication=None, columns=None, task_names=None, name=None))]
+    #[pyo3(signature = (datasets, n_components, preset, hyper, kernel, seed, n_threads, communication=None, columns=None, task_names=None, name=None, gmr_refit=None, theta_end=None))]
     #[allow(clippy::too_many_arguments)]
     fn train(
         py: Python<'_>,
@@ -276,6 +280,8 @@ impl NativeLibrary {
         columns: Option<Vec<String>>,
         task_names: Option<Vec<String>>,
         name: Option<String>,
+        gmr_refit: Option<String>,
+        theta_end: Option<String>,
     ) -> PyResult<NativeLibrary> {
         let kw = kwargs(
             n_components,
@@ -285,6 +291,8 @@ impl NativeLibrary {
             seed,
             n_threads,
             communication,
+            gmr_refit,
+            theta_end,
         )?;
         let sets: Vec<Dataset> = datasets.iter().map(|(_, d)| dataset_of(d)).collect();
         let dim = datasets
@@ -332,7 +340,7 @@ impl NativeLibrary {
 
     /// Trains a library on a manifest's demonstrations (as `mpfuse train`).
     #[staticmethod]
-    #[pyo3(signature = (path, n_components, preset, hyper, kernel, seed, n_threads, communication=None))]
+    #[pyo3(signature = (path, n_components, preset, hyper, kernel, seed, n_threads, communication=None, gmr_refit=None, theta_end=None))]
     #[allow(clippy::too_many_arguments)]
     fn from_manifest(
         py: Python<'_>,
@@ -344,6 +352,8 @@ impl NativeLibrary {
         seed: u64,
         n_threads: usize,
         communication: Option<&Bound<'_, PyAny>>,
+        gmr_refit: Option<String>,
+        theta_end: Option<String>,
     ) -> PyResult<NativeLibrary> {
         let kw = kwargs(
             n_components,
@@ -353,6 +363,8 @@ impl NativeLibrary {
             seed,
             n_threads,
             communication,
+            gmr_refit,
+            theta_end,
         )?;
         run(py, Context::Input, move || {
             let manifest = Manifest::load(&path)?;

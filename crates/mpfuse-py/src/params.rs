@@ -2,7 +2,7 @@
 //! `LibraryParams` fields (frames, GP structure, presets) need a change here only.
 
 use mpfuse::MpfuseError;
-use mpfuse::framework::{CommunicationParams, HyperMode, LibraryParams};
+use mpfuse::framework::{CommunicationParams, GmrRefit, HyperMode, LibraryParams, ThetaEnd};
 
 use crate::errors::input;
 use crate::gp::kernel_of;
@@ -27,6 +27,11 @@ pub(crate) struct TrainKwargs {
     /// `None`: no communication expert; `Some(None)`: as the CLI (`"auto"`); `Some(Some(n))`:
     /// `n` demonstrations.
     pub communication: Option<Option<usize>>,
+    /// `"preset"`, `"none"`, `"least_squares"`, `"end"`, `"end_means"`, `"both_ends"`
+    /// (`GmrRefit`).
+    pub gmr_refit: String,
+    /// `"preset"`, `"component_mean"`, `"end_point"` (`ThetaEnd`).
+    pub theta_end: String,
 }
 
 /// The `LibraryParams` for `kw`, for a library of `n_demos` demonstrations in total.
@@ -55,6 +60,29 @@ pub(crate) fn library_params(
         other => {
             return Err(input(format!(
                 "hyper must be \"preset\", \"per_expert\" or \"shared\", got {other:?}"
+            )));
+        }
+    };
+    p.gmr_refit = match kw.gmr_refit.as_str() {
+        "preset" => p.gmr_refit,
+        "none" => GmrRefit::None,
+        "least_squares" => GmrRefit::LeastSquares,
+        "end" => GmrRefit::AnchorEnd,
+        "end_means" => GmrRefit::AnchorEndMeansOnly,
+        "both_ends" => GmrRefit::AnchorBothEnds,
+        other => {
+            return Err(input(format!(
+                "gmr_refit must be \"preset\", \"none\", \"least_squares\", \"end\", \"end_means\" or \"both_ends\", got {other:?}"
+            )));
+        }
+    };
+    p.theta_end = match kw.theta_end.as_str() {
+        "preset" => p.theta_end,
+        "component_mean" => ThetaEnd::ComponentMean,
+        "end_point" => ThetaEnd::EndPoint,
+        other => {
+            return Err(input(format!(
+                "theta_end must be \"preset\", \"component_mean\" or \"end_point\", got {other:?}"
             )));
         }
     };

@@ -127,3 +127,17 @@ def test_from_manifest_trains_the_example(example_manifest) -> None:
     # the same settings train the same library
     again = mpfuse.Library.from_manifest(example_manifest)
     np.testing.assert_array_equal(again.predict([0.38, -0.24, 1.0, 0.0], steps=30).mean, p.mean)
+
+
+def test_gmr_refit_and_theta_end_are_keyword_choices() -> None:
+    """The default preset refits each demonstration's mixture and stores the end point; the
+    paper's choices are one keyword away, change the prediction, and bad values are input errors."""
+    default = small_library().predict([0.1], steps=10).mean
+    paper_end = small_library(gmr_refit="none", theta_end="component_mean").predict([0.1], steps=10).mean
+    assert np.abs(default - paper_end).max() > 1e-6
+    same = small_library(gmr_refit="end", theta_end="end_point").predict([0.1], steps=10).mean
+    np.testing.assert_array_equal(default, same)
+    with pytest.raises(mpfuse.InputError, match="gmr_refit must be"):
+        small_library(gmr_refit="sometimes")
+    with pytest.raises(mpfuse.InputError, match="theta_end must be"):
+        small_library(theta_end="start")

@@ -212,6 +212,8 @@ class Library:
         columns: Optional[Sequence[str]] = None,
         task_names: Optional[Sequence[str]] = None,
         name: Optional[str] = None,
+        gmr_refit: str = "preset",
+        theta_end: str = "preset",
     ) -> "Library":
         """Trains a library: per demonstration a K-component GMM by EM, per dataset a GP expert.
 
@@ -232,6 +234,11 @@ class Library:
             --grbcm``: half the demonstrations, at most 8, when there are ≥ 4), or a number of
             demonstrations.
         columns, task_names, name : metadata stored in the model file (defaults ``t, x, y[, z]``).
+        gmr_refit : ``"preset"`` (``"end"`` for ``"default"``, ``"none"`` for ``"paper"``),
+            ``"none"`` (EM's mixture), ``"least_squares"``, ``"end"`` (least-squares GMR means and
+            slopes, the last sample retrieved exactly), ``"end_means"`` or ``"both_ends"``.
+        theta_end : ``"preset"`` (``"end_point"`` for ``"default"``, ``"component_mean"`` for
+            ``"paper"``): what Θ stores for the last component.
         """
         if isinstance(datasets, Dataset):
             datasets = [datasets]
@@ -242,6 +249,8 @@ class Library:
             None if columns is None else list(columns),
             None if task_names is None else list(task_names),
             name,
+            gmr_refit=str(gmr_refit),
+            theta_end=str(theta_end),
         )
         return cls(native)
 
@@ -257,6 +266,8 @@ class Library:
         seed: int = 0,
         n_threads: int = 0,
         communication: Union[None, str, int] = "auto",
+        gmr_refit: str = "preset",
+        theta_end: str = "preset",
     ) -> "Library":
         """Trains on a library manifest (TOML or JSON), exactly as ``mpfuse train`` does with
         the same settings (``communication="auto"`` is ``mpfuse train --grbcm``, ``None`` plain
@@ -265,6 +276,7 @@ class Library:
             _native.NativeLibrary.from_manifest(
                 str(path), int(n_components), str(preset), str(hyper), str(kernel),
                 int(seed), int(n_threads), communication,
+                gmr_refit=str(gmr_refit), theta_end=str(theta_end),
             )
         )
 
