@@ -99,6 +99,9 @@ fn train_predict_check_export() {
     assert_eq!(info["format_version"], 3);
     assert_eq!(info["summary"]["n_experts"], 3);
     assert_eq!(info["summary"]["task_dim"], 4);
+    assert_eq!(info["summary"]["gmr_refit"], "AnchorEnd");
+    assert_eq!(info["summary"]["theta_end"], "EndPoint");
+    assert_eq!(info["summary"]["end_time"], 1.0);
 
     // JSON on stdout: trajectory plus each expert's weight and interval.
     let pred = ok(&[
