@@ -271,8 +271,9 @@ impl Library {
     /// 1. Every demonstration gets a `K`-component GMM by EM with time-based initialisation
     ///    (equal time bins, deterministic), components sorted by time mean (mp-gmm), so that
     ///    component `k` is the same phase in every demonstration of the library. With
-    ///    [`LibraryParams::select_k`], `K` is the one with the smallest BIC summed over all
-    ///    demonstrations ([`TrainReport::k_selection`]).
+    ///    [`LibraryParams::select_k`], `K` is the one with the smallest BIC of EM's mixtures
+    ///    summed over all demonstrations ([`TrainReport::k_selection`]). Then each mixture is
+    ///    refitted to its demonstration's path ([`LibraryParams::gmr_refit`]).
     /// 2. Each component is expressed in its frame ([`FramePolicy`], [`FrameAssignment`]), the
     ///    GMM encoded as Θ ([`ThetaCodec`]); Θ is standardised with one mean and scale over
     ///    all demonstrations ([`Standardisation`], frozen afterwards); the task parameters are
@@ -834,8 +835,14 @@ fn select_k(
         .map(|d| d.samples.nrows())
         .min()
         .unwrap_or(0);
+    // BIC is a statement about maximum-likelihood fits: the candidates are EM's mixtures, and
+    // only the chosen K is refitted to the paths afterwards.
+    let em_only = LibraryParams {
+        gmr_refit: GmrRefit::None,
+        ..params.clone()
+    };
     for k in lo..=hi.min(max_k) {
-        let fitted = fit_gmms(params, k, datasets, tick)?;
+        let fitted = fit_gmms(&em_only, k, datasets, tick)?;
         let mut bic = 0.0;
         for (i, (f, d)) in fitted.iter().zip(datasets).enumerate() {
             for (j, (g, demo)) in f.gmms.iter().zip(&d.demos).enumerate() {
@@ -851,11 +858,22 @@ fn select_k(
             best = Some((k, fitted, bic));
         }
     }
-    let (k, fitted, _) = best.ok_or(FrameworkError::InvalidParam {
+    let (k, mut fitted, _) = best.ok_or(FrameworkError::InvalidParam {
         name: "select_k",
         value: lo as f64,
         reason: "no candidate K fits the shortest demonstration",
     })?;
+    for (i, (f, d)) in fitted.iter_mut().zip(datasets).enumerate() {
+        for (j, (g, demo)) in f.gmms.iter_mut().zip(&d.demos).enumerate() {
+            *g = refit(params.gmr_refit, g.clone(), &demo.samples).map_err(|source| {
+                FrameworkError::Gmm {
+                    dataset: i,
+                    demo: j,
+                    source,
+                }
+            })?;
+        }
+    }
     Ok((k, fitted, table))
 }
 
