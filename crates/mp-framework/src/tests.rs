@@ -743,13 +743,24 @@ fn k_by_bic_takes_the_smallest_summed_bic() {
         .unwrap();
     assert_eq!(lib.params().n_components, best);
     assert_eq!(lib.codec().n_components, best);
-    // The BIC of K = 2 recomputed by hand for the first demonstration is part of the sum.
-    let g = mp_gmm::GmmParams::new(2)
-        .init(mp_gmm::Init::TimeBins { dim: 0 })
-        .fit(&sets[0].demos[0].samples)
-        .unwrap();
-    let b0 = g.gmm().bic(&sets[0].demos[0].samples).unwrap();
-    assert!(b0.is_finite() && table[0].1.is_finite());
+    // The BIC of K = 2 recomputed by hand: summed over every demonstration's EM mixture (the
+    // maximum-likelihood fit, before the GMR refit that the default applies afterwards).
+    let by_hand: f64 = sets
+        .iter()
+        .flat_map(|d| &d.demos)
+        .map(|d| {
+            let g = mp_gmm::GmmParams::new(2)
+                .init(mp_gmm::Init::TimeBins { dim: 0 })
+                .fit(&d.samples)
+                .unwrap();
+            g.gmm().bic(&d.samples).unwrap()
+        })
+        .sum();
+    assert!(
+        (by_hand - table[0].1).abs() <= 1e-9 * by_hand.abs(),
+        "{by_hand} vs {}",
+        table[0].1
+    );
     let mut bad = p.clone();
     bad.select_k = Some((4, 2));
     assert!(matches!(
