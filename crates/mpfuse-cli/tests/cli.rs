@@ -2,87 +2,14 @@
 //! (train → predict → check → export) and on every bad-input class, asserting messages and exit
 //! codes (0 ok, 1 infeasible, 2 usage, 3 input/data, 4 model file; see docs/cli.md).
 
-use std::path::{Path, PathBuf};
+mod common;
+
 use std::process::Command;
 
 use serde_json::Value;
 
-const BIN: &str = env!("CARGO_BIN_EXE_mpfuse");
+use common::{BIN, demo, fails, manifest, ok, p, run, tmp};
 
-fn assets() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/example")
-}
-
-fn manifest() -> String {
-    assets().join("library.toml").display().to_string()
-}
-
-fn demo() -> String {
-    assets().join("near/demo-1.csv").display().to_string()
-}
-
-struct Out {
-    code: i32,
-    stdout: String,
-    stderr: String,
-}
-
-impl Out {
-    fn json(&self) -> Value {
-        serde_json::from_str(&self.stdout).unwrap_or_else(|e| {
-            panic!(
-                "stdout is not JSON ({e}):\n{}\nstderr:\n{}",
-                self.stdout, self.stderr
-            )
-        })
-    }
-}
-
-fn run(args: &[&str]) -> Out {
-    let out = Command::new(BIN).args(args).output().expect("run mpfuse");
-    Out {
-        code: out.status.code().unwrap_or(-1),
-        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
-    }
-}
-
-/// Runs and asserts success.
-fn ok(args: &[&str]) -> Out {
-    let o = run(args);
-    assert_eq!(
-        o.code, 0,
-        "mpfuse {args:?} failed:\nstdout:\n{}\nstderr:\n{}",
-        o.stdout, o.stderr
-    );
-    o
-}
-
-/// Runs and asserts the exit code and that stderr contains `needle`.
-fn fails(args: &[&str], code: i32, needle: &str) -> Out {
-    let o = run(args);
-    assert_eq!(
-        o.code, code,
-        "mpfuse {args:?}: exit code\nstdout:\n{}\nstderr:\n{}",
-        o.stdout, o.stderr
-    );
-    assert!(
-        o.stderr.contains(needle),
-        "mpfuse {args:?}: stderr lacks `{needle}`:\n{}",
-        o.stderr
-    );
-    o
-}
-
-fn tmp() -> tempfile::TempDir {
-    tempfile::tempdir().unwrap()
-}
-
-fn p(dir: &tempfile::TempDir, name: &str) -> String {
-    dir.path().join(name).display().to_string()
-}
-
-/// Trains the example library once per test that needs it.
 fn trained(dir: &tempfile::TempDir) -> String {
     let model = p(dir, "example.mpf");
     ok(&["train", &manifest(), "-o", &model, "--seed", "7", "--grbcm"]);

@@ -1,45 +1,11 @@
 //! `mpfuse evaluate` end to end on the example library (`assets/example/`): the table, `--json`,
 //! `--csv`, leave-one-dataset-out and the error classes.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
 
 use serde_json::Value;
 
-const BIN: &str = env!("CARGO_BIN_EXE_mpfuse");
-
-fn assets() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/example")
-}
-
-fn manifest() -> String {
-    assets().join("library.toml").display().to_string()
-}
-
-struct Out {
-    code: i32,
-    stdout: String,
-    stderr: String,
-}
-
-fn run(args: &[&str]) -> Out {
-    let out = Command::new(BIN).args(args).output().expect("run mpfuse");
-    Out {
-        code: out.status.code().unwrap_or(-1),
-        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
-    }
-}
-
-fn ok(args: &[&str]) -> Out {
-    let o = run(args);
-    assert_eq!(
-        o.code, 0,
-        "mpfuse {args:?} failed:\nstdout:\n{}\nstderr:\n{}",
-        o.stdout, o.stderr
-    );
-    o
-}
+use common::{assets, manifest, ok, run};
 
 /// The table row of `method`, split on whitespace (`|` separators dropped).
 fn row<'a>(stdout: &'a str, method: &str) -> Vec<&'a str> {

@@ -1,46 +1,13 @@
 //! `predict --plot` and `check`'s joint-limit margins, end to end on the example library.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
 
 use serde_json::Value;
 
-const BIN: &str = env!("CARGO_BIN_EXE_mpfuse");
+use common::{manifest, ok, p, run};
+
 /// A task between the datasets `near` and `far` of the example.
 const TASK: &str = "0.38,-0.26,0.995,0.0998";
-
-fn assets() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/example")
-}
-
-fn manifest() -> String {
-    assets().join("library.toml").display().to_string()
-}
-
-struct Out {
-    code: i32,
-    stdout: String,
-    stderr: String,
-}
-
-fn run(args: &[&str]) -> Out {
-    let out = Command::new(BIN).args(args).output().expect("run mpfuse");
-    Out {
-        code: out.status.code().unwrap_or(-1),
-        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
-    }
-}
-
-fn ok(args: &[&str]) -> Out {
-    let o = run(args);
-    assert_eq!(o.code, 0, "mpfuse {args:?}:\n{}\n{}", o.stdout, o.stderr);
-    o
-}
-
-fn p(dir: &tempfile::TempDir, name: &str) -> String {
-    dir.path().join(name).display().to_string()
-}
 
 /// Parses the whole document; panics on any XML error (unbalanced or misnamed end tags,
 /// bad attributes, junk after the root).

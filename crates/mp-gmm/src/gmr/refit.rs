@@ -107,12 +107,10 @@ impl Gmr {
             .gmm
             .marginal(&self.input_dims)?
             .responsibilities(&inputs)?;
-        let flat: Vec<f64> = (0..n)
-            .flat_map(|i| (0..di).map(move |j| (i, j)))
-            .map(|(i, j)| inputs[(i, j)])
-            .collect();
+        // Row-major queries: the column-major storage of the transpose.
+        let flat = inputs.transpose();
         let mut retrieved = super::GmrBatch::default();
-        self.predict_batch_into(&flat, &mut retrieved)?;
+        self.predict_batch_into(flat.as_slice(), &mut retrieved)?;
         let means = retrieved.means_row_major();
         let mut h = DMatrix::zeros(n, p);
         let mut r = DMatrix::zeros(n, o);
