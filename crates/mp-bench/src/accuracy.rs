@@ -19,8 +19,9 @@
 use std::time::Instant;
 
 use mpfuse::framework::{
-    self as fw, FramePolicy, FusionRule, GmrRefit, GpStructure, HyperMode, Library, LibraryParams,
-    MeanFunction, Orientation, PredictOptions, TaskFrameMap, TaskScaling, ThetaEnd, TimeGrid,
+    self as fw, CovarianceEncoding, FramePolicy, FusionRule, GmrRefit, GpStructure, HyperMode,
+    Library, LibraryParams, MeanFunction, Orientation, PredictOptions, TaskFrameMap, TaskScaling,
+    ThetaEnd, TimeGrid, TimePartition,
 };
 use mpfuse::tpgmm::{
     Frame as TpFrame, Reproduction, TpDemonstration, TpGmm, TpGmmParams, reproduce_per_dataset,
@@ -48,6 +49,8 @@ pub const PAPER: &str = "paper preset";
 pub const DEFAULT: &str = "default";
 /// Name of the default configuration with `K` chosen by BIC.
 pub const DEFAULT_BIC: &str = "default + K by BIC in [2, 8]";
+/// Row name of [`eval_floor`].
+pub const FLOOR: &str = "floor: GMM of the noise-free truth (no learning)";
 
 /// The scenarios of the harness.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -359,10 +362,19 @@ pub fn configurations(k: usize, seed: u64) -> Vec<Configuration> {
             p
         }),
         c("paper + end point in Θ", {
-            let mut p = paper;
+            let mut p = paper.clone();
             p.theta_end = ThetaEnd::EndPoint;
             p
         }),
+        c(
+            "paper + shared time windows (Θ's covariances in regression form)",
+            {
+                let mut p = paper;
+                p.time_partition = TimePartition::Shared;
+                p.encoding = CovarianceEncoding::Regression;
+                p
+            },
+        ),
         c(DEFAULT, LibraryParams::new(k)),
         c(DEFAULT_BIC, {
             let mut p = LibraryParams::new(k);
@@ -372,6 +384,20 @@ pub fn configurations(k: usize, seed: u64) -> Vec<Configuration> {
         c("default, last component's mean in Θ (not the end point)", {
             let mut p = LibraryParams::new(k);
             p.theta_end = ThetaEnd::ComponentMean;
+            p
+        }),
+        c(
+            "default + shared time windows (Θ's covariances in regression form)",
+            {
+                let mut p = LibraryParams::new(k);
+                p.time_partition = TimePartition::Shared;
+                p.encoding = CovarianceEncoding::Regression;
+                p
+            },
+        ),
+        c("default, Θ's covariances in regression form", {
+            let mut p = LibraryParams::new(k);
+            p.encoding = CovarianceEncoding::Regression;
             p
         }),
         c("default, EM mixture (no GMR refit)", {
@@ -834,6 +860,64 @@ pub fn eval_tpgmm_all(case: &Case, seed: u64, loo: bool) -> Result<MethodEval, B
     })
 }
 
+/// The representation floor: per test frame, the `K`-component GMM of the *noise-free truth*
+/// itself (EM with time-bin initialisation, refitted with the last sample anchored, as the
+/// default encodes a demonstration) retrieved by GMR. No method that encodes a path in `K`
+/// components can be expected below it; the gap to it is what learning from noisy
+/// demonstrations costs.
+///
+/// # Errors
+/// [`BenchError::Method`] when EM or the refit fails.
+pub fn eval_floor(case: &Case) -> Result<MethodEval, BenchError> {
+    use mpfuse::gmm::{GmmParams, Init, RefitTerms};
+    let err = |e: mpfuse::gmm::GmmError| BenchError::Method {
+        method: FLOOR.into(),
+        scenario: case.scenario.name.clone(),
+        message: e.to_string(),
+    };
+    let fit = |tr: &Trajectory| -> Result<Trajectory, BenchError> {
+        let d = tr.points.first().map_or(0, Vec::len);
+        let m = nalgebra::DMatrix::from_fn(tr.len(), d + 1, |i, j| {
+            if j == 0 { tr.t[i] } else { tr.points[i][j - 1] }
+        });
+        let mut g = GmmParams::new(case.n_components)
+            .init(Init::TimeBins { dim: 0 })
+            .fit(&m)
+            .map_err(err)?
+            .into_gmm();
+        g.sort_components_by(0).map_err(err)?;
+        let g = g
+            .gmr(&[0])
+            .and_then(|r| r.refit(&m, &[tr.len() - 1], RefitTerms::MeansAndSlopes))
+            .map_err(err)?;
+        let gmr = g.gmr(&[0]).map_err(err)?;
+        let points =
+            tr.t.iter()
+                .map(|&t| gmr.predict(&[t]).map(|p| p.mean.iter().copied().collect()))
+                .collect::<Result<Vec<Vec<f64>>, _>>()
+                .map_err(err)?;
+        Ok(Trajectory {
+            t: tr.t.clone(),
+            points,
+        })
+    };
+    let tests = case
+        .scenario
+        .tests
+        .iter()
+        .map(|t| Ok(Score::of(&fit(&t.truth)?, &t.truth, t.truth.end())))
+        .collect::<Result<Vec<_>, BenchError>>()?;
+    Ok(MethodEval {
+        method: FLOOR.into(),
+        tests,
+        probes: Vec::new(),
+        loo: Vec::new(),
+        train_ms: f64::NAN,
+        k: case.n_components,
+        unit_change: None,
+    })
+}
+
 /// One TP-GMM per dataset (the paper's "each dataset is a TP-GMM"; mp-tpgmm's
 /// `fit_per_dataset` / `reproduce_per_dataset`), every one reproduced for every query: the mean of their errors and the best per query (an oracle). Leave-one-out
 /// refits the left-out demonstration's own dataset and takes the mean / best over all datasets'
@@ -1001,6 +1085,7 @@ pub fn evaluate(case: Case, opts: &HarnessOptions) -> Result<CaseReport, BenchEr
         methods.push(e);
     }
     methods.extend(eval_tpgmm_per_dataset(&case, opts.seed, opts.loo)?);
+    methods.push(eval_floor(&case)?);
     Ok(CaseReport { case, methods })
 }
 

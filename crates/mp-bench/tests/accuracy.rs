@@ -123,14 +123,21 @@ fn harness_is_deterministic_and_outside_shares_the_clustered_leave_one_out() {
     let a = accuracy::run_cases(&names, &opts).unwrap();
     let b = accuracy::run_cases(&names, &opts).unwrap();
     assert_eq!(without_times(&a), without_times(&b));
-    let n_methods = accuracy::configurations(5, 7).len() + 3;
+    // The configurations, TP-GMM on all demos, per dataset (mean and best) and the floor.
+    let n_methods = accuracy::configurations(5, 7).len() + 4;
     for r in &a {
         // Plus TP-GMM at the K that BIC chose when it differs from the case's.
         let bic_k = r.method(accuracy::DEFAULT_BIC).unwrap().k;
         let extra = usize::from(bic_k != r.case.n_components);
         assert_eq!(r.methods.len(), n_methods + extra);
         assert_eq!(r.method(accuracy::TPGMM_ALL_BIC_K).is_some(), extra == 1);
-        for m in &r.methods {
+        let floor = r.method(accuracy::FLOOR).unwrap();
+        for m in r.methods.iter().filter(|m| m.method != accuracy::FLOOR) {
+            // The presets, learnt from noisy demonstrations, stay above the truth's own
+            // K-component GMM (EM + end-anchored refit) on average over the test frames.
+            if [accuracy::PAPER, DEFAULT].contains(&m.method.as_str()) {
+                assert!(m.mean().rms > floor.mean().rms, "{}", m.method);
+            }
             assert_eq!(m.tests.len(), r.case.scenario.tests.len());
             assert_eq!(m.probes.len(), r.case.probes.len());
             // Leave-one-out for the presets and TP-GMM, not for the single switches.

@@ -59,7 +59,7 @@ pub use library::{BOUND_TOLERANCE, BoundCounts, Library, TrainProgress, TrainRep
 pub use mp_bcm::{Fused, FusionRule};
 pub use params::{
     CommunicationParams, FramePolicy, GmrRefit, GpSettings, GpStructure, HyperMode,
-    LengthScaleBounds, LibraryParams, MeanFunction, TaskScaling, ThetaEnd,
+    LengthScaleBounds, LibraryParams, MeanFunction, TaskScaling, ThetaEnd, TimePartition,
 };
 pub use predict::{
     Band, BandMethod, COMPETENCE_THRESHOLD, Competence, Diagnostics, ExpertKind, ExpertPrediction,

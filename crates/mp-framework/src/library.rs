@@ -12,7 +12,7 @@ use crate::data::{Dataset, Demonstration, Dims, validate_dataset};
 use crate::error::{COMMUNICATION_EXPERT, FrameworkError, Result};
 use crate::experts::{Expert, Fitter, SharedHyper};
 use crate::frames::{Frame, FrameAssignment, FrameChoice};
-use crate::params::{FramePolicy, GmrRefit, LibraryParams, TaskScaling, ThetaEnd};
+use crate::params::{FramePolicy, GmrRefit, LibraryParams, TaskScaling, ThetaEnd, TimePartition};
 use crate::theta::{Standardisation, ThetaCodec};
 
 /// What training did, per expert and overall.
@@ -183,6 +183,8 @@ pub struct Library {
     /// Where each component is written into Θ.
     pub(crate) frames: FrameAssignment,
     pub(crate) time_range: (f64, f64),
+    /// The shared time windows ([`TimePartition::Shared`]): a mixture over time, frozen.
+    pub(crate) partition: Option<Gmm>,
     pub(crate) experts: Vec<Expert>,
     /// Length-scale bounds per (scaled) task dimension, resolved once at the first training
     /// ([`LengthScaleBounds`](crate::LengthScaleBounds)) and reused for every later fit.
@@ -207,6 +209,7 @@ pub(crate) struct LibraryData {
     task_scaler: Standardisation,
     frames: FrameAssignment,
     time_range: (f64, f64),
+    partition: Option<Gmm>,
     experts: Vec<Expert>,
     length_scale_bounds: Vec<(f64, f64)>,
     prior_variance: f64,
@@ -226,6 +229,7 @@ impl TryFrom<LibraryData> for Library {
             task_scaler: d.task_scaler,
             frames: d.frames,
             time_range: d.time_range,
+            partition: d.partition,
             experts: d.experts,
             length_scale_bounds: d.length_scale_bounds,
             prior_variance: d.prior_variance,
@@ -248,6 +252,7 @@ impl From<Library> for LibraryData {
             task_scaler: l.task_scaler,
             frames: l.frames,
             time_range: l.time_range,
+            partition: l.partition,
             experts: l.experts,
             length_scale_bounds: l.length_scale_bounds,
             prior_variance: l.prior_variance,
@@ -272,8 +277,10 @@ impl Library {
     ///    (equal time bins, deterministic), components sorted by time mean (mp-gmm), so that
     ///    component `k` is the same phase in every demonstration of the library. With
     ///    [`LibraryParams::select_k`], `K` is the one with the smallest BIC of EM's mixtures
-    ///    summed over all demonstrations ([`TrainReport::k_selection`]). Then each mixture is
-    ///    refitted to its demonstration's path ([`LibraryParams::gmr_refit`]).
+    ///    summed over all demonstrations ([`TrainReport::k_selection`]). With
+    ///    [`TimePartition::Shared`] the time windows are then averaged over the library and
+    ///    every mixture re-estimated on them ([`LibraryParams::time_partition`]); then each
+    ///    mixture is refitted to its demonstration's path ([`LibraryParams::gmr_refit`]).
     /// 2. Each component is expressed in its frame ([`FramePolicy`], [`FrameAssignment`]), the
     ///    GMM encoded as Θ ([`ThetaCodec`]); Θ is standardised with one mean and scale over
     ///    all demonstrations ([`Standardisation`], frozen afterwards); the task parameters are
@@ -333,7 +340,7 @@ impl Library {
                 .map_or(1, |(lo, hi)| hi.saturating_sub(lo) + 1);
             let gmm_ticks = Ticker::new(progress, TrainStage::Gmm, n_k * datasets.len());
             let tick = || gmm_ticks.tick();
-            let (k, fitted, k_selection) = match params.select_k {
+            let (k, mut fitted, k_selection) = match params.select_k {
                 None => (
                     params.n_components,
                     fit_gmms(params, params.n_components, datasets, &tick)?,
@@ -341,6 +348,12 @@ impl Library {
                 ),
                 Some((lo, hi)) => select_k(params, lo, hi, datasets, &tick)?,
             };
+            let partition = shared_partition(params, &fitted)?;
+            fitted
+                .par_iter_mut()
+                .zip(datasets)
+                .enumerate()
+                .try_for_each(|(i, (f, d))| finish_dataset(params, partition.as_ref(), i, d, f))?;
             let mut params = params.clone();
             params.n_components = k;
             let params = &params;
@@ -398,6 +411,7 @@ impl Library {
                 task_scaler,
                 frames,
                 time_range: time_range(datasets),
+                partition,
                 report: TrainReport {
                     gmm_iters: fitted.iter().map(|f| f.iters.clone()).collect(),
                     gmm_not_converged: not_converged(&fitted),
@@ -475,7 +489,14 @@ impl Library {
         let mut dims = Some(self.dims);
         validate_dataset(k, dataset, &mut dims, self.params.n_components)?;
         check_explicit_frames(std::slice::from_ref(dataset), self.dims.n_outputs())?;
-        let fitted = fit_dataset(&self.params, self.params.n_components, k, dataset)?;
+        let mut fitted = fit_dataset(&self.params, self.params.n_components, k, dataset)?;
+        finish_dataset(
+            &self.params,
+            self.partition.as_ref(),
+            k,
+            dataset,
+            &mut fitted,
+        )?;
         let demos: Vec<&Demonstration> = dataset.demos.iter().collect();
         let task_frames = task_frames(&self.params, &demos, self.dims.n_outputs())?;
         let thetas = fitted
@@ -611,6 +632,17 @@ impl Library {
         }
         if !(self.time_range.0.is_finite() && self.time_range.1 >= self.time_range.0) {
             return bad("time range".into());
+        }
+        match (self.params.time_partition, &self.partition) {
+            (TimePartition::PerDemo, None) => {}
+            (TimePartition::Shared, Some(p))
+                if p.dim() == 1 && p.n_components() == self.codec.n_components => {}
+            (policy, p) => {
+                return bad(format!(
+                    "time partition {policy:?} with {} stored windows",
+                    p.as_ref().map_or(0, Gmm::n_components)
+                ));
+            }
         }
         if !(self.prior_variance.is_finite() && self.prior_variance > 0.0) {
             return bad("prior variance".into());
@@ -750,7 +782,8 @@ fn in_pool<T: Send>(n_threads: usize, f: impl FnOnce() -> Result<T> + Send) -> R
 }
 
 /// EM for every demonstration of dataset `index` with `k` components (time-bin
-/// initialisation), components sorted by time mean.
+/// initialisation), components sorted by time mean: EM's maximum-likelihood mixtures, before
+/// [`finish_dataset`].
 fn fit_dataset(
     params: &LibraryParams,
     k: usize,
@@ -776,12 +809,50 @@ fn fit_dataset(
         };
         let (mut gmm, report) = gmm_params.fit(&d.samples).map_err(err)?.into_parts();
         gmm.sort_components_by(0).map_err(err)?;
-        let gmm = refit(params.gmr_refit, gmm, &d.samples).map_err(err)?;
         out.gmms.push(gmm);
         out.iters.push(report.n_iter);
         out.converged.push(report.converged);
     }
     Ok(out)
+}
+
+/// The library's shared time windows ([`TimePartition::Shared`]): the mean of EM's time
+/// marginals over all demonstrations, component by component.
+fn shared_partition(params: &LibraryParams, fitted: &[Fitted]) -> Result<Option<Gmm>> {
+    if params.time_partition == TimePartition::PerDemo {
+        return Ok(None);
+    }
+    let all: Vec<&Gmm> = fitted.iter().flat_map(|f| &f.gmms).collect();
+    Gmm::mean_marginal(&all, &[0])
+        .map(Some)
+        .map_err(|source| FrameworkError::Gmm {
+            dataset: 0,
+            demo: 0,
+            source,
+        })
+}
+
+/// Turns EM's mixtures of dataset `index` into the ones Θ encodes: re-estimated on the shared
+/// time windows, if any ([`Gmm::on_partition`]), then refitted ([`GmrRefit`]).
+fn finish_dataset(
+    params: &LibraryParams,
+    partition: Option<&Gmm>,
+    index: usize,
+    dataset: &Dataset,
+    fitted: &mut Fitted,
+) -> Result<()> {
+    for (demo, (g, d)) in fitted.gmms.iter_mut().zip(&dataset.demos).enumerate() {
+        let err = |source| FrameworkError::Gmm {
+            dataset: index,
+            demo,
+            source,
+        };
+        if let Some(p) = partition {
+            *g = Gmm::on_partition(p, &d.samples, &[0], params.gmm_reg_covar).map_err(err)?;
+        }
+        *g = refit(params.gmr_refit, g.clone(), &d.samples).map_err(err)?;
+    }
+    Ok(())
 }
 
 /// `gmm` with its regression terms refitted to its demonstration as `how` says
@@ -836,13 +907,9 @@ fn select_k(
         .min()
         .unwrap_or(0);
     // BIC is a statement about maximum-likelihood fits: the candidates are EM's mixtures, and
-    // only the chosen K is refitted to the paths afterwards.
-    let em_only = LibraryParams {
-        gmr_refit: GmrRefit::None,
-        ..params.clone()
-    };
+    // only the chosen K is finished (shared windows, refit) afterwards.
     for k in lo..=hi.min(max_k) {
-        let fitted = fit_gmms(&em_only, k, datasets, tick)?;
+        let fitted = fit_gmms(params, k, datasets, tick)?;
         let mut bic = 0.0;
         for (i, (f, d)) in fitted.iter().zip(datasets).enumerate() {
             for (j, (g, demo)) in f.gmms.iter().zip(&d.demos).enumerate() {
@@ -858,22 +925,11 @@ fn select_k(
             best = Some((k, fitted, bic));
         }
     }
-    let (k, mut fitted, _) = best.ok_or(FrameworkError::InvalidParam {
+    let (k, fitted, _) = best.ok_or(FrameworkError::InvalidParam {
         name: "select_k",
         value: lo as f64,
         reason: "no candidate K fits the shortest demonstration",
     })?;
-    for (i, (f, d)) in fitted.iter_mut().zip(datasets).enumerate() {
-        for (j, (g, demo)) in f.gmms.iter_mut().zip(&d.demos).enumerate() {
-            *g = refit(params.gmr_refit, g.clone(), &demo.samples).map_err(|source| {
-                FrameworkError::Gmm {
-                    dataset: i,
-                    demo: j,
-                    source,
-                }
-            })?;
-        }
-    }
     Ok((k, fitted, table))
 }
 

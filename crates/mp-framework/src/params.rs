@@ -76,6 +76,32 @@ pub enum ThetaEnd {
     EndPoint,
 }
 
+/// Where each demonstration's components sit in time.
+///
+/// EM fits every demonstration on its own and places the components' time windows (weights,
+/// time means and variances) a little differently in each, so the other entries of Θ move with
+/// the partition as well as with the task, and a GP's average of two Θs is not the average of
+/// their paths. A shared partition fixes the windows once for the library: every
+/// demonstration's responsibilities `h_k(t)` are the same, its retrieved path is linear in its
+/// Θ, and what varies across Θ is what varies with the task (and noise).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum TimePartition {
+    /// Each demonstration keeps its own EM windows, which the experts then predict like every
+    /// other entry (the paper, and [`LibraryParams::new`]'s choice: better on three of the
+    /// harness's five scenarios, docs/results.md).
+    #[default]
+    PerDemo,
+    /// The windows are the mean of EM's over the library's demonstrations (component by
+    /// component, sorted by time); each demonstration's outputs are then re-estimated on them
+    /// ([`mp_gmm::Gmm::on_partition`], the M-step with those responsibilities) before
+    /// [`GmrRefit`]. Frozen at training: [`Library::add_dataset`](crate::Library::add_dataset)
+    /// encodes on the same windows. Needs [`CovarianceEncoding::Regression`], in which the
+    /// windows are entries of their own (so every expert predicts them exactly and the fused
+    /// mixture keeps them). Measured better on some scenarios, worse on others
+    /// (docs/results.md).
+    Shared,
+}
+
 /// How the GP experts cover the entries of Θ.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub enum GpStructure {
@@ -310,6 +336,9 @@ pub struct LibraryParams {
     /// What Θ stores for the last component's mean (default [`ThetaEnd::EndPoint`]; the
     /// paper's is [`ThetaEnd::ComponentMean`]).
     pub theta_end: ThetaEnd,
+    /// Whose time windows the components use (default and the paper's:
+    /// [`TimePartition::PerDemo`]).
+    pub time_partition: TimePartition,
     /// GP settings.
     pub gp: GpSettings,
     /// Per-expert or shared hyperparameters (default [`HyperMode::Shared`]; the paper's is
@@ -360,6 +389,7 @@ impl Default for LibraryParams {
             gmm_tol: 1e-3,
             gmr_refit: GmrRefit::AnchorEnd,
             theta_end: ThetaEnd::EndPoint,
+            time_partition: TimePartition::PerDemo,
             gp: GpSettings::default(),
             hyper_mode: HyperMode::Shared,
             prior_variance: 1.0,
@@ -398,6 +428,7 @@ impl LibraryParams {
             frames: FramePolicy::Global,
             gmr_refit: GmrRefit::None,
             theta_end: ThetaEnd::ComponentMean,
+            time_partition: TimePartition::PerDemo,
             gp_structure: GpStructure::Joint,
             mean: MeanFunction::Zero,
             task_scaling: TaskScaling::Raw,
@@ -448,6 +479,15 @@ impl LibraryParams {
         }
         if self.max_shared_fit_experts == 0 {
             return bad("max_shared_fit_experts", 0.0, "must be at least 1");
+        }
+        if self.time_partition == TimePartition::Shared
+            && self.encoding != CovarianceEncoding::Regression
+        {
+            return bad(
+                "time_partition",
+                1.0,
+                "shared time windows need CovarianceEncoding::Regression (with the matrix logarithm or Cholesky factor of the joint covariance, the decoded windows' variances mix with the spatial entries and the windows are not kept)",
+            );
         }
         if !(self.prior_variance.is_finite() && self.prior_variance > 0.0) {
             return bad(

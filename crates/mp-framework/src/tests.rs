@@ -9,9 +9,10 @@ use crate::{
     LibraryParams, PredictOptions, Standardisation, ThetaCodec, TimeGrid,
 };
 
-const ENCODINGS: [CovarianceEncoding; 2] = [
+const ENCODINGS: [CovarianceEncoding; 3] = [
     CovarianceEncoding::MatrixLog,
     CovarianceEncoding::LogCholesky,
+    CovarianceEncoding::Regression,
 ];
 
 fn example_gmm() -> Gmm {
@@ -91,9 +92,9 @@ proptest! {
     #[test]
     fn decode_of_any_finite_vector_is_a_valid_gmm(
         theta in prop::collection::vec(-30.0..30.0f64, 3 * 10),
-        log_cholesky in any::<bool>(),
+        which in 0..3usize,
     ) {
-        let enc = if log_cholesky { CovarianceEncoding::LogCholesky } else { CovarianceEncoding::MatrixLog };
+        let enc = ENCODINGS[which];
         let codec = ThetaCodec::new(3, 3, enc);
         let (gmm, _) = codec.decode(&theta).unwrap();
         let s: f64 = gmm.weights().iter().sum();
@@ -1120,4 +1121,115 @@ fn end_point_in_theta_round_trips_exactly() {
         .predict(&[0.3, 0.1], &PredictOptions::default())
         .unwrap();
     assert!(pred.trajectory.mean.iter().all(|v| v.is_finite()));
+}
+
+/// With [`crate::TimePartition::Shared`] the library stores one set of time windows, the mean
+/// of EM's (sorted by time) over all demonstrations; every demonstration's Θ then has the same
+/// time entries, so the fused mixture at any task carries exactly those windows; an added
+/// dataset is encoded on them; a file that drops or mismatches them is refused; and per-demo
+/// windows (the default) store none.
+#[test]
+fn shared_time_windows_are_the_mean_of_ems_and_frozen() {
+    let sets = toy_datasets(3, 4, 21);
+    let mut p = LibraryParams::new(3);
+    p.gp.n_restarts = 0;
+    p.time_partition = crate::TimePartition::Shared;
+    p.encoding = CovarianceEncoding::Regression;
+    // The windows are kept only in the regression form of Θ's covariances: asked for with the
+    // matrix logarithm, training refuses.
+    let mut matrix_log = p.clone();
+    matrix_log.encoding = CovarianceEncoding::MatrixLog;
+    assert!(matches!(
+        Library::train(&matrix_log, &sets[..2]),
+        Err(FrameworkError::InvalidParam {
+            name: "time_partition",
+            ..
+        })
+    ));
+    let mut lib = Library::train(&p, &sets[..2]).unwrap();
+    let part = lib.partition.clone().expect("shared windows are stored");
+    // The mean of EM's time marginals, recomputed here from plain EM.
+    let em: Vec<Gmm> = sets[..2]
+        .iter()
+        .flat_map(|d| &d.demos)
+        .map(|d| {
+            let mut g = mp_gmm::GmmParams::new(3)
+                .init(mp_gmm::Init::TimeBins { dim: 0 })
+                .fit(&d.samples)
+                .unwrap()
+                .into_gmm();
+            g.sort_components_by(0).unwrap();
+            g
+        })
+        .collect();
+    let n = em.len() as f64;
+    for k in 0..3 {
+        let mean_t: f64 = em.iter().map(|g| g.components()[k].mean()[0]).sum::<f64>() / n;
+        let var_t: f64 = em
+            .iter()
+            .map(|g| g.components()[k].cov()[(0, 0)])
+            .sum::<f64>()
+            / n;
+        let w: f64 = em.iter().map(|g| g.weights()[k]).sum::<f64>() / n;
+        assert!((part.components()[k].mean()[0] - mean_t).abs() < 1e-12);
+        assert!((part.components()[k].cov()[(0, 0)] - var_t).abs() < 1e-12);
+        assert!((part.weights()[k] - w).abs() < 1e-12);
+    }
+    let windows = |g: &Gmm| -> Vec<f64> {
+        g.components()
+            .iter()
+            .zip(g.weights())
+            .flat_map(|(c, w)| [*w, c.mean()[0], c.cov()[(0, 0)]])
+            .collect()
+    };
+    let want = windows(&part);
+    let opts = PredictOptions::new(FusionRule::Bcm);
+    for q in [[0.1, 0.2], [0.9, -0.4], [3.0, 2.0]] {
+        let got = windows(&lib.predict(&q, &opts).unwrap().gmm);
+        for (a, b) in got.iter().zip(&want) {
+            assert!(
+                (a - b).abs() < 1e-9 * (1.0 + b.abs()),
+                "{got:?} vs {want:?}"
+            );
+        }
+    }
+    // Added datasets reuse the frozen windows.
+    lib.add_dataset(&sets[2]).unwrap();
+    assert_eq!(lib.partition.as_ref(), Some(&part));
+    let (new_gmm, _) = lib
+        .predict_expert(2, &[1.0, 0.0], &TimeGrid::Uniform { n_steps: 5 })
+        .unwrap();
+    for g in [new_gmm, lib.predict(&[1.0, 0.0], &opts).unwrap().gmm] {
+        for (a, b) in windows(&g).iter().zip(&want) {
+            assert!((a - b).abs() < 1e-9 * (1.0 + b.abs()));
+        }
+    }
+    // Files: round trip, and dropped or mismatched windows are refused.
+    let json = serde_json::to_value(&lib).unwrap();
+    assert_eq!(
+        serde_json::from_value::<Library>(json.clone()).unwrap(),
+        lib
+    );
+    let mut v = json.clone();
+    v["partition"] = serde_json::Value::Null;
+    let e = serde_json::from_value::<Library>(v)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("time partition"), "{e}");
+    let mut v = json;
+    v["params"]["time_partition"] = serde_json::json!("PerDemo");
+    let e = serde_json::from_value::<Library>(v)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("time partition"), "{e}");
+    // The default keeps each demonstration's own windows and stores none.
+    let mut own = p.clone();
+    own.time_partition = crate::TimePartition::PerDemo;
+    let own = Library::train(&own, &sets[..2]).unwrap();
+    assert!(own.partition.is_none());
+    assert_ne!(
+        windows(&own.predict(&[0.1, 0.2], &opts).unwrap().gmm),
+        want,
+        "per-demo windows are predicted, not fixed"
+    );
 }

@@ -21,6 +21,15 @@ pub enum CovarianceEncoding {
     /// lower triangle raw. Cheaper (no eigen-decomposition), but depends on the order of the
     /// variables.
     LogCholesky,
+    /// The regression form of a `[t, x]` component (input: the first variable): `ln Σ^tt`, the
+    /// regression matrix `A = Σ^xt (Σ^tt)⁻¹` raw, and the matrix logarithm of the conditional
+    /// covariance `Σ̂ = Σ^xx − A Σ^tx` (as [`CovarianceEncoding::MatrixLog`]); decoded as
+    /// `Σ^xt = A Σ^tt`, `Σ^xx = Σ̂ + A Σ^tt Aᵀ`, SPD for any vector. The time window
+    /// (`π`, `μ^t`, `Σ^tt`) is then a set of entries of its own, and GMR's mean path is linear in
+    /// the other ones (means and slopes); with shared time windows
+    /// ([`TimePartition::Shared`](crate::TimePartition::Shared)) the fused mixture keeps the
+    /// windows exactly and an average of Θs retrieves the average of their paths.
+    Regression,
 }
 
 /// Exponents are clamped into `±LOG_CLAMP` when decoding (e^40 ≈ 2·10¹⁷).
@@ -123,6 +132,18 @@ impl ThetaCodec {
                     let l = comp.cholesky_l();
                     push_lower(&mut theta, &l, d, 1.0, true);
                 }
+                CovarianceEncoding::Regression => {
+                    let stt = cov[(0, 0)];
+                    theta.push(stt.max(f64::MIN_POSITIVE).ln());
+                    let a: Vec<f64> = (1..d).map(|i| cov[(i, 0)] / stt).collect();
+                    theta.extend_from_slice(&a);
+                    let cond = DMatrix::from_fn(d - 1, d - 1, |i, j| {
+                        cov[(i + 1, j + 1)] - a[i] * stt * a[j]
+                    });
+                    let eig = SymmetricEigen::new((&cond + cond.transpose()) * 0.5);
+                    let logm = spectral_map(&eig, |l| l.max(f64::MIN_POSITIVE).ln());
+                    push_lower(&mut theta, &logm, d - 1, std::f64::consts::SQRT_2, false);
+                }
             }
         }
         Ok(theta)
@@ -158,45 +179,33 @@ impl ThetaCodec {
             let mean = DVector::from_column_slice(&block[1..1 + d]);
             let tri = &block[1 + d..];
             let cov = match self.encoding {
-                CovarianceEncoding::MatrixLog => {
-                    let s = read_lower(tri, d, 1.0 / std::f64::consts::SQRT_2, false);
-                    let eig = SymmetricEigen::new(s);
-                    let top = eig
-                        .eigenvalues
-                        .iter()
-                        .copied()
-                        .fold(f64::NEG_INFINITY, f64::max);
-                    let top = top.clamp(-LOG_CLAMP, LOG_CLAMP);
-                    let floor = top + MIN_EIG_RATIO.ln();
-                    let mut eig = eig;
-                    for l in eig.eigenvalues.iter_mut() {
-                        let v = clamp_log(*l, &mut n_clamped);
-                        if v < floor {
-                            n_clamped += 1;
+                CovarianceEncoding::MatrixLog => exp_sym(tri, d, &mut n_clamped),
+                CovarianceEncoding::Regression => {
+                    let stt = clamp_log(tri[0], &mut n_clamped).exp();
+                    let a = DVector::from_column_slice(&tri[1..d]);
+                    let cond = exp_sym(&tri[d..], d - 1, &mut n_clamped);
+                    let sxx = cond + &a * a.transpose() * stt;
+                    let mut cov = DMatrix::zeros(d, d);
+                    cov[(0, 0)] = stt;
+                    for i in 1..d {
+                        cov[(i, 0)] = a[i - 1] * stt;
+                        cov[(0, i)] = a[i - 1] * stt;
+                        for j in 1..d {
+                            cov[(i, j)] = sxx[(i - 1, j - 1)];
                         }
-                        *l = v.max(floor);
                     }
-                    spectral_map(&eig, f64::exp)
+                    // SPD in exact arithmetic; for extreme slopes the conditional part can sink
+                    // below round-off of `A Σ^tt Aᵀ`: floor the spectrum as for LogCholesky.
+                    floor_spectrum(cov, &mut n_clamped)
                 }
                 CovarianceEncoding::LogCholesky => {
                     let mut l = read_lower(tri, d, 1.0, true);
                     for i in 0..d {
                         l[(i, i)] = clamp_log(l[(i, i)], &mut n_clamped).exp();
                     }
-                    let sigma = &l * l.transpose();
                     // Floor the spectrum as for MatrixLog: L Lᵀ is SPD in exact arithmetic but
                     // can be numerically singular for extreme off-diagonals.
-                    let eig = SymmetricEigen::new(sigma.clone());
-                    let top = eig.eigenvalues.iter().copied().fold(0.0, f64::max);
-                    let floor = top * MIN_EIG_RATIO;
-                    if eig.eigenvalues.iter().any(|&v| v < floor) {
-                        n_clamped += 1;
-                        let mut eig = eig;
-                        eig.eigenvalues.iter_mut().for_each(|v| *v = v.max(floor));
-                        spectral_map(&eig, |v| v)
-                    } else {
-                        sigma
-                    }
+                    floor_spectrum(&l * l.transpose(), &mut n_clamped)
                 }
             };
             let cov = (&cov + cov.transpose()) * 0.5;
@@ -204,6 +213,45 @@ impl ThetaCodec {
         }
         let gmm = Gmm::new(weights, comps).map_err(FrameworkError::Decode)?;
         Ok((gmm, n_clamped))
+    }
+}
+
+/// `exp` of the symmetric `d × d` matrix stored by [`push_lower`] (off-diagonals × √2), its
+/// log-eigenvalues clamped into ±40 and floored at `ln 10⁻¹²` below the largest (each counted
+/// in `n`).
+fn exp_sym(tri: &[f64], d: usize, n: &mut usize) -> DMatrix<f64> {
+    let s = read_lower(tri, d, 1.0 / std::f64::consts::SQRT_2, false);
+    let mut eig = SymmetricEigen::new(s);
+    let top = eig
+        .eigenvalues
+        .iter()
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max)
+        .clamp(-LOG_CLAMP, LOG_CLAMP);
+    let floor = top + MIN_EIG_RATIO.ln();
+    for l in eig.eigenvalues.iter_mut() {
+        let v = clamp_log(*l, n);
+        if v < floor {
+            *n += 1;
+        }
+        *l = v.max(floor);
+    }
+    spectral_map(&eig, f64::exp)
+}
+
+/// `sigma` with its eigenvalues floored at 10⁻¹² times the largest (one clamp counted in `n`
+/// if any was), unchanged if none is below.
+fn floor_spectrum(sigma: DMatrix<f64>, n: &mut usize) -> DMatrix<f64> {
+    let eig = SymmetricEigen::new(sigma.clone());
+    let top = eig.eigenvalues.iter().copied().fold(0.0, f64::max);
+    let floor = top * MIN_EIG_RATIO;
+    if eig.eigenvalues.iter().any(|&v| v < floor) {
+        *n += 1;
+        let mut eig = eig;
+        eig.eigenvalues.iter_mut().for_each(|v| *v = v.max(floor));
+        spectral_map(&eig, |v| v)
+    } else {
+        sigma
     }
 }
 

@@ -318,5 +318,6 @@ pub(crate) fn pack_rows(data: &DMatrix<f64>, dim: Option<usize>) -> Result<Vec<f
     Ok(linalg::to_row_major(data))
 }
 
+mod partition;
 #[cfg(test)]
 mod tests;

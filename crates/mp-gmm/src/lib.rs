@@ -5,7 +5,9 @@
 //!   normalised `√((2π)ᴰ|Σ|)`), sampling, marginals, conditioning ([`Conditional`]: regression
 //!   matrix `Σ_OI Σ_I⁻¹` and covariance `Σ_O − Σ_OI Σ_I⁻¹ Σ_IO`), products of Gaussians.
 //! - [`Gmm`]: weights and components; log-likelihood, BIC/AIC, responsibilities (log space),
-//!   ordering components by a time mean, and [`Gmm::gmr`].
+//!   ordering components by a time mean, [`Gmm::gmr`], and a mixture on given input windows
+//!   ([`Gmm::on_partition`]: the M-step with the windows' responsibilities; [`Gmm::mean_marginal`]
+//!   averages several mixtures' windows).
 //! - [`GmmParams`] → [`FittedGmm`] with a [`FitReport`]: EM with scikit-learn's defaults
 //!   (`reg_covar = 1e-6`, `tol = 1e-3`, `max_iter = 100`, `n_init = 1`), initialised by
 //!   k-means++, by equal time bins (pbdlib) or from a given mixture; collapsed components are

@@ -221,6 +221,26 @@ pub(crate) fn first_non_finite(m: &DMatrix<f64>) -> Option<(usize, usize, f64)> 
         .map(|p| (p % r, p / r, m[(p % r, p / r)]))
 }
 
+/// [`GmmError::EmptyData`](crate::GmmError::EmptyData) for no rows,
+/// [`GmmError::NonFinite`](crate::GmmError::NonFinite) (naming `what`) for a NaN/inf entry.
+pub(crate) fn check_samples(data: &DMatrix<f64>, what: &'static str) -> crate::Result<()> {
+    if data.nrows() == 0 {
+        return Err(crate::GmmError::EmptyData {
+            n_samples: 0,
+            dim: data.ncols(),
+        });
+    }
+    match first_non_finite(data) {
+        Some((row, col, value)) => Err(crate::GmmError::NonFinite {
+            what,
+            row,
+            col,
+            value,
+        }),
+        None => Ok(()),
+    }
+}
+
 /// First non-finite entry of a slice as `(index, value)`.
 pub(crate) fn first_non_finite_slice(v: &[f64]) -> Option<(usize, f64)> {
     v.iter().position(|x| !x.is_finite()).map(|p| (p, v[p]))

@@ -264,15 +264,9 @@ pub struct TrainArgs {
     /// Output model file.
     #[arg(short, long)]
     pub output: PathBuf,
-    /// GMM components K per demonstration: a number, or `auto` (BIC over the library's
-    /// demonstrations, K in 2..=10; the choice is printed).
-    #[arg(short = 'k', long, default_value = "3", value_parser = parse_components)]
-    pub components: Components,
-    /// Modelling preset: `default` (Θ in task frames, one GP per Θ entry with library-shared
-    /// hyperparameters, linear basis, standardised task space) or `paper` (the paper's
-    /// framework as written: raw Θ, one GP per expert, per-expert hyperparameters).
-    #[arg(long, value_enum, default_value = "default")]
-    pub preset: PresetArg,
+    /// The modelling choices.
+    #[command(flatten)]
+    pub model: ModelArgs,
     /// Worker threads (0 = all cores); results do not depend on it.
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
@@ -283,6 +277,25 @@ pub struct TrainArgs {
     /// `paper`).
     #[arg(long, value_enum)]
     pub hyper: Option<HyperArg>,
+    /// Also train GRBCM's communication expert (half the demonstrations, at most 8, drawn with
+    /// `--seed`) and the augmented experts, so that `predict --fusion grbcm` can run (needs at
+    /// least 4 demonstrations).
+    #[arg(long)]
+    pub grbcm: bool,
+}
+
+/// The modelling choices of `mpfuse train` and `mpfuse evaluate`.
+#[derive(Args, Debug)]
+pub struct ModelArgs {
+    /// GMM components K per demonstration: a number, or `auto` (BIC over the library's
+    /// demonstrations, K in 2..=10; the choice is printed).
+    #[arg(short = 'k', long, default_value = "3", value_parser = parse_components)]
+    pub components: Components,
+    /// Modelling preset: `default` (Θ in task frames, one GP per Θ entry with library-shared
+    /// hyperparameters, linear basis, standardised task space) or `paper` (the paper's
+    /// framework as written: raw Θ, one GP per expert, per-expert hyperparameters).
+    #[arg(long, value_enum, default_value = "default")]
+    pub preset: PresetArg,
     /// How each demonstration's GMM is refitted to its path after EM (default: the preset's;
     /// `end` for `default`, `none` for `paper`): least-squares GMR means and slopes with the
     /// last sample retrieved exactly.
@@ -293,11 +306,12 @@ pub struct TrainArgs {
     /// then predict directly, or the component's mean.
     #[arg(long, value_enum)]
     pub theta_end: Option<ThetaEndArg>,
-    /// Also train GRBCM's communication expert (half the demonstrations, at most 8, drawn with
-    /// `--seed`) and the augmented experts, so that `predict --fusion grbcm` can run (needs at
-    /// least 4 demonstrations).
-    #[arg(long)]
-    pub grbcm: bool,
+    /// Whose time windows the components use (default `per-demo`, also the paper's): each
+    /// demonstration's own EM windows, or one set averaged over the library on which every
+    /// demonstration is re-estimated (`shared`; Θ then stores the covariances in regression
+    /// form, time variance, slopes and conditional covariance, so that the windows are kept).
+    #[arg(long, value_enum)]
+    pub time_windows: Option<TimeWindowsArg>,
 }
 
 /// `-k`: a fixed number of components or `auto`.
@@ -344,6 +358,15 @@ pub enum ThetaEndArg {
     ComponentMean,
     /// The retrieved end point, in the last component's frame.
     EndPoint,
+}
+
+/// `--time-windows` (mp-framework's `TimePartition`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum TimeWindowsArg {
+    /// Each demonstration's own EM windows (the paper).
+    PerDemo,
+    /// The library's mean windows, every demonstration re-estimated on them.
+    Shared,
 }
 
 /// `--preset`.
@@ -663,18 +686,9 @@ pub struct EvaluateArgs {
     /// expert trained in every fold when the library has at least 4 demonstrations].
     #[arg(long, value_enum, value_delimiter = ',')]
     pub fusion: Option<Vec<FusionArg>>,
-    /// GMM components K per demonstration: a number, or `auto` (BIC in 2..=10, in every fold).
-    #[arg(short = 'k', long, default_value = "3", value_parser = parse_components)]
-    pub components: Components,
-    /// Modelling preset (as `mpfuse train`).
-    #[arg(long, value_enum, default_value = "default")]
-    pub preset: PresetArg,
-    /// GMR refit after EM (as `mpfuse train`).
-    #[arg(long, value_enum)]
-    pub gmr_refit: Option<RefitArg>,
-    /// What Θ stores for the last component (as `mpfuse train`).
-    #[arg(long, value_enum)]
-    pub theta_end: Option<ThetaEndArg>,
+    /// The modelling choices (as `mpfuse train`; with `-k auto`, BIC runs in every fold).
+    #[command(flatten)]
+    pub model: ModelArgs,
     /// RNG seed of every fold.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,

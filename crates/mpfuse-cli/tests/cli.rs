@@ -23,7 +23,7 @@ fn train_predict_check_export() {
 
     let info = ok(&["inspect", &model, "--json"]).json();
     assert_eq!(info["kind"], "library");
-    assert_eq!(info["format_version"], 3);
+    assert_eq!(info["format_version"], 4);
     assert_eq!(info["summary"]["n_experts"], 3);
     assert_eq!(info["summary"]["task_dim"], 4);
     assert_eq!(info["summary"]["gmr_refit"], "AnchorEnd");
@@ -645,16 +645,16 @@ fn bad_model_files_are_model_errors() {
 
     let newer = p(&dir, "newer.mpf");
     let mut n = bytes.clone();
-    n[8] = 4;
+    n[8] = 5;
     std::fs::write(&newer, &n).unwrap();
     fails(
         &["predict", &newer, task[0], task[1]],
         4,
-        "format version 4 is newer",
+        "format version 5 is newer",
     );
     // Libraries of the previous formats (version 1, before task frames and per-entry experts;
-    // version 2, before the GMR refit).
-    for v in [1u8, 2] {
+    // version 2, before the GMR refit; version 3, before the time windows).
+    for v in [1u8, 2, 3] {
         let older = p(&dir, "older.mpf");
         let mut o = bytes.clone();
         o[8] = v;
@@ -1310,5 +1310,44 @@ fn suggest_ranks_uncertain_task_vectors_inside_the_box() {
         &["suggest", &model, "--within", "0:1,0:1,0:0.1,0:0.1"],
         3,
         "unit",
+    );
+}
+
+/// `--time-windows shared` trains on the library's mean windows (reported by `train` and
+/// `inspect`, and stored: the model predicts), and changes the prediction.
+#[test]
+fn shared_time_windows_are_a_train_choice() {
+    let dir = tmp();
+    let model = p(&dir, "shared.mpf");
+    let out = ok(&[
+        "train",
+        &manifest(),
+        "-o",
+        &model,
+        "--seed",
+        "7",
+        "--time-windows",
+        "shared",
+    ]);
+    assert!(
+        out.stdout.contains("time windows: Shared"),
+        "{}",
+        out.stdout
+    );
+    let info = ok(&["inspect", &model, "--json"]).json();
+    assert_eq!(info["summary"]["time_partition"], "Shared");
+    let own = p(&dir, "own.mpf");
+    ok(&["train", &manifest(), "-o", &own, "--seed", "7"]);
+    let info = ok(&["inspect", &own, "--json"]).json();
+    assert_eq!(info["summary"]["time_partition"], "PerDemo");
+    let end = |m: &str| {
+        let v = ok(&["predict", m, "--task", "0.38,-0.24,1,0", "--json"]).json();
+        v["trajectory"]["mean"].clone()
+    };
+    assert_ne!(end(&model), end(&own));
+    fails(
+        &["train", &manifest(), "-o", &model, "--time-windows", "some"],
+        2,
+        "invalid value 'some'",
     );
 }

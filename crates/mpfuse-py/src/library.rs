@@ -90,6 +90,7 @@ fn kwargs(
     communication: Option<&Bound<'_, PyAny>>,
     gmr_refit: Option<String>,
     theta_end: Option<String>,
+    time_windows: Option<String>,
 ) -> PyResult<TrainKwargs> {
     Ok(TrainKwargs {
         n_components,
@@ -101,6 +102,7 @@ fn kwargs(
         communication: communication_of(communication)?,
         gmr_refit: gmr_refit.unwrap_or_else(|| "preset".into()),
         theta_end: theta_end.unwrap_or_else(|| "preset".into()),
+        time_windows: time_windows.unwrap_or_else(|| "preset".into()),
     })
 }
 
@@ -265,7 +267,7 @@ impl NativeLibrary {
 impl NativeLibrary {
     /// Trains a library on `datasets`: a list of `(name, [(samples, task), ...])`.
     #[staticmethod]
-    #[pyo3(signature = (datasets, n_components, preset, hyper, kernel, seed, n_threads, communication=None, columns=None, task_names=None, name=None, gmr_refit=None, theta_end=None))]
+    #[pyo3(signature = (datasets, n_components, preset, hyper, kernel, seed, n_threads, communication=None, columns=None, task_names=None, name=None, gmr_refit=None, theta_end=None, time_windows=None))]
     #[allow(clippy::too_many_arguments)]
     fn train(
         py: Python<'_>,
@@ -282,6 +284,7 @@ impl NativeLibrary {
         name: Option<String>,
         gmr_refit: Option<String>,
         theta_end: Option<String>,
+        time_windows: Option<String>,
     ) -> PyResult<NativeLibrary> {
         let kw = kwargs(
             n_components,
@@ -293,6 +296,7 @@ impl NativeLibrary {
             communication,
             gmr_refit,
             theta_end,
+            time_windows,
         )?;
         let sets: Vec<Dataset> = datasets.iter().map(|(_, d)| dataset_of(d)).collect();
         let dim = datasets
@@ -340,7 +344,7 @@ impl NativeLibrary {
 
     /// Trains a library on a manifest's demonstrations (as `mpfuse train`).
     #[staticmethod]
-    #[pyo3(signature = (path, n_components, preset, hyper, kernel, seed, n_threads, communication=None, gmr_refit=None, theta_end=None))]
+    #[pyo3(signature = (path, n_components, preset, hyper, kernel, seed, n_threads, communication=None, gmr_refit=None, theta_end=None, time_windows=None))]
     #[allow(clippy::too_many_arguments)]
     fn from_manifest(
         py: Python<'_>,
@@ -354,6 +358,7 @@ impl NativeLibrary {
         communication: Option<&Bound<'_, PyAny>>,
         gmr_refit: Option<String>,
         theta_end: Option<String>,
+        time_windows: Option<String>,
     ) -> PyResult<NativeLibrary> {
         let kw = kwargs(
             n_components,
@@ -365,6 +370,7 @@ impl NativeLibrary {
             communication,
             gmr_refit,
             theta_end,
+            time_windows,
         )?;
         run(py, Context::Input, move || {
             let manifest = Manifest::load(&path)?;

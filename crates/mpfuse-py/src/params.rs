@@ -2,7 +2,10 @@
 //! `LibraryParams` fields (frames, GP structure, presets) need a change here only.
 
 use mpfuse::MpfuseError;
-use mpfuse::framework::{CommunicationParams, GmrRefit, HyperMode, LibraryParams, ThetaEnd};
+use mpfuse::framework::{
+    CommunicationParams, CovarianceEncoding, GmrRefit, HyperMode, LibraryParams, ThetaEnd,
+    TimePartition,
+};
 
 use crate::errors::input;
 use crate::gp::kernel_of;
@@ -32,6 +35,8 @@ pub(crate) struct TrainKwargs {
     pub gmr_refit: String,
     /// `"preset"`, `"component_mean"`, `"end_point"` (`ThetaEnd`).
     pub theta_end: String,
+    /// `"preset"`, `"per_demo"`, `"shared"` (`TimePartition`).
+    pub time_windows: String,
 }
 
 /// The `LibraryParams` for `kw`, for a library of `n_demos` demonstrations in total.
@@ -86,6 +91,20 @@ pub(crate) fn library_params(
             )));
         }
     };
+    match kw.time_windows.as_str() {
+        "preset" => {}
+        "per_demo" => p.time_partition = TimePartition::PerDemo,
+        // As the CLI: shared windows are kept only in the regression form of the covariances.
+        "shared" => {
+            p.time_partition = TimePartition::Shared;
+            p.encoding = CovarianceEncoding::Regression;
+        }
+        other => {
+            return Err(input(format!(
+                "time_windows must be \"preset\", \"per_demo\" or \"shared\", got {other:?}"
+            )));
+        }
+    }
     p.gp.kernel = kernel_of(&kw.kernel)?;
     p.communication = match kw.communication {
         None => None,

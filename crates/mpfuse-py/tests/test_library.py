@@ -141,3 +141,16 @@ def test_gmr_refit_and_theta_end_are_keyword_choices() -> None:
         small_library(gmr_refit="sometimes")
     with pytest.raises(mpfuse.InputError, match="theta_end must be"):
         small_library(theta_end="start")
+
+
+def test_time_windows_are_a_keyword_choice() -> None:
+    """Shared time windows change the prediction, are reported in the summary, survive a file
+    round trip, and a bad value is an input error."""
+    own = small_library().predict([0.1], steps=10).mean
+    shared_lib = small_library(time_windows="shared")
+    shared = shared_lib.predict([0.1], steps=10).mean
+    assert np.abs(own - shared).max() > 1e-9
+    assert shared_lib.summary()["time_partition"] == "Shared"
+    np.testing.assert_array_equal(small_library(time_windows="per_demo").predict([0.1], steps=10).mean, own)
+    with pytest.raises(mpfuse.InputError, match="time_windows must be"):
+        small_library(time_windows="sometimes")

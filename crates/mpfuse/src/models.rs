@@ -719,6 +719,7 @@ impl LibraryModel {
             "task_scaling": lib.params().task_scaling,
             "gmr_refit": lib.params().gmr_refit,
             "theta_end": lib.params().theta_end,
+            "time_partition": lib.params().time_partition,
             "end_time": lib.end_time(),
             "columns": self.meta.columns,
             "task_dim": self.meta.task_dim,

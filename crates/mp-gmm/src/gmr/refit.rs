@@ -72,20 +72,7 @@ impl Gmr {
                 got: d,
             });
         }
-        if n == 0 {
-            return Err(GmmError::EmptyData {
-                n_samples: 0,
-                dim: d,
-            });
-        }
-        if let Some((row, col, value)) = linalg::first_non_finite(data) {
-            return Err(GmmError::NonFinite {
-                what: "refit data",
-                row,
-                col,
-                value,
-            });
-        }
+        linalg::check_samples(data, "refit data")?;
         if let Some(&a) = anchors.iter().find(|&&a| a >= n) {
             return Err(GmmError::BadParam {
                 name: "anchor",

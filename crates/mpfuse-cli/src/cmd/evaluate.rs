@@ -22,7 +22,7 @@ pub fn evaluate(a: &EvaluateArgs, json: bool) -> CliResult<ExitCode> {
     let manifest = Manifest::load(&a.manifest)?;
     let data = EvalData::from_manifest(&manifest)?;
     let n_demos = data.n_demos();
-    let mut params = library_params(a.preset, a.components, a.gmr_refit, a.theta_end);
+    let mut params = library_params(&a.model);
     // A communication expert (as `mpfuse train --grbcm`) when there are demonstrations to spare,
     // so that GRBCM is scored too.
     if n_demos >= 4 {
@@ -78,7 +78,7 @@ pub fn evaluate(a: &EvaluateArgs, json: bool) -> CliResult<ExitCode> {
         let mut doc = serde_json::to_value(&ev).unwrap_or_default();
         if let Some(m) = doc.as_object_mut() {
             m.insert("manifest".into(), a.manifest.display().to_string().into());
-            m.insert("preset".into(), preset_name(a.preset).into());
+            m.insert("preset".into(), preset_name(a.model.preset).into());
         }
         print_json(&doc);
     } else {
@@ -128,7 +128,7 @@ fn print_table(ev: &Evaluation, a: &EvaluateArgs, n_demos: usize) {
             .map_or_else(|| a.manifest.display().to_string(), |n| format!("`{n}`")),
         ev.folds.len(),
         ev.datasets.len(),
-        preset_name(a.preset),
+        preset_name(a.model.preset),
         ev.seed,
     );
     outln!(

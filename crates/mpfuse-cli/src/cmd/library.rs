@@ -29,7 +29,7 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
     });
     let manifest = Manifest::load(&a.manifest)?;
     let n_demos: usize = manifest.datasets.iter().map(|d| d.demos.len()).sum();
-    let mut params = library_params(a.preset, a.components, a.gmr_refit, a.theta_end);
+    let mut params = library_params(&a.model);
     let k = params.n_components;
     params.seed = a.seed;
     params.n_threads = a.threads;
@@ -99,10 +99,11 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
             "n_demos": n_demos,
             "n_components": k_chosen,
             "k_selection": report.k_selection,
-            "preset": format!("{:?}", a.preset).to_lowercase(),
+            "preset": format!("{:?}", a.model.preset).to_lowercase(),
             "frames": lib.frames().per_component,
             "gmr_refit": lib.params().gmr_refit,
             "theta_end": lib.params().theta_end,
+            "time_partition": lib.params().time_partition,
             "end_time": lib.end_time(),
             "datasets": model.meta.datasets,
             "log_marginal_likelihood": report.log_marginal_likelihood,
@@ -122,7 +123,7 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
         outln!(
             "trained {} experts on {n_demos} demonstrations (K = {k_chosen}, preset {}) → {}",
             model.library.n_experts(),
-            format!("{:?}", a.preset).to_lowercase(),
+            format!("{:?}", a.model.preset).to_lowercase(),
             a.output.display()
         );
         if !report.k_selection.is_empty() {
@@ -138,7 +139,8 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
         }
         outln!("  components' frames: {:?}", lib.frames().per_component);
         outln!(
-            "  GMR refit: {:?}; Θ's last component: {}",
+            "  time windows: {:?}; GMR refit: {:?}; Θ's last component: {}",
+            lib.params().time_partition,
             lib.params().gmr_refit,
             match lib.end_time() {
                 Some(t) => format!("the retrieved end point at t = {t}"),

@@ -12,12 +12,15 @@ mod yumi;
 use std::path::Path;
 use std::process::ExitCode;
 
-use mpfuse::framework::{CommunicationParams, FusionRule, GmrRefit, LibraryParams, ThetaEnd};
+use mpfuse::framework::{
+    CommunicationParams, CovarianceEncoding, FusionRule, GmrRefit, LibraryParams, ThetaEnd,
+    TimePartition,
+};
 use mpfuse::io::{RapidOptions, Trajectory};
 
 use crate::cli::{
-    Cli, Cmd, Components, FusionArg, GmmCmd, GpCmd, PresetArg, RapidArgs, RefitArg, ThetaEndArg,
-    TpgmmCmd, TrajFormat, YumiCmd,
+    Cli, Cmd, Components, FusionArg, GmmCmd, GpCmd, ModelArgs, PresetArg, RapidArgs, RefitArg,
+    ThetaEndArg, TimeWindowsArg, TpgmmCmd, TrajFormat, YumiCmd,
 };
 use crate::out::{CliError, CliResult, print_json, write_output};
 
@@ -25,12 +28,14 @@ use crate::out::{CliError, CliResult, print_json, write_output};
 const MAX_COMMUNICATION_DEMOS: usize = 8;
 
 /// The library parameters of `--preset` and `-k` (`auto`: K by BIC in `2..=10`, starting at 3).
-fn library_params(
-    preset: PresetArg,
-    components: Components,
-    refit: Option<RefitArg>,
-    theta_end: Option<ThetaEndArg>,
-) -> LibraryParams {
+fn library_params(m: &ModelArgs) -> LibraryParams {
+    let ModelArgs {
+        components,
+        preset,
+        gmr_refit: refit,
+        theta_end,
+        time_windows,
+    } = *m;
     let k = match components {
         Components::Fixed(k) => k,
         Components::Auto => 3,
@@ -56,6 +61,15 @@ fn library_params(
             ThetaEndArg::ComponentMean => ThetaEnd::ComponentMean,
             ThetaEndArg::EndPoint => ThetaEnd::EndPoint,
         };
+    }
+    match time_windows {
+        None => {}
+        Some(TimeWindowsArg::PerDemo) => params.time_partition = TimePartition::PerDemo,
+        // Shared windows are kept only in the regression form of the covariances.
+        Some(TimeWindowsArg::Shared) => {
+            params.time_partition = TimePartition::Shared;
+            params.encoding = CovarianceEncoding::Regression;
+        }
     }
     params
 }

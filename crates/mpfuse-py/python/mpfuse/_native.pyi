@@ -94,12 +94,14 @@ class NativeLibrary:
         communication: Any = None, columns: Optional[list[str]] = None,
         task_names: Optional[list[str]] = None, name: Optional[str] = None,
         gmr_refit: Optional[str] = None, theta_end: Optional[str] = None,
+        time_windows: Optional[str] = None,
     ) -> NativeLibrary: ...
     @staticmethod
     def from_manifest(
         path: str, n_components: int, preset: str, hyper: str, kernel: str, seed: int,
         n_threads: int, communication: Any = None,
         gmr_refit: Optional[str] = None, theta_end: Optional[str] = None,
+        time_windows: Optional[str] = None,
     ) -> NativeLibrary: ...
     def predict(
         self, task: list[float], fusion: str, steps: int, band: bool,

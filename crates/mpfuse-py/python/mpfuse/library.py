@@ -214,6 +214,7 @@ class Library:
         name: Optional[str] = None,
         gmr_refit: str = "preset",
         theta_end: str = "preset",
+        time_windows: str = "preset",
     ) -> "Library":
         """Trains a library: per demonstration a K-component GMM by EM, per dataset a GP expert.
 
@@ -239,6 +240,9 @@ class Library:
             slopes, the last sample retrieved exactly), ``"end_means"`` or ``"both_ends"``.
         theta_end : ``"preset"`` (``"end_point"`` for ``"default"``, ``"component_mean"`` for
             ``"paper"``): what Θ stores for the last component.
+        time_windows : ``"preset"`` (``"per_demo"`` for both presets) or ``"shared"``: each
+            demonstration's own EM time windows, or the library's mean windows with every
+            demonstration re-estimated on them.
         """
         if isinstance(datasets, Dataset):
             datasets = [datasets]
@@ -251,6 +255,7 @@ class Library:
             name,
             gmr_refit=str(gmr_refit),
             theta_end=str(theta_end),
+            time_windows=str(time_windows),
         )
         return cls(native)
 
@@ -268,6 +273,7 @@ class Library:
         communication: Union[None, str, int] = "auto",
         gmr_refit: str = "preset",
         theta_end: str = "preset",
+        time_windows: str = "preset",
     ) -> "Library":
         """Trains on a library manifest (TOML or JSON), exactly as ``mpfuse train`` does with
         the same settings (``communication="auto"`` is ``mpfuse train --grbcm``, ``None`` plain
@@ -277,6 +283,7 @@ class Library:
                 str(path), int(n_components), str(preset), str(hyper), str(kernel),
                 int(seed), int(n_threads), communication,
                 gmr_refit=str(gmr_refit), theta_end=str(theta_end),
+                time_windows=str(time_windows),
             )
         )
 

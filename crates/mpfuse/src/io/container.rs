@@ -29,10 +29,12 @@ pub const MAGIC: [u8; 8] = *b"MPFUSE\x00M";
 /// (issue 12): libraries store frames, per-entry experts and task scaling, and GP
 /// hyperparameters a linear basis. Version 3 (issue 12, GMR refit): library parameters say how
 /// each demonstration's mixture was refitted to its path (`GmrRefit`); GMM, GP and TP-GMM
-/// payloads are unchanged, so their version-2 files still read. Files older than their kind's
+/// payloads are unchanged, so their version-2 files still read. Version 4 (issue 12, shared
+/// time windows): library parameters say whose time windows the components use
+/// (`TimePartition`) and libraries store the shared windows. Files older than their kind's
 /// [`PayloadKind::oldest_readable_version`] are refused with [`ModelFileError::OlderVersion`]
 /// (retrain from the manifest).
-pub const FORMAT_VERSION: u16 = 3;
+pub const FORMAT_VERSION: u16 = 4;
 
 /// The oldest container format version this build reads for any payload kind (libraries need
 /// a newer one: [`PayloadKind::oldest_readable_version`]).
@@ -81,11 +83,12 @@ impl PayloadKind {
         Self::ALL.into_iter().find(|k| k.code() == code)
     }
 
-    /// The oldest container version whose payload of this kind this build reads: 3 for
-    /// libraries (their parameters gained the GMR refit), 2 for the others.
+    /// The oldest container version whose payload of this kind this build reads: 4 for
+    /// libraries (their parameters gained the GMR refit in 3, the time windows in 4), 2 for the
+    /// others.
     pub fn oldest_readable_version(self) -> u16 {
         match self {
-            PayloadKind::Library => 3,
+            PayloadKind::Library => 4,
             PayloadKind::Gmm | PayloadKind::Gp | PayloadKind::TpGmm => OLDEST_READABLE_VERSION,
         }
     }

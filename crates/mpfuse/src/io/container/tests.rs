@@ -26,34 +26,32 @@ impl ModelPayload for LibToy {
     const KIND: PayloadKind = PayloadKind::Library;
 }
 
-/// Libraries written before the GMR refit (version 2) are refused with a typed error that says
-/// to retrain, in binary and in JSON; version 3 reads.
+/// Libraries written before the time windows (version 3) or the GMR refit (version 2) are
+/// refused with a typed error that says to retrain, in binary and in JSON; version 4 reads.
 #[test]
-fn version_2_libraries_are_refused() {
+fn version_2_and_3_libraries_are_refused() {
     let mut bytes = encode(&LibToy(7)).unwrap();
     assert_eq!(decode::<LibToy>(&bytes).unwrap(), LibToy(7));
-    bytes[8..10].copy_from_slice(&2u16.to_le_bytes());
-    let err = decode::<LibToy>(&bytes).unwrap_err();
-    assert_eq!(
-        err,
-        ModelFileError::OlderVersion {
-            found: 2,
-            oldest: 3,
-            supported: 3
-        }
-    );
-    assert!(err.to_string().contains("retrain"), "{err}");
     let text = to_json(&LibToy(7)).unwrap();
-    let old = text.replace("\"mpfuse_format\": 3", "\"mpfuse_format\": 2");
-    assert_ne!(old, text);
-    assert!(matches!(
-        import_json::<LibToy>(&old),
-        Err(ModelFileError::OlderVersion {
-            found: 2,
-            oldest: 3,
-            ..
-        })
-    ));
+    for v in [2u16, 3] {
+        bytes[8..10].copy_from_slice(&v.to_le_bytes());
+        let err = decode::<LibToy>(&bytes).unwrap_err();
+        assert_eq!(
+            err,
+            ModelFileError::OlderVersion {
+                found: v,
+                oldest: 4,
+                supported: 4
+            }
+        );
+        assert!(err.to_string().contains("retrain"), "{err}");
+        let old = text.replace("\"mpfuse_format\": 4", &format!("\"mpfuse_format\": {v}"));
+        assert_ne!(old, text);
+        assert!(matches!(
+            import_json::<LibToy>(&old),
+            Err(ModelFileError::OlderVersion { found, oldest: 4, .. }) if found == v
+        ));
+    }
 }
 
 fn toy() -> Toy {
@@ -94,7 +92,7 @@ fn json_round_trip_and_kind_check() {
         import_json::<Other>(&text),
         Err(ModelFileError::WrongKind { .. })
     ));
-    let newer = text.replace("\"mpfuse_format\": 3", "\"mpfuse_format\": 9");
+    let newer = text.replace("\"mpfuse_format\": 4", "\"mpfuse_format\": 9");
     assert!(matches!(
         import_json::<Toy>(&newer),
         Err(ModelFileError::NewerVersion { found: 9, .. })
@@ -146,8 +144,8 @@ fn newer_and_zero_version() {
     assert_eq!(
         err,
         ModelFileError::NewerVersion {
-            found: 4,
-            supported: 3
+            found: 5,
+            supported: 4
         }
     );
     assert!(err.to_string().contains("newer"));
@@ -160,7 +158,7 @@ fn newer_and_zero_version() {
         ModelFileError::OlderVersion {
             found: 1,
             oldest: 2,
-            supported: 3
+            supported: 4
         }
     );
     assert!(err.to_string().contains("retrain"), "{err}");
