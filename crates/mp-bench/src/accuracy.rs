@@ -307,14 +307,18 @@ pub struct Configuration {
     pub name: String,
     /// The library parameters (`n_components` and `seed` set by [`configurations`]).
     pub params: LibraryParams,
+    /// The committee's fusion rule at prediction (BCM, the paper's, for every row but the
+    /// fusion ablation).
+    pub rule: FusionRule,
 }
 
 /// The ablation: the paper preset ([`LibraryParams::paper`]), then each of the framework's
 /// switches turned on alone, then the default ([`LibraryParams::new`]), the default with `K`
-/// by BIC, the default with each other GMR refit ([`GmrRefit`]) and the default with the frames
-/// combined by a product ([`FramePolicy::Product`]).
+/// by BIC, the default with each other GMR refit ([`GmrRefit`]), the default with the frames
+/// combined by a product ([`FramePolicy::Product`]) and the default fused by gPoE and rBCM.
 pub fn configurations(k: usize, seed: u64) -> Vec<Configuration> {
     let c = |name: &str, p: LibraryParams| Configuration {
+        rule: FusionRule::Bcm,
         name: name.into(),
         params: {
             let mut p = p;
@@ -425,6 +429,14 @@ pub fn configurations(k: usize, seed: u64) -> Vec<Configuration> {
             p.frames = FramePolicy::Product;
             p
         }),
+        Configuration {
+            rule: FusionRule::Gpoe,
+            ..c("default, fused by gPoE", LibraryParams::new(k))
+        },
+        Configuration {
+            rule: FusionRule::Rbcm,
+            ..c("default, fused by rBCM", LibraryParams::new(k))
+        },
     ]
 }
 
@@ -617,8 +629,8 @@ fn traj_of(t: &fw::Trajectory) -> Trajectory {
     }
 }
 
-fn bcm(times: &[f64]) -> PredictOptions {
-    PredictOptions::new(FusionRule::Bcm).with_times(TimeGrid::Given(times.to_vec()))
+fn fused(rule: FusionRule, times: &[f64]) -> PredictOptions {
+    PredictOptions::new(rule).with_times(TimeGrid::Given(times.to_vec()))
 }
 
 /// The probed expert's latent variance relative to its prior (mean over the Θ entries that
@@ -646,7 +658,7 @@ pub fn eval_framework(
     let lib = Library::train(&params, &data).map_err(err)?;
     let train_ms = t0.elapsed().as_secs_f64() * 1e3;
     let predict = |lib: &Library, f: &crate::geom::Frame, times: &[f64]| {
-        lib.predict(&task_vector(s, f, units), &bcm(times))
+        lib.predict(&task_vector(s, f, units), &fused(cfg.rule, times))
             .map_err(err)
     };
     let tests = s
@@ -727,7 +739,10 @@ pub fn unit_change(
         let mut preds = Vec::new();
         for (units, lib) in &libs {
             let p = lib
-                .predict(&task_vector(s, &t.target, *units), &bcm(&t.truth.t))
+                .predict(
+                    &task_vector(s, &t.target, *units),
+                    &fused(cfg.rule, &t.truth.t),
+                )
                 .map_err(err)?;
             preds.push(p.trajectory.mean);
         }
@@ -1370,7 +1385,7 @@ pub fn table(r: &CaseReport) -> crate::table::Table {
     crate::table::Table {
         name: format!("{}_accuracy", c.name.id()),
         caption: format!(
-            "{}: {} datasets, {} demos, {} test frames, K = {}; errors in {unit} against the noise-free truth (RMS over time, end = distance at the last sample), BCM for every framework configuration; centre = {} probes at the exact centre of a dataset's demos (demos' end-point noise {} {unit}); LOO = leave one demonstration out, scored against that demonstration{}",
+            "{}: {} datasets, {} demos, {} test frames, K = {}; errors in {unit} against the noise-free truth (RMS over time, end = distance at the last sample), BCM for every framework configuration but the two fused by gPoE and rBCM; centre = {} probes at the exact centre of a dataset's demos (demos' end-point noise {} {unit}); LOO = leave one demonstration out, scored against that demonstration{}",
             c.name.id(),
             s.datasets.len(),
             s.n_demos(),
