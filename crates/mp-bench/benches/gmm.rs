@@ -154,3 +154,24 @@ mod refit {
         });
     }
 }
+
+mod on_partition {
+    use super::*;
+    use mpfuse::gmm::Gmm;
+
+    /// One demonstration re-estimated on shared time windows (`Gmm::on_partition`, the
+    /// framework's step with `TimePartition::Shared`): 100 samples `[t, x, y]`, K in {3, 5, 8}.
+    #[divan::bench(args = [3, 5, 8], sample_count = 200)]
+    fn n100_d3(bencher: Bencher, k: usize) {
+        let data = trajectory_data(100, k);
+        let gmm = GmmParams::new(k)
+            .init(Init::TimeBins { dim: 0 })
+            .fit(&data)
+            .expect("fit")
+            .into_gmm();
+        let windows = gmm.marginal(&[0]).expect("marginal");
+        bencher.bench_local(|| {
+            Gmm::on_partition(&windows, divan::black_box(&data), &[0], 1e-6).expect("partition")
+        });
+    }
+}

@@ -157,4 +157,37 @@ proptest! {
             prop_assert!((p.mean[j] - data[(last, j + 1)]).abs() <= 1e-7 * (1.0 + data[(last, j + 1)].abs()));
         }
     }
+
+    #[test]
+    fn on_partition_solves_the_weighted_normal_equations_and_keeps_the_windows((g, s) in arb_mixture()) {
+        prop_assume!(g.dim() >= 2);
+        let data = g.sample(&mut ChaCha8Rng::seed_from_u64(s ^ 6), 40 * g.n_components());
+        let windows = g.marginal(&[0]).unwrap();
+        let fit = Gmm::on_partition(&windows, &data, &[0], 1e-9).unwrap();
+        prop_assert_eq!(fit.weights(), windows.weights());
+        let t = data.columns(0, 1).into_owned();
+        let resp = windows.responsibilities(&t).unwrap();
+        for (k, c) in fit.components().iter().enumerate() {
+            prop_assert!(is_spd(c.cov()));
+            prop_assert_eq!(c.mean()[0], windows.components()[k].mean()[0]);
+            prop_assert_eq!(c.cov()[(0, 0)], windows.components()[k].cov()[(0, 0)]);
+            // The component's regression line x = μ_o + A (t − μ_t) has weighted residuals
+            // orthogonal to 1 and to t (the normal equations of weighted least squares).
+            let (mt, stt) = (c.mean()[0], c.cov()[(0, 0)]);
+            let mass: f64 = resp.column(k).sum();
+            prop_assume!(mass > 1e-3);
+            for j in 1..g.dim() {
+                let a = c.cov()[(j, 0)] / stt;
+                let (mut r0, mut r1, mut scale) = (0.0, 0.0, 0.0);
+                for i in 0..data.nrows() {
+                    let w = resp[(i, k)];
+                    let r = data[(i, j)] - c.mean()[j] - a * (data[(i, 0)] - mt);
+                    r0 += w * r;
+                    r1 += w * r * data[(i, 0)];
+                    scale += w * (data[(i, j)].abs() + 1.0) * (data[(i, 0)].abs() + 1.0);
+                }
+                prop_assert!(r0.abs() <= 1e-9 * scale && r1.abs() <= 1e-9 * scale, "{} {} {}", r0, r1, scale);
+            }
+        }
+    }
 }

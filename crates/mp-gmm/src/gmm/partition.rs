@@ -114,16 +114,13 @@ impl Gmm {
             }
             let t_bar = inputs.tr_mul(&w) / mass;
             let x_bar = outputs.tr_mul(&w) / mass;
-            let mut stt = DMatrix::zeros(di, di);
-            let mut sxt = DMatrix::zeros(o, di);
-            for i in 0..n {
-                let dt = inputs.row(i).transpose() - &t_bar;
-                let dx = outputs.row(i).transpose() - &x_bar;
-                stt += w[i] * &dt * dt.transpose();
-                sxt += w[i] * &dx * dt.transpose();
-            }
-            stt /= mass;
-            sxt /= mass;
+            // Centred inputs and outputs, and the inputs weighted row by row: whole-matrix
+            // products, no per-sample allocation.
+            let tc = DMatrix::from_fn(n, di, |i, j| inputs[(i, j)] - t_bar[j]);
+            let xc = DMatrix::from_fn(n, o, |i, j| outputs[(i, j)] - x_bar[j]);
+            let tw = DMatrix::from_fn(n, di, |i, j| w[i] * tc[(i, j)]);
+            let stt = tw.tr_mul(&tc) / mass;
+            let sxt = xc.tr_mul(&tw) / mass;
             // A = S_xt S_tt⁻¹ by a solve: S_tt A ᵀ = S_xtᵀ; a tiny ridge keeps a window that
             // sees a single input value (S_tt = 0) at slope zero instead of undetermined.
             let ridge = 1e-12 * (stt.trace() / di as f64).max(f64::MIN_POSITIVE);
@@ -141,13 +138,10 @@ impl Gmm {
                 })?
                 .solve(&sxt.transpose())
                 .transpose();
-            let mut cond = DMatrix::zeros(o, o);
-            for i in 0..n {
-                let dt = inputs.row(i).transpose() - &t_bar;
-                let r = outputs.row(i).transpose() - &x_bar - &a * dt;
-                cond += w[i] * &r * r.transpose();
-            }
-            cond /= mass;
+            let r = xc - &tc * a.transpose();
+            let rw = DMatrix::from_fn(n, o, |i, j| w[i] * r[(i, j)]);
+            let mut cond = rw.tr_mul(&r) / mass;
+            linalg::symmetrise(&mut cond);
             for c in 0..o {
                 cond[(c, c)] += reg_covar;
             }
