@@ -20,8 +20,8 @@ use std::time::Instant;
 
 use mpfuse::framework::{
     self as fw, CovarianceEncoding, FramePolicy, FusionRule, GmrRefit, GpStructure, HyperMode,
-    Library, LibraryParams, MeanFunction, Orientation, PredictOptions, TaskFrameMap, TaskScaling,
-    ThetaEnd, TimeGrid, TimePartition,
+    LengthScaleBounds, Library, LibraryParams, MeanFunction, Orientation, PredictOptions,
+    TaskFrameMap, TaskScaling, ThetaEnd, TimeGrid, TimePartition,
 };
 use mpfuse::tpgmm::{
     Frame as TpFrame, Reproduction, TpDemonstration, TpGmm, TpGmmParams, reproduce_per_dataset,
@@ -370,6 +370,11 @@ pub fn configurations(k: usize, seed: u64) -> Vec<Configuration> {
             p.theta_end = ThetaEnd::EndPoint;
             p
         }),
+        c("paper + length-scale floor at the demos' spacing", {
+            let mut p = paper.clone();
+            p.gp.length_scale_policy = LengthScaleBounds::default();
+            p
+        }),
         c(
             "paper + shared time windows (Θ's covariances in regression form)",
             {
@@ -404,6 +409,18 @@ pub fn configurations(k: usize, seed: u64) -> Vec<Configuration> {
             p.encoding = CovarianceEncoding::Regression;
             p
         }),
+        c(
+            "default, length scales down to R/10 (no floor at the demos' spacing)",
+            {
+                let mut p = LibraryParams::new(k);
+                p.gp.length_scale_policy = LengthScaleBounds::LibrarySpread {
+                    upper_factor: 0.5,
+                    lower_factor: 0.1,
+                    spacing_factor: 0.0,
+                };
+                p
+            },
+        ),
         c("default, EM mixture (no GMR refit)", {
             let mut p = LibraryParams::new(k);
             p.gmr_refit = GmrRefit::None;
@@ -1074,6 +1091,27 @@ impl Default for HarnessOptions {
     }
 }
 
+/// Trainings timed for the default row (the median is reported: one run on a shared machine
+/// is at the mercy of whatever else runs; the divan benchmarks remain authoritative).
+pub const DEFAULT_TIMING_RUNS: usize = 5;
+
+/// The median wall time of `runs` trainings of `cfg` on the case (ms).
+///
+/// # Errors
+/// [`BenchError::Method`] when training fails.
+pub fn median_train_ms(case: &Case, cfg: &Configuration, runs: usize) -> Result<f64, BenchError> {
+    let params = params_for(case, cfg, case.units);
+    let data = framework_datasets(case, case.units, None);
+    let mut t = Vec::with_capacity(runs);
+    for _ in 0..runs.max(1) {
+        let t0 = Instant::now();
+        Library::train(&params, &data).map_err(|e| method_err(&cfg.name, case, e))?;
+        t.push(t0.elapsed().as_secs_f64() * 1e3);
+    }
+    t.sort_by(f64::total_cmp);
+    Ok(t[t.len() / 2])
+}
+
 /// Runs every method on `case`.
 ///
 /// # Errors
@@ -1086,6 +1124,7 @@ pub fn evaluate(case: Case, opts: &HarnessOptions) -> Result<CaseReport, BenchEr
         if cfg.name == DEFAULT {
             let u = case.units;
             e.unit_change = Some(unit_change(&case, &cfg, u, u.scaled(opts.unit_scale))?);
+            e.train_ms = median_train_ms(&case, &cfg, DEFAULT_TIMING_RUNS)?;
         }
         methods.push(e);
     }
@@ -1285,7 +1324,10 @@ pub fn checks(r: &CaseReport) -> Vec<Check> {
             push(
                 "training the paper-size library (12 × 4) < 20 ms (benchmark is authoritative)"
                     .into(),
-                format!("{:.2} ms, one run in the harness", d.train_ms),
+                format!(
+                    "{:.2} ms, median of {DEFAULT_TIMING_RUNS} runs in the harness",
+                    d.train_ms
+                ),
                 paper_size.then_some(d.train_ms < 20.0),
             );
         }

@@ -29,18 +29,24 @@ fn paper_cfg(k: usize) -> Configuration {
 }
 
 /// The issue's first target ("the default beats TP-GMM trained on every demonstration on mean RMS
-/// and mean end error") on reduced scenarios of three characters, as far as it holds and no
-/// further. Measured at this reduced size (RMS / end; §5.1 in its units, others mm): nutplates
-/// default 8.7 / 0.2 vs TP-GMM 9.7 / 3.3 (both beaten: asserted); clustered 12.0 / 0.3 vs
-/// 11.3 / 3.8 and §5.1 1.51 / 0.000 vs 1.23 / 0.28 (end beaten more than 10×, RMS 6 % and 23 %
-/// behind: asserted as the end below 0.2× TP-GMM's and the RMS within 1.25×; at full size the
-/// default beats TP-GMM's RMS on both, docs/results.md). Either half of the end-point fix alone
-/// fails it on the nutplates: without the GMR refit (EM's mixture) the end is 1.4× TP-GMM's,
-/// with the last component's mean in Θ instead of the end point 0.45×. The default also beats
-/// the paper preset on both metrics by a wide margin everywhere.
+/// and mean end error") on reduced scenarios of four characters, as far as it holds and no
+/// further. Measured at this reduced size (RMS / end; §5.1 in its units, others mm): rivets
+/// default 3.98 / 0.11 vs TP-GMM 4.46 / 2.68, nutplates 9.02 / 0.22 vs 9.72 / 3.33, clustered
+/// 11.05 / 0.19 vs 11.31 / 3.84 (both beaten: asserted); §5.1 1.52 / 0.000 vs 1.23 / 0.28 (end
+/// beaten more than 10×, RMS 23 % behind: asserted as the end below 0.2× TP-GMM's and the RMS
+/// within 1.25×; at full size the default beats TP-GMM's RMS there, docs/results.md). Without
+/// the length-scale floor at the demonstrations' spacing it fails on the rivets (RMS 4.87) and
+/// the clustered library (11.96); without either half of the end-point fix on the nutplates
+/// (EM's mixture: end 1.4× TP-GMM's; the last component's mean in Θ: 0.45×). The default also
+/// beats the paper preset on both metrics by a wide margin everywhere.
 #[test]
 fn default_beats_tpgmm_where_measured_and_the_paper_preset_everywhere() {
-    for name in [CaseName::Nutplates, CaseName::Clustered, CaseName::Sec51] {
+    for name in [
+        CaseName::Rivets,
+        CaseName::Nutplates,
+        CaseName::Clustered,
+        CaseName::Sec51,
+    ] {
         let case = accuracy::case(name, &quick());
         let fw = accuracy::eval_framework(&case, &default_cfg(case.n_components), false).unwrap();
         let pp = accuracy::eval_framework(&case, &paper_cfg(case.n_components), false).unwrap();
@@ -58,10 +64,10 @@ fn default_beats_tpgmm_where_measured_and_the_paper_preset_everywhere() {
         );
         assert!(f.rms < 0.8 * p.rms && f.end < 0.5 * p.end, "{msg}");
         assert!(f.end < 0.2 * t.end, "{msg}");
-        if name == CaseName::Nutplates {
-            assert!(f.rms < t.rms, "{msg}");
-        } else {
+        if name == CaseName::Sec51 {
             assert!(f.rms < 1.25 * t.rms, "{msg}");
+        } else {
+            assert!(f.rms < t.rms, "{msg}");
         }
     }
 }

@@ -389,11 +389,20 @@ impl Library {
                 .map(|t| theta_matrix(&standardisation, t))
                 .collect();
             let scaled: Vec<Vec<f64>> = task_rows.iter().map(|q| task_scaler.apply(q)).collect();
-            let scaled_refs: Vec<&[f64]> = scaled.iter().map(Vec::as_slice).collect();
+            let mut grouped: Vec<Vec<&[f64]>> = Vec::with_capacity(datasets.len());
+            let mut next = scaled.iter();
+            for d in datasets {
+                grouped.push(
+                    next.by_ref()
+                        .take(d.demos.len())
+                        .map(Vec::as_slice)
+                        .collect(),
+                );
+            }
             let bounds = params.gp.length_scale_policy.resolve(
                 params.gp.length_scale_bounds,
                 dims.task_dim,
-                &scaled_refs,
+                &grouped,
             )?;
             // 3. Experts.
             let fitter = Fitter {

@@ -170,28 +170,46 @@ pub enum LengthScaleBounds {
     /// `[lower_factor · R, upper_factor · R]` for every task dimension, where
     /// `R = sqrt(Σ_j Var(Q_j))` is the library's radius in task space: the RMS distance of the
     /// task parameters of all demonstrations of the first training from their mean (population
-    /// variances). If the task parameters do not vary at all (`R = 0`), it falls back to
-    /// [`GpSettings::length_scale_bounds`]. One radius for all dimensions, as the kernel's
-    /// distance (Eq. (9)) already assumes commensurate task parameters.
+    /// variances) — with the lower bound raised to the demonstrations' spacing
+    /// (`spacing_factor`, below). If the task parameters do not vary at all (`R = 0`), it falls
+    /// back to [`GpSettings::length_scale_bounds`]. One radius for all dimensions, as the
+    /// kernel's distance (Eq. (9)) already assumes commensurate task parameters.
     ///
-    /// Defaults `upper_factor = 0.5`, `lower_factor = 0.1`. *Upper:* an expert trained on one
-    /// region must not claim to know the function a library-width away. Two demonstrations of
-    /// the library are typically `√2 R` apart; with every `ℓ_j ≤ R/2` the squared-exponential
-    /// correlation (Eq. (9)) over that distance is at most `exp(−4) ≈ 0.02`, so there the
-    /// expert returns (nearly) the prior and BCM gives it (nearly) no weight, while points
-    /// `R/2` apart can still correlate by `exp(−1/2) ≈ 0.6`. *Lower:* below `R/10` an expert's
-    /// own demonstrations decorrelate, so the GP interpolates their noise and returns the prior
-    /// between them. Measured with mp-bench (`reproduce all`, docs/results.md): on section 5.1
-    /// the old fixed `[0.01, 100]` leaves 11 of 12 experts with a length scale at 100 (two of
-    /// them in every dimension) and BCM's mean RMS error is 2.11 (TP-GMM 0.48); these defaults
-    /// give 0.63 (`R ≈ 6.4`), a fixed cap at 3 gave 0.47; `upper_factor` 0.35 / 0.75 / 1 give
-    /// 0.95 / 0.58 / 0.70. The defaults were set by the argument above, not tuned on the
-    /// benchmark.
+    /// Defaults `upper_factor = 0.5`, `lower_factor = 0.1`, `spacing_factor = 1` (the paper
+    /// preset: 0). *Upper:* an expert trained on one region must not claim to know the function
+    /// a library-width away. Two demonstrations of the library are typically `√2 R` apart; with
+    /// every `ℓ_j ≤ R/2` the squared-exponential correlation (Eq. (9)) over that distance is at
+    /// most `exp(−4) ≈ 0.02`, so there the expert returns (nearly) the prior and BCM gives it
+    /// (nearly) no weight, while points `R/2` apart can still correlate by `exp(−1/2) ≈ 0.6`.
+    /// *Lower:* below `R/10` an expert's own demonstrations decorrelate, so the GP interpolates
+    /// their noise and returns the prior between them. Measured with mp-bench (`reproduce all`,
+    /// docs/results.md): on section 5.1 the old fixed `[0.01, 100]` leaves 11 of 12 experts with
+    /// a length scale at 100 (two of them in every dimension) and BCM's mean RMS error is 2.11
+    /// (TP-GMM 0.48); these defaults give 0.63 (`R ≈ 6.4`), a fixed cap at 3 gave 0.47;
+    /// `upper_factor` 0.35 / 0.75 / 1 give 0.95 / 0.58 / 0.70. The defaults were set by the
+    /// argument above, not tuned on the benchmark.
+    ///
+    /// *Spacing:* `R/10` is a statement about the library, not about how far apart one expert's
+    /// demonstrations are. With a length scale below that spacing the kernel matrix of an
+    /// expert's own demonstrations is nearly `σ_f² I`, which the evidence cannot tell from noise
+    /// `σ_ω² I`: a Θ entry that varies by noise alone is then fitted as a noise-free "signal"
+    /// with the shortest length scale (seen on the rivets: a third of the entries had `σ_ω²` at
+    /// its floor and `ℓ` at `R/10`), every expert interpolates its own demonstrations' noise,
+    /// and at a demonstrated task frame the committee returns those demonstrations instead of
+    /// averaging the library. So the lower bound is at least `spacing_factor · d_NN`, `d_NN` the
+    /// median over all demonstrations of the distance (scaled task space) to the nearest
+    /// *other* task of its own dataset (identical tasks skipped): at `ℓ = d_NN` neighbours
+    /// correlate by `exp(−1/2) ≈ 0.61`. The upper bound is then at least twice the lower, so
+    /// the optimiser keeps a window (neighbours' correlation 0.61 to 0.88) when the spacing
+    /// exceeds `R/2`.
     LibrarySpread {
         /// Upper bound as a multiple of the library radius `R` (> `lower_factor`).
         upper_factor: f64,
         /// Lower bound as a multiple of the library radius `R` (> 0).
         lower_factor: f64,
+        /// Lower bound as a multiple of the median within-dataset nearest-neighbour distance
+        /// of the tasks (≥ 0; 0 switches it off).
+        spacing_factor: f64,
     },
 }
 
@@ -200,14 +218,15 @@ impl Default for LengthScaleBounds {
         Self::LibrarySpread {
             upper_factor: 0.5,
             lower_factor: 0.1,
+            spacing_factor: 1.0,
         }
     }
 }
 
 impl LengthScaleBounds {
-    /// The bounds `(lower, upper)` per task dimension for task parameters `tasks` (one per
-    /// demonstration, each of length `d`); `fixed` for [`LengthScaleBounds::Fixed`], for no
-    /// tasks and for tasks without spread.
+    /// The bounds `(lower, upper)` per task dimension for the task parameters of `datasets`
+    /// (one slice per demonstration, each of length `d`, grouped by dataset); `fixed` for
+    /// [`LengthScaleBounds::Fixed`], for no tasks and for tasks without spread.
     ///
     /// # Errors
     /// [`FrameworkError::DimMismatch`] if a task has fewer than `d` entries.
@@ -215,24 +234,28 @@ impl LengthScaleBounds {
         &self,
         fixed: (f64, f64),
         d: usize,
-        tasks: &[&[f64]],
+        datasets: &[Vec<&[f64]>],
     ) -> Result<Vec<(f64, f64)>> {
-        if let Some((demo, q)) = tasks.iter().enumerate().find(|(_, q)| q.len() < d) {
-            return Err(FrameworkError::DimMismatch {
-                what: "task parameters",
-                dataset: 0,
-                demo,
-                expected: d,
-                got: q.len(),
-            });
+        for (dataset, tasks) in datasets.iter().enumerate() {
+            if let Some((demo, q)) = tasks.iter().enumerate().find(|(_, q)| q.len() < d) {
+                return Err(FrameworkError::DimMismatch {
+                    what: "task parameters",
+                    dataset,
+                    demo,
+                    expected: d,
+                    got: q.len(),
+                });
+            }
         }
         let Self::LibrarySpread {
             upper_factor,
             lower_factor,
+            spacing_factor,
         } = *self
         else {
             return Ok(vec![fixed; d]);
         };
+        let tasks: Vec<&[f64]> = datasets.iter().flatten().copied().collect();
         if tasks.is_empty() {
             return Ok(vec![fixed; d]);
         }
@@ -244,12 +267,48 @@ impl LengthScaleBounds {
             })
             .sum();
         let radius = radius2.sqrt();
-        Ok(if radius.is_finite() && radius > 0.0 {
-            vec![(lower_factor * radius, upper_factor * radius); d]
+        if !(radius.is_finite() && radius > 0.0) {
+            return Ok(vec![fixed; d]);
+        }
+        let spacing = if spacing_factor > 0.0 {
+            median_nearest_neighbour(datasets, d, 1e-12 * radius).unwrap_or(0.0)
         } else {
-            vec![fixed; d]
-        })
+            0.0
+        };
+        let lower = (lower_factor * radius).max(spacing_factor * spacing);
+        let upper = (upper_factor * radius).max(2.0 * lower);
+        Ok(vec![(lower, upper); d])
     }
+}
+
+/// The median over all tasks of the distance (first `d` entries) to the nearest other task of
+/// the same dataset farther than `min_dist`; `None` if no task has such a neighbour.
+fn median_nearest_neighbour(datasets: &[Vec<&[f64]>], d: usize, min_dist: f64) -> Option<f64> {
+    let mut nn: Vec<f64> = Vec::new();
+    for tasks in datasets {
+        for (i, a) in tasks.iter().enumerate() {
+            let best = tasks
+                .iter()
+                .enumerate()
+                .filter(|&(j, _)| j != i)
+                .map(|(_, b)| (0..d).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt())
+                .filter(|&dist| dist > min_dist)
+                .fold(f64::INFINITY, f64::min);
+            if best.is_finite() {
+                nn.push(best);
+            }
+        }
+    }
+    if nn.is_empty() {
+        return None;
+    }
+    nn.sort_by(f64::total_cmp);
+    let m = nn.len();
+    Some(if m % 2 == 1 {
+        nn[m / 2]
+    } else {
+        0.5 * (nn[m / 2 - 1] + nn[m / 2])
+    })
 }
 
 /// The GP experts' settings (mp-gp), in standardised Θ units.
@@ -420,7 +479,8 @@ impl LibraryParams {
     /// The paper-faithful configuration with `K = n_components` (Sect. 4 as written): raw Θ in
     /// the base frame, one GP per expert for all of Θ with zero mean, per-expert
     /// hyperparameters, task parameters as given; the length-scale bounds from the library's
-    /// task-space radius (our earlier fix, [`LengthScaleBounds::LibrarySpread`]). Kept runnable
+    /// task-space radius (our earlier fix, [`LengthScaleBounds::LibrarySpread`], without the
+    /// spacing floor of the default). Kept runnable
     /// and reported next to the default in every results table (`--preset paper`).
     pub fn paper(n_components: usize) -> Self {
         Self {
@@ -434,7 +494,11 @@ impl LibraryParams {
             task_scaling: TaskScaling::Raw,
             hyper_mode: HyperMode::PerExpert,
             gp: GpSettings {
-                length_scale_policy: LengthScaleBounds::default(),
+                length_scale_policy: LengthScaleBounds::LibrarySpread {
+                    upper_factor: 0.5,
+                    lower_factor: 0.1,
+                    spacing_factor: 0.0,
+                },
                 ..GpSettings::default()
             },
             ..Self::default()
@@ -499,8 +563,16 @@ impl LibraryParams {
         if let LengthScaleBounds::LibrarySpread {
             upper_factor,
             lower_factor,
+            spacing_factor,
         } = self.gp.length_scale_policy
         {
+            if !(spacing_factor.is_finite() && spacing_factor >= 0.0) {
+                return bad(
+                    "gp.length_scale_policy.spacing_factor",
+                    spacing_factor,
+                    "must be finite and >= 0",
+                );
+            }
             if !(lower_factor.is_finite() && lower_factor > 0.0) {
                 return bad(
                     "gp.length_scale_policy.lower_factor",

@@ -442,20 +442,26 @@ fn length_scale_bounds_follow_the_library_spread_and_bound_every_fit() {
     });
     let mut lib = Library::train(&p, &sets[..2]).unwrap();
     // Bounds are resolved from the first training's tasks only (datasets 0 and 1).
-    let first: Vec<&[f64]> = sets[..2]
+    let first: Vec<Vec<&[f64]>> = sets[..2]
         .iter()
-        .flat_map(|d| d.demos.iter().map(|q| q.task.as_slice()))
+        .map(|d| d.demos.iter().map(|q| q.task.as_slice()).collect())
         .collect();
     let expected =
         p.gp.length_scale_policy
             .resolve(p.gp.length_scale_bounds, 2, &first)
             .unwrap();
     assert_eq!(lib.length_scale_bounds(), &expected[..]);
-    let r2 = crate::LengthScaleBounds::default()
+    let no_spacing = crate::LengthScaleBounds::LibrarySpread {
+        upper_factor: 0.5,
+        lower_factor: 0.1,
+        spacing_factor: 0.0,
+    };
+    assert_eq!(p.gp.length_scale_policy, no_spacing, "the paper preset's");
+    let r2 = no_spacing
         .resolve(
             (1e-2, 1e2),
             2,
-            &tasks.iter().map(|q| q.as_slice()).collect::<Vec<_>>(),
+            &[tasks.iter().map(|q| q.as_slice()).collect::<Vec<_>>()],
         )
         .unwrap();
     for &(lo, hi) in &r2 {
@@ -494,7 +500,7 @@ fn length_scale_bounds_follow_the_library_spread_and_bound_every_fit() {
     let lib = Library::train(&fixed, &sets).unwrap();
     assert_eq!(lib.length_scale_bounds(), &[(1e-2, 1e2); 2]);
     // Tasks without spread fall back to the fixed bounds; bad factors are typed errors.
-    let same = [[1.0, 2.0].as_slice(); 3];
+    let same = vec![vec![[1.0, 2.0].as_slice(); 3]];
     assert_eq!(
         crate::LengthScaleBounds::default()
             .resolve((0.5, 5.0), 2, &same)
@@ -506,15 +512,20 @@ fn length_scale_bounds_follow_the_library_spread_and_bound_every_fit() {
         crate::LengthScaleBounds::default().resolve((0.5, 5.0), 3, &same),
         Err(FrameworkError::DimMismatch { .. })
     ));
-    let mut bad = fast_params();
-    bad.gp.length_scale_policy = crate::LengthScaleBounds::LibrarySpread {
-        upper_factor: 0.1,
-        lower_factor: 0.2,
-    };
-    assert!(matches!(
-        Library::train(&bad, &sets),
-        Err(FrameworkError::InvalidParam { .. })
-    ));
+    for (upper_factor, lower_factor, spacing_factor) in
+        [(0.1, 0.2, 0.0), (0.5, 0.1, -1.0), (0.5, 0.1, f64::NAN)]
+    {
+        let mut bad = fast_params();
+        bad.gp.length_scale_policy = crate::LengthScaleBounds::LibrarySpread {
+            upper_factor,
+            lower_factor,
+            spacing_factor,
+        };
+        assert!(matches!(
+            Library::train(&bad, &sets),
+            Err(FrameworkError::InvalidParam { .. })
+        ));
+    }
 }
 
 /// Planar demonstrations of one shape attached to a task frame at `(x, y, yaw)`: from the fixed
@@ -1232,4 +1243,67 @@ fn shared_time_windows_are_the_mean_of_ems_and_frozen() {
         want,
         "per-demo windows are predicted, not fixed"
     );
+}
+
+/// The default lower length-scale bound is at least the median distance from a demonstration
+/// to the nearest other task of its own dataset (identical tasks skipped), by hand on a 1-D
+/// library; the upper bound is then at least twice the lower; the rule is off at factor 0.
+#[test]
+fn length_scale_floor_follows_the_demonstrations_spacing() {
+    // Two datasets on a line: spacings 1 (0, 1, 2) and 3 (10, 13, 13 — the repeat skipped).
+    let a: Vec<[f64; 1]> = vec![[0.0], [1.0], [2.0]];
+    let b: Vec<[f64; 1]> = vec![[10.0], [13.0], [13.0]];
+    let sets = vec![
+        a.iter().map(|q| q.as_slice()).collect::<Vec<_>>(),
+        b.iter().map(|q| q.as_slice()).collect::<Vec<_>>(),
+    ];
+    // Nearest other task per demonstration: 1, 1, 1 | 3, 3, 3 → median 2.
+    let all: Vec<f64> = a.iter().chain(&b).map(|q| q[0]).collect();
+    let mean = all.iter().sum::<f64>() / 6.0;
+    let radius = (all.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / 6.0).sqrt();
+    assert!(0.1 * radius < 2.0, "the spacing must be what binds here");
+    let got = crate::LengthScaleBounds::default()
+        .resolve((0.5, 5.0), 1, &sets)
+        .unwrap();
+    let upper = (0.5 * radius).max(4.0);
+    assert!(
+        (got[0].0 - 2.0).abs() < 1e-12 && (got[0].1 - upper).abs() < 1e-12,
+        "{got:?}"
+    );
+    let off = crate::LengthScaleBounds::LibrarySpread {
+        upper_factor: 0.5,
+        lower_factor: 0.1,
+        spacing_factor: 0.0,
+    }
+    .resolve((0.5, 5.0), 1, &sets)
+    .unwrap();
+    assert_eq!(off, vec![(0.1 * radius, 0.5 * radius)]);
+    // The default library resolves its bounds from the standardised tasks of its datasets:
+    // every fitted length scale is at least the spacing there.
+    let toy = toy_datasets(3, 4, 21);
+    let mut p = LibraryParams::new(2);
+    p.gp.n_restarts = 0;
+    let lib = Library::train(&p, &toy).unwrap();
+    let scaled: Vec<Vec<Vec<f64>>> = toy
+        .iter()
+        .map(|d| {
+            d.demos
+                .iter()
+                .map(|q| lib.task_scaler.apply(&q.task))
+                .collect()
+        })
+        .collect();
+    let refs: Vec<Vec<&[f64]>> = scaled
+        .iter()
+        .map(|d| d.iter().map(Vec::as_slice).collect())
+        .collect();
+    let want =
+        p.gp.length_scale_policy
+            .resolve(p.gp.length_scale_bounds, 2, &refs)
+            .unwrap();
+    assert_eq!(lib.length_scale_bounds(), &want[..]);
+    let bounds = lib.length_scale_bounds().to_vec();
+    for k in 0..lib.n_experts() {
+        assert_inside(lib.expert(k).unwrap(), &bounds, "expert");
+    }
 }
