@@ -31,8 +31,9 @@ pub struct RunConfig {
     /// Fixed GP length-scale bounds in task-parameter units (`None`: the framework's default,
     /// bounds from the library-wide task-parameter spread).
     pub length_scale_bounds: Option<(f64, f64)>,
-    /// One set of GP hyperparameters for all experts (Eq. (14)) instead of one per expert.
-    pub shared_hyperparameters: bool,
+    /// The GP hyperparameter mode (`None`: the framework's default, one set per Θ entry shared
+    /// by the library, Eq. (14)).
+    pub hyper_mode: Option<fw::HyperMode>,
 }
 
 impl Default for RunConfig {
@@ -42,7 +43,7 @@ impl Default for RunConfig {
             seed: 7,
             check_yumi: true,
             length_scale_bounds: None,
-            shared_hyperparameters: false,
+            hyper_mode: None,
         }
     }
 }
@@ -314,8 +315,8 @@ pub fn run_framework(
         params.gp.length_scale_bounds = b;
         params.gp.length_scale_policy = fw::LengthScaleBounds::Fixed;
     }
-    if cfg.shared_hyperparameters {
-        params.hyper_mode = fw::HyperMode::Shared;
+    if let Some(h) = cfg.hyper_mode {
+        params.hyper_mode = h;
     }
     let t0 = Instant::now();
     let lib = Library::train(&params, &datasets).map_err(|e| method_err("framework", s, e))?;

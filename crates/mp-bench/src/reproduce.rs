@@ -226,27 +226,27 @@ pub fn run_and_write(
 pub fn variants(base: &RunConfig) -> Vec<(&'static str, RunConfig)> {
     vec![
         (
-            "framework defaults (per-expert θ, length scales in [0.1, 0.5] × library radius R of Q)",
+            "framework defaults (θ per Θ entry shared by the library, length scales in [max(R/10, d_NN), max(R/2, 2 × lower)], R the library radius, d_NN the demos' spacing)",
             base.clone(),
         ),
         (
-            "per-expert θ, fixed length scales in [0.01, 100] (the old default)",
+            "fixed length scales in [0.01, 100] (the old default)",
             RunConfig {
                 length_scale_bounds: Some((0.01, 100.0)),
                 ..base.clone()
             },
         ),
         (
-            "per-expert θ, length scales in [0.01, 3] (≈ spacing of the dataset regions)",
+            "fixed length scales in [0.01, 3] (≈ spacing of the dataset regions)",
             RunConfig {
                 length_scale_bounds: Some((0.01, 3.0)),
                 ..base.clone()
             },
         ),
         (
-            "shared θ over all experts (Eq. (14))",
+            "θ per expert (the paper's)",
             RunConfig {
-                shared_hyperparameters: true,
+                hyper_mode: Some(mpfuse::framework::HyperMode::PerExpert),
                 ..base.clone()
             },
         ),

@@ -10,7 +10,7 @@ use std::time::Instant;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use mp_bench::reproduce::{self, Options, ScenarioName};
 
-const USAGE: &str = "usage: reproduce <sec51|fig7|rivets|nutplates|all> [--out DIR] [--seed N] [--quick] [--no-yumi] [--shared] [--ls-bounds LO,HI] [--commit SHA]";
+const USAGE: &str = "usage: reproduce <sec51|fig7|rivets|nutplates|all> [--out DIR] [--seed N] [--quick] [--no-yumi] [--per-expert] [--ls-bounds LO,HI] [--commit SHA]";
 
 fn main() {
     if let Err(e) = real_main() {
@@ -36,7 +36,7 @@ fn real_main() -> Result<(), String> {
             "--quick" => opts.quick = true,
             "--commit" => commit = it.next().ok_or("--commit needs a value")?.clone(),
             "--no-yumi" => opts.run.check_yumi = false,
-            "--shared" => opts.run.shared_hyperparameters = true,
+            "--per-expert" => opts.run.hyper_mode = Some(mpfuse::framework::HyperMode::PerExpert),
             "--ls-bounds" => {
                 let v = it.next().ok_or("--ls-bounds needs LO,HI")?;
                 let (lo, hi) = v.split_once(',').ok_or("--ls-bounds needs LO,HI")?;
