@@ -31,7 +31,9 @@
 //! bounds come by default from the library's spread of task parameters ([`LengthScaleBounds`]:
 //! `[0.1, 0.5] × R`, `R` the RMS distance of all `Q` from their mean, fixed at the first
 //! training), so that an expert with four demonstrations cannot stay confident a library-width
-//! away from its data (the paper does not say how its bounds were set).
+//! away from its data, with the lower bound raised to the spacing of a dataset's own
+//! demonstrations, below which the evidence cannot tell signal from noise (the paper does not
+//! say how its bounds were set).
 //!
 //! Cost: training `O(Σ_demos EM) + O(M n³)` per hyperparameter evaluation, parallel over
 //! demonstrations and experts with rayon (identical results for any thread count); a
