@@ -1,7 +1,8 @@
 //! `cargo xtask accuracy [--out DIR] [--quick] [--seed N] [--no-loo] [--only SCENARIO]`: builds
 //! mp-bench's `accuracy` binary in release mode and runs the accuracy harness of issue 12 (every
 //! scenario × every framework configuration, TP-GMM on all demonstrations and per dataset,
-//! leave-one-out, PASS/MISS per target), writing `target/accuracy/` (or `--out`). Flags pass
+//! leave-one-out, PASS/MISS per target; then the real LASA demonstrations of issue 20 under both
+//! time protocols), writing `target/accuracy/` (or `--out`). Flags pass
 //! through to the binary; the commit is passed with `--commit`. Also run by `reproduce-all`.
 
 use std::path::Path;

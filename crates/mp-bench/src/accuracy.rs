@@ -51,6 +51,12 @@ pub const DEFAULT: &str = "default";
 pub const DEFAULT_BIC: &str = "default + K by BIC in [2, 8]";
 /// Row name of [`eval_floor`].
 pub const FLOOR: &str = "floor: GMM of the noise-free truth (no learning)";
+/// Row name of contextual ProMP (mp-promp; issue 20).
+pub const PROMP: &str = "contextual ProMP (all demos)";
+/// Row name of the average demonstration (issue 20's sanity row).
+pub const AVERAGE: &str = "average demonstration (all demos)";
+/// Row name of the average shifted by the start offset (issue 20's sanity row).
+pub const AVERAGE_OFFSET: &str = "average + start offset (all demos)";
 
 /// The scenarios of the harness.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -439,6 +445,11 @@ pub fn configurations(k: usize, seed: u64) -> Vec<Configuration> {
         c("default, GMR refit, both ends anchored", {
             let mut p = LibraryParams::new(k);
             p.gmr_refit = GmrRefit::AnchorBothEnds;
+            p
+        }),
+        c("default, zero prior mean (no linear basis)", {
+            let mut p = LibraryParams::new(k);
+            p.mean = MeanFunction::Zero;
             p
         }),
         c("default, frames combined by product (TP-GMM's rule)", {
@@ -892,6 +903,86 @@ pub fn eval_tpgmm_all(case: &Case, seed: u64, loo: bool) -> Result<MethodEval, B
     })
 }
 
+/// The baselines of issue 20 trained on every demonstration of every dataset, exactly as
+/// `mpfuse evaluate` scores them ([`mpfuse::evaluate::promp_predict`],
+/// [`mpfuse::evaluate::average_demonstration`]): contextual ProMP on the task vector (mp-promp's
+/// defaults, the duration learned), the average demonstration, and the average shifted by the
+/// query's start offset (its start frame's origin), fading linearly to zero. With `loo`, each is
+/// also refitted without every demonstration in turn and scored on it.
+///
+/// # Errors
+/// [`BenchError::Method`] when ProMP fails on a query.
+pub fn eval_baselines(case: &Case, loo: bool) -> Result<Vec<MethodEval>, BenchError> {
+    use mpfuse::evaluate::{average_demonstration, promp_predict};
+    let s = &case.scenario;
+    let all: Vec<&Demo> = s.datasets.iter().flat_map(|d| d.demos.iter()).collect();
+    let mats: Vec<nalgebra::DMatrix<f64>> = all.iter().map(|d| samples(&d.traj)).collect();
+    let tasks: Vec<Vec<f64>> = all
+        .iter()
+        .map(|d| task_vector(s, &d.target, case.units))
+        .collect();
+    let mut params = mpfuse::promp::ProMpParams::default();
+    params.learn_duration = true;
+    let dim = s.dim;
+    let to_traj = |t: &[f64], m: &nalgebra::DMatrix<f64>| Trajectory {
+        t: t.to_vec(),
+        points: (0..m.nrows())
+            .map(|i| m.row(i).iter().copied().collect())
+            .collect(),
+    };
+    // The three predictions of one query from the demonstrations `keep`.
+    let predict = |keep: &[usize],
+                   task: &[f64],
+                   start: &[f64],
+                   times: &[f64]|
+     -> Result<[Trajectory; 3], BenchError> {
+        let m: Vec<&nalgebra::DMatrix<f64>> = keep.iter().map(|&i| &mats[i]).collect();
+        let q: Vec<Vec<f64>> = keep.iter().map(|&i| tasks[i].clone()).collect();
+        let pm =
+            promp_predict(&params, &m, &q, task, times).map_err(|e| method_err(PROMP, case, e))?;
+        let (avg, shifted) = average_demonstration(&m, times, &start[..dim])
+            .ok_or_else(|| method_err(AVERAGE, case, "no demonstration of positive duration"))?;
+        Ok([
+            to_traj(times, &pm),
+            to_traj(times, &avg),
+            to_traj(times, &shifted),
+        ])
+    };
+    let every: Vec<usize> = (0..all.len()).collect();
+    let mut rows: [Vec<Score>; 3] = Default::default();
+    for t in &s.tests {
+        let task = task_vector(s, &t.target, case.units);
+        let p = predict(&every, &task, &t.start.position, &t.truth.t)?;
+        for (row, tr) in rows.iter_mut().zip(&p) {
+            row.push(Score::of(tr, &t.truth, &t.true_target.position));
+        }
+    }
+    let mut loo_rows: [Vec<Score>; 3] = Default::default();
+    if loo {
+        for j in 0..all.len() {
+            let rest: Vec<usize> = every.iter().copied().filter(|&i| i != j).collect();
+            let d = all[j];
+            let p = predict(&rest, &tasks[j], &d.traj.points[0], &d.traj.t)?;
+            for (row, tr) in loo_rows.iter_mut().zip(&p) {
+                row.push(Score::of(tr, &d.traj, d.traj.end()));
+            }
+        }
+    }
+    Ok([PROMP, AVERAGE, AVERAGE_OFFSET]
+        .into_iter()
+        .zip(rows.into_iter().zip(loo_rows))
+        .map(|(name, (tests, loo))| MethodEval {
+            method: name.into(),
+            tests,
+            probes: Vec::new(),
+            loo,
+            train_ms: f64::NAN,
+            k: case.n_components,
+            unit_change: None,
+        })
+        .collect())
+}
+
 /// The representation floor: per test frame, the `K`-component GMM of the *noise-free truth*
 /// itself (EM with time-bin initialisation, refitted with the last sample anchored, as the
 /// default encodes a demonstration) retrieved by GMR. No method that encodes a path in `K`
@@ -1139,6 +1230,7 @@ pub fn evaluate(case: Case, opts: &HarnessOptions) -> Result<CaseReport, BenchEr
         methods.push(e);
     }
     methods.extend(eval_tpgmm_per_dataset(&case, opts.seed, opts.loo)?);
+    methods.extend(eval_baselines(&case, opts.loo)?);
     methods.push(eval_floor(&case)?);
     Ok(CaseReport { case, methods })
 }
@@ -1245,6 +1337,17 @@ pub fn checks(r: &CaseReport) -> Vec<Check> {
         format!("{:.3} vs {:.3} {unit}", md.end * scale, mt.end * scale),
         Some(md.end < mt.end),
     );
+    // Issue 20: the strongest simple peers.
+    for name in [PROMP, AVERAGE, AVERAGE_OFFSET] {
+        if let Some(o) = r.method(name) {
+            let mo = o.mean();
+            push(
+                format!("mean RMS better than {name}"),
+                format!("{:.3} vs {:.3} {unit}", md.rms * scale, mo.rms * scale),
+                Some(md.rms < mo.rms),
+            );
+        }
+    }
     let worst_end = d
         .probes
         .iter()

@@ -39,6 +39,7 @@ pub mod experiment;
 pub mod geom;
 pub mod outcome;
 pub mod plot;
+pub mod real;
 pub mod reproduce;
 pub mod scenario;
 pub mod table;

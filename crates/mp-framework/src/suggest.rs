@@ -66,8 +66,11 @@ pub struct Suggestion {
     /// The task vector (the user's units; a declared cos/sin pair is on the unit circle).
     pub task: Vec<f64>,
     /// The committee's uncertainty there: mean over the informative Θ entries of the fused
-    /// variance over the prior variance at that task vector, `σ_*² / σ_**²` (≈ 0 at well
-    /// covered task vectors, 1 where the committee knows no more than the prior).
+    /// variance over the prior variance at that task vector, `σ_*² / σ_**²`, where `σ_**²` is
+    /// the GP prior's predictive variance there, the linear basis' term included (the prior
+    /// the committee fuses with). In `[0, 1]`: ≈ 0 at well covered task vectors, 1 where the
+    /// committee knows no more than the prior (the experts share their prior, so BCM's fused
+    /// variance does not exceed it).
     pub score: f64,
     /// The best expert's [`local_reduction`](crate::ExpertPrediction::local_reduction) there.
     pub best_local_reduction: f64,
@@ -397,8 +400,9 @@ impl Library {
         out
     }
 
-    /// `(score, best local reduction)` at a task vector: the fused over the prior variance, mean over
-    /// the informative entries, and the best expert's stationary variance reduction.
+    /// `(score, best local reduction)` at a task vector: the fused over the prior variance
+    /// (σ_f² plus the basis term at `q_star`, as fused), mean over the informative entries, and
+    /// the best expert's stationary variance reduction.
     fn uncertainty_at(&self, q_star: &[f64], rule: FusionRule) -> Result<(f64, f64)> {
         let (experts, comm, informative) = self.committee_entries(rule)?;
         let q = self.task_scaler.apply(q_star);
@@ -423,7 +427,7 @@ impl Library {
         let n = informative.len().max(1) as f64;
         let score = informative
             .iter()
-            .map(|&e| fused.var[e] / outs[0].signal[e])
+            .map(|&e| fused.var[e] / outs[0].prior[e])
             .sum::<f64>()
             / n;
         let best = outs

@@ -704,6 +704,14 @@ pub struct EvaluateArgs {
     /// Do not run the TP-GMM baseline (it runs when the manifest has frames).
     #[arg(long)]
     pub no_tpgmm: bool,
+    /// Do not score the sanity baselines `average` (the training demonstrations' mean on a
+    /// phase axis) and `average+offset` (shifted by the held-out start's offset, fading to 0).
+    #[arg(long)]
+    pub no_baselines: bool,
+    /// Map every demonstration's time to [0, 1] before training and scoring (the duration is
+    /// then not part of the answer).
+    #[arg(long)]
+    pub normalise_time: bool,
     /// Draw pictures (SVG): `FILE` the RMS error of each method per held-out demonstration,
     /// `FILE` with `-end` before the extension the end-point errors, with `-fig6` the paper's
     /// Fig. 6 view (each expert's BCM coefficient against its 95 % interval, every fold).

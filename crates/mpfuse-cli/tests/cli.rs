@@ -1237,6 +1237,59 @@ fn train_reports_hyperparameters_at_a_bound() {
 }
 
 #[test]
+fn suggest_scores_are_shares_of_the_prior_variance_on_the_example() {
+    // The model of docs/cli.md (`mpfuse train assets/example/library.toml`): every candidate's
+    // score is fused over prior variance, the prior's linear-basis term included, so in [0, 1].
+    let dir = tmp();
+    let model = p(&dir, "plain.mpf");
+    ok(&["train", &manifest(), "-o", &model]);
+    let v = ok(&["suggest", &model, "--n", "3", "--json"]).json();
+    for s in v["suggestions"].as_array().unwrap() {
+        let score = s["score"].as_f64().unwrap();
+        assert!(score > 0.0 && score <= 1.0, "score {score} outside (0, 1]");
+    }
+    assert!(
+        v["score"]
+            .as_str()
+            .unwrap()
+            .contains("1 = knows no more than the prior")
+    );
+    let lib: mpfuse::models::LibraryModel = mpfuse::io::load_model(&model).unwrap();
+    let at_demo = lib.library.suggest_score(&[0.3, -0.3, 1.0, 0.0]).unwrap();
+    assert!(
+        (0.0..0.05).contains(&at_demo),
+        "at a demonstration: {at_demo}"
+    );
+}
+
+#[test]
+fn train_cli_and_the_library_door_write_the_same_model() {
+    // `mpfuse train` and `mpfuse::train::TrainOptions` (what Python's `Library.train` /
+    // `Library.from_manifest` call) with the defaults: the same bytes.
+    let dir = tmp();
+    let model = p(&dir, "cli.mpf");
+    ok(&["train", &manifest(), "-o", &model]);
+    let m = mpfuse::io::Manifest::load(manifest()).unwrap();
+    let lib = mpfuse::train::TrainOptions::new(3)
+        .train_manifest(&m, &|_| {})
+        .unwrap();
+    assert!(!lib.library.has_communication());
+    let file = std::fs::read(&model).unwrap();
+    assert_eq!(file, mpfuse::io::encode(&lib).unwrap());
+    // and `--grbcm` is `Communication::Auto`
+    let grbcm = p(&dir, "grbcm.mpf");
+    ok(&["train", &manifest(), "-o", &grbcm, "--grbcm", "--seed", "3"]);
+    let mut opts = mpfuse::train::TrainOptions::new(3);
+    opts.communication = mpfuse::train::Communication::Auto;
+    opts.seed = 3;
+    let lib = opts.train_manifest(&m, &|_| {}).unwrap();
+    assert_eq!(
+        std::fs::read(&grbcm).unwrap(),
+        mpfuse::io::encode(&lib).unwrap()
+    );
+}
+
+#[test]
 fn suggest_ranks_uncertain_task_vectors_inside_the_box() {
     let dir = tmp();
     let model = trained(&dir);
@@ -1268,6 +1321,8 @@ fn suggest_ranks_uncertain_task_vectors_inside_the_box() {
         }
         assert!((t[2].hypot(t[3]) - 1.0).abs() < 1e-12, "unit yaw {t:?}");
         let score = s["score"].as_f64().unwrap();
+        // What the legend says: a share of the prior variance at that task vector.
+        assert!(score > 0.0 && score <= 1.0, "score {score} outside (0, 1]");
         assert!(score <= prev);
         prev = score;
         assert!(s["nearest_dataset"].is_string());

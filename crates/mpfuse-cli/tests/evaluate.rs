@@ -43,13 +43,16 @@ fn the_table_has_one_row_per_method_with_every_demo_scored() {
         "expert:far",
         "expert:inner",
         "tpgmm",
+        "promp",
+        "average",
+        "average+offset",
     ] {
         let r = row(&o.stdout, method);
-        assert_eq!(r.len(), 12, "{method}: {r:?}");
+        assert_eq!(r.len(), 16, "{method}: {r:?}");
         assert_eq!(&r[1..4], ["12", "0", "0"], "{method}: n, fail, skip");
         let v: Vec<f64> = r[4..].iter().map(|c| c.parse().unwrap()).collect();
-        // median <= p95 <= worst, for RMS and for the end error; all errors below 10 cm.
-        for s in [&v[..4], &v[4..]] {
+        // median <= p95 <= worst, for RMS, the end and the path error; all below 10 cm.
+        for s in [&v[..4], &v[4..8], &v[8..]] {
             assert!(s[0] <= s[2] && s[2] <= s[3], "{method}: {s:?}");
             assert!(s[3] < 0.1, "{method}: {s:?}");
         }
@@ -75,7 +78,10 @@ fn json_holds_every_fold_and_the_summary() {
     let v: Value = serde_json::from_str(&o.stdout).expect("JSON");
     assert_eq!(v["folds_kind"], "demo");
     assert_eq!(v["preset"], "default");
-    assert_eq!(v["methods"], serde_json::json!(["bcm", "rbcm", "tpgmm"]));
+    assert_eq!(
+        v["methods"],
+        serde_json::json!(["bcm", "rbcm", "tpgmm", "promp", "average", "average+offset"])
+    );
     assert_eq!(v["folds"].as_array().unwrap().len(), 12);
     let h = &v["folds"][4]["held_out"][0];
     assert_eq!(h["dataset"], "far");
@@ -91,7 +97,10 @@ fn json_holds_every_fold_and_the_summary() {
     assert_eq!(s["method"], "bcm");
     assert_eq!(s["n"], 12);
     for key in ["median", "mean", "p95", "worst"] {
-        assert!(s["rms"][key].is_f64() && s["end"][key].is_f64(), "{key}");
+        assert!(
+            s["rms"][key].is_f64() && s["end"][key].is_f64() && s["path"][key].is_f64(),
+            "{key}"
+        );
     }
 }
 
@@ -123,10 +132,11 @@ fn csv_has_one_row_per_demo_and_method_and_seeds_are_reproducible() {
     let mut lines = text.lines();
     assert_eq!(
         lines.next().unwrap(),
-        "fold,dataset,demo,file,x,y,cos_yaw,sin_yaw,method,status,rms,end,n_fallback,message"
+        "fold,dataset,demo,file,x,y,cos_yaw,sin_yaw,method,status,rms,end,path,n_fallback,message"
     );
-    // 12 demonstrations × (bcm + the 2 experts other than the held-out dataset's).
-    assert_eq!(lines.clone().count(), 36);
+    // 12 demonstrations × (bcm + the 2 experts other than the held-out dataset's + ProMP + the
+    // 2 sanity baselines).
+    assert_eq!(lines.clone().count(), 72);
     assert!(lines.all(|l| l.contains(",ok,")));
     assert!(!row(&o.stdout, "expert:near").is_empty());
     assert_eq!(row(&o.stdout, "expert:near")[1], "8");
@@ -211,4 +221,48 @@ fn plot_writes_the_error_charts_and_the_fig6_view() {
         &bad.display().to_string(),
     ]);
     assert_eq!(o.code, 5, "{}", o.stderr);
+}
+
+/// On a real shape (LASA, `assets/lasa/`): the baselines' rows, time normalised to [0, 1], and a
+/// verdict that names the method with the lowest mean of each measure.
+#[test]
+fn lasa_shape_shows_the_baselines_and_a_verdict_that_agrees_with_the_table() {
+    let m = assets()
+        .join("../lasa/Line/library.toml")
+        .display()
+        .to_string();
+    let o = ok(&[
+        "evaluate",
+        &m,
+        "-k",
+        "8",
+        "--normalise-time",
+        "--fusion",
+        "bcm",
+        "--no-experts",
+    ]);
+    assert!(o.stdout.contains("(normalised to [0, 1])"), "{}", o.stdout);
+    let methods = ["bcm", "tpgmm", "promp", "average", "average+offset"];
+    let mean = |method: &str, group: usize| -> f64 {
+        row(&o.stdout, method)[5 + 4 * group].parse().unwrap()
+    };
+    let verdict = o
+        .stdout
+        .lines()
+        .find(|l| l.starts_with("verdict (lowest mean):"))
+        .unwrap_or_else(|| panic!("no verdict in:\n{}", o.stdout));
+    for (group, label) in [(0, "RMS"), (2, "path")] {
+        let best = methods
+            .iter()
+            .min_by(|a, b| mean(a, group).total_cmp(&mean(b, group)))
+            .unwrap();
+        assert!(
+            verdict.contains(&format!("{label} {best} (")),
+            "{label}: best {best}, verdict `{verdict}`"
+        );
+    }
+    // Without --normalise-time the time stamps are the demonstrations' own (seconds).
+    let own = ok(&["evaluate", &m, "-k", "8", "--fusion", "bcm", "--no-experts"]);
+    assert!(!own.stdout.contains("normalised"), "{}", own.stdout);
+    assert_ne!(row(&own.stdout, "bcm"), row(&o.stdout, "bcm"));
 }

@@ -4,11 +4,11 @@
 use std::path::PathBuf;
 
 use mpfuse::framework::{
-    BandMethod, Dataset, Demonstration, ExpertPrediction, FusionRule, Library, PredictOptions,
-    Prediction, TimeGrid,
+    BandMethod, Dataset, ExpertPrediction, FusionRule, Library, PredictOptions, Prediction,
+    TimeGrid,
 };
-use mpfuse::io::Manifest;
-use mpfuse::models::{LibraryMeta, LibraryModel};
+use mpfuse::io::{FrameSpec, Manifest};
+use mpfuse::models::{LibraryMeta, LibraryModel, framework_datasets_of};
 use mpfuse::nalgebra::DMatrix;
 use numpy::{PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
@@ -16,10 +16,13 @@ use pyo3::types::{PyBytes, PyDict, PyList};
 
 use crate::convert::{array1, array2, from_matrix, matrix, stack};
 use crate::errors::{Context, input, quick, run};
-use crate::params::{TrainKwargs, library_params};
+use crate::params::{TrainKwargs, train_options};
 
-/// Demonstrations of one dataset as Python passes them: `(samples, task)` pairs.
-type PyDemos<'py> = Vec<(PyReadonlyArray2<'py, f64>, Vec<f64>)>;
+/// A frame as Python passes it: the rows of `A` and the origin `b`.
+type PyFrame = (Vec<Vec<f64>>, Vec<f64>);
+
+/// Demonstrations of one dataset as Python passes them: `(samples, task, frames)`.
+type PyDemos<'py> = Vec<(PyReadonlyArray2<'py, f64>, Vec<f64>, Vec<PyFrame>)>;
 
 /// A trained library with the metadata of a CLI library file.
 #[pyclass(module = "mpfuse._native", name = "NativeLibrary")]
@@ -37,11 +40,24 @@ fn default_columns(dim: usize) -> Vec<String> {
     c
 }
 
-fn dataset_of(demos: &PyDemos<'_>) -> Dataset {
-    Dataset::new(
-        demos
+/// The framework's datasets, with the rigid frames kept as a manifest's are
+/// ([`framework_datasets_of`]), so that arrays and a manifest train the same library.
+fn datasets_of(datasets: &[(String, PyDemos<'_>)]) -> Vec<Dataset> {
+    framework_datasets_of(
+        datasets
             .iter()
-            .map(|(a, q)| Demonstration::new(matrix(a), q.clone()))
+            .map(|(_, demos)| {
+                demos
+                    .iter()
+                    .map(|(a, q, frames)| {
+                        let specs = frames
+                            .iter()
+                            .map(|(m, b)| FrameSpec::with_matrix(b.clone(), m.clone()))
+                            .collect();
+                        (matrix(a), q.clone(), specs)
+                    })
+                    .collect()
+            })
             .collect(),
     )
 }
@@ -91,6 +107,7 @@ fn kwargs(
     gmr_refit: Option<String>,
     theta_end: Option<String>,
     time_windows: Option<String>,
+    task_frame: Option<String>,
 ) -> PyResult<TrainKwargs> {
     Ok(TrainKwargs {
         n_components,
@@ -103,6 +120,7 @@ fn kwargs(
         gmr_refit: gmr_refit.unwrap_or_else(|| "preset".into()),
         theta_end: theta_end.unwrap_or_else(|| "preset".into()),
         time_windows: time_windows.unwrap_or_else(|| "preset".into()),
+        task_frame,
     })
 }
 
@@ -265,9 +283,10 @@ impl NativeLibrary {
 
 #[pymethods]
 impl NativeLibrary {
-    /// Trains a library on `datasets`: a list of `(name, [(samples, task), ...])`.
+    /// Trains a library on `datasets`: a list of `(name, [(samples, task, frames), ...])`,
+    /// `frames` a list of `(A rows, b)`; `task_frame` is the JSON of a manifest's `task_frame`.
     #[staticmethod]
-    #[pyo3(signature = (datasets, n_components, preset, hyper, kernel, seed, n_threads, communication=None, columns=None, task_names=None, name=None, gmr_refit=None, theta_end=None, time_windows=None))]
+    #[pyo3(signature = (datasets, n_components, preset, hyper, kernel, seed, n_threads, communication=None, columns=None, task_names=None, name=None, gmr_refit=None, theta_end=None, time_windows=None, task_frame=None))]
     #[allow(clippy::too_many_arguments)]
     fn train(
         py: Python<'_>,
@@ -285,6 +304,7 @@ impl NativeLibrary {
         gmr_refit: Option<String>,
         theta_end: Option<String>,
         time_windows: Option<String>,
+        task_frame: Option<String>,
     ) -> PyResult<NativeLibrary> {
         let kw = kwargs(
             n_components,
@@ -297,16 +317,18 @@ impl NativeLibrary {
             gmr_refit,
             theta_end,
             time_windows,
+            task_frame,
         )?;
-        let sets: Vec<Dataset> = datasets.iter().map(|(_, d)| dataset_of(d)).collect();
+        let opts = quick(Context::Input, || train_options(&kw))?;
+        let sets: Vec<Dataset> = datasets_of(&datasets);
         let dim = datasets
             .first()
             .and_then(|(_, d)| d.first())
-            .map_or(0, |(a, _)| a.shape()[1]);
+            .map_or(0, |(a, _, _)| a.shape()[1]);
         let task_dim = datasets
             .first()
             .and_then(|(_, d)| d.first())
-            .map_or(0, |(_, q)| q.len());
+            .map_or(0, |(_, q, _)| q.len());
         let meta = LibraryMeta {
             name,
             datasets: datasets.iter().map(|(n, _)| n.clone()).collect(),
@@ -319,7 +341,7 @@ impl NativeLibrary {
         run(py, Context::Input, move || {
             if sets.is_empty() {
                 // the framework's own error for an empty library
-                Library::train(&library_params(&kw, 0)?, &sets)?;
+                Library::train(&opts.library_params(0)?, &sets)?;
             }
             if meta.columns.len() != dim {
                 return Err(input(format!(
@@ -333,18 +355,15 @@ impl NativeLibrary {
                     meta.task_names.len()
                 )));
             }
-            let n_demos = sets.iter().map(Dataset::n_demos).sum();
-            let params = library_params(&kw, n_demos)?;
-            let library = Library::train(&params, &sets)?;
             Ok(NativeLibrary {
-                model: LibraryModel { meta, library },
+                model: opts.train_datasets(meta, &sets)?,
             })
         })
     }
 
     /// Trains a library on a manifest's demonstrations (as `mpfuse train`).
     #[staticmethod]
-    #[pyo3(signature = (path, n_components, preset, hyper, kernel, seed, n_threads, communication=None, gmr_refit=None, theta_end=None, time_windows=None))]
+    #[pyo3(signature = (path, n_components, preset, hyper, kernel, seed, n_threads, communication=None, gmr_refit=None, theta_end=None, time_windows=None, task_frame=None))]
     #[allow(clippy::too_many_arguments)]
     fn from_manifest(
         py: Python<'_>,
@@ -359,6 +378,7 @@ impl NativeLibrary {
         gmr_refit: Option<String>,
         theta_end: Option<String>,
         time_windows: Option<String>,
+        task_frame: Option<String>,
     ) -> PyResult<NativeLibrary> {
         let kw = kwargs(
             n_components,
@@ -371,13 +391,13 @@ impl NativeLibrary {
             gmr_refit,
             theta_end,
             time_windows,
+            task_frame,
         )?;
+        let opts = quick(Context::Input, || train_options(&kw))?;
         run(py, Context::Input, move || {
             let manifest = Manifest::load(&path)?;
-            let n_demos = manifest.datasets.iter().map(|d| d.demos.len()).sum();
-            let params = library_params(&kw, n_demos)?;
             Ok(NativeLibrary {
-                model: LibraryModel::train(&manifest, &params)?,
+                model: opts.train_manifest(&manifest, &|_| {})?,
             })
         })
     }
@@ -432,7 +452,7 @@ impl NativeLibrary {
 
     /// Adds a dataset as a new expert (the others are not retrained); returns its index.
     fn add_dataset(&mut self, py: Python<'_>, name: String, demos: PyDemos<'_>) -> PyResult<usize> {
-        let set = dataset_of(&demos);
+        let set = datasets_of(&[(name.clone(), demos)]).remove(0);
         let model = &mut self.model;
         run(py, Context::Input, move || {
             let k = model.library.add_dataset(&set)?;

@@ -7,6 +7,7 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import mpfuse
 
@@ -85,3 +86,68 @@ def test_tpgmm_files_are_shared(cli, example_manifest, tmp_path) -> None:
     np.testing.assert_array_equal(a.mean, b.mean)
     np.testing.assert_array_equal(a.cov, b.cov)
     assert tp.n_frames == 2
+
+
+def _example_as_arrays(manifest: Path):
+    """The example manifest's numbers as Python arrays: datasets, columns, task frame, names."""
+    import tomllib
+
+    m = tomllib.loads(manifest.read_text())
+    datasets, columns = [], None
+    for ds in m["datasets"]:
+        demos = []
+        for d in ds["demos"]:
+            path = manifest.parent / d["file"]
+            columns = path.read_text().splitlines()[0].split(",")
+            samples = np.loadtxt(path, delimiter=",", skiprows=1)
+            demos.append(mpfuse.Demonstration(samples, d["task"], d.get("frames", [])))
+        datasets.append(mpfuse.Dataset(ds["name"], demos))
+    return datasets, columns, m["task_frame"], m["task_names"], m["name"]
+
+
+def test_three_doors_train_the_same_model(cli, example_manifest, tmp_path) -> None:
+    """`mpfuse train`, `Library.from_manifest` and `Library.train` on the same arrays with the
+    manifest's task frame: one set of defaults, the same model."""
+    model = tmp_path / "cli.mpf"
+    run(cli, "train", str(example_manifest), "-o", str(model))
+    from_cli = mpfuse.Library.load(model)
+    from_manifest = mpfuse.Library.from_manifest(example_manifest)
+    datasets, columns, task_frame, task_names, name = _example_as_arrays(example_manifest)
+    from_arrays = mpfuse.Library.train(
+        datasets, columns=columns, task_names=task_names, name=name, task_frame=task_frame
+    )
+    # the same defaults: no communication expert unless asked for
+    assert not from_cli.has_communication
+    assert not from_manifest.has_communication and not from_arrays.has_communication
+    assert from_manifest.summary() == from_cli.summary() == from_arrays.summary()
+    for task in (TASK, [0.3, -0.3, 1.0, 0.0], [0.44, -0.14, 0.98, -0.2]):
+        want = from_cli.predict(task, steps=30, band=True)
+        for lib in (from_manifest, from_arrays):
+            got = lib.predict(task, steps=30, band=True)
+            np.testing.assert_allclose(got.mean, want.mean, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(got.cov, want.cov, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(got.band.cov, want.band.cov, rtol=0, atol=1e-12)
+    # without the declaration, arrays train the library without task frames: not the same
+    plain = mpfuse.Library.train(datasets, columns=columns)
+    assert np.abs(plain.predict(TASK, steps=30).mean - from_cli.predict(TASK, steps=30).mean).max() > 1e-6
+
+
+def test_task_frame_is_validated() -> None:
+    from conftest import quadratic_demo
+
+    ds = mpfuse.Dataset("a", [(quadratic_demo(q), [q, 0.0, 1.0, 0.0]) for q in (0.0, 0.2, 0.4)])
+    with pytest.raises(mpfuse.InputError, match="task_frame must be a dict"):
+        mpfuse.Library.train([ds], n_components=2, task_frame=[0, 1])
+    with pytest.raises(mpfuse.InputError, match="unknown field `yw`"):
+        mpfuse.Library.train([ds], n_components=2, task_frame={"position": [0, 1], "yw": [2, 3]})
+    with pytest.raises(mpfuse.InputError, match="not both"):
+        mpfuse.Library.train(
+            [ds], n_components=2, task_frame={"position": [0], "yaw": [2, 3], "yaw_angle": 1}
+        )
+    with pytest.raises(mpfuse.InputError, match="out of range"):
+        mpfuse.Library.train([ds], n_components=2, task_frame={"position": [0, 9]})
+    # numpy arrays and tuples are fine
+    lib = mpfuse.Library.train(
+        [ds], n_components=2, task_frame={"position": np.array([0, 1]), "yaw": (2, 3)}
+    )
+    assert lib.n_experts == 1

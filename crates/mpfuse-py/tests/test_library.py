@@ -119,7 +119,9 @@ def test_from_manifest_trains_the_example(example_manifest) -> None:
     lib = mpfuse.Library.from_manifest(example_manifest)
     assert lib.n_experts == 3 and lib.task_dim == 4 and lib.name == "example-picking"
     assert lib.task_names == ["x", "y", "cos_yaw", "sin_yaw"]
-    assert lib.has_communication  # 12 demonstrations: "auto" trains one, as the CLI
+    # as plain `mpfuse train`: no communication expert unless asked for (`--grbcm`, "auto")
+    assert not lib.has_communication
+    assert mpfuse.Library.from_manifest(example_manifest, communication="auto").has_communication
     p = lib.predict([0.38, -0.24, 1.0, 0.0], steps=30)
     assert p.mean.shape == (30, 3) and np.all(np.isfinite(p.mean))
     r = lib.report

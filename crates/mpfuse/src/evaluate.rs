@@ -97,6 +97,14 @@ pub struct EvaluateOptions {
     /// Keep each held-out demonstration's times and positions and every method's predicted
     /// positions in the result (for plots; default `false`, as they dominate the JSON).
     pub keep_trajectories: bool,
+    /// Score the sanity baselines [`AVERAGE`] and [`AVERAGE_OFFSET`] (default `true`): a method
+    /// that loses to them has learned nothing from the task.
+    pub baselines: bool,
+    /// Score the contextual ProMP baseline [`PROMP`] (default `true`; see [`promp_predict`]).
+    pub promp: bool,
+    /// Its parameters (default: mp-promp's, i.e. movement_primitives' 10 weights per
+    /// dimension, with the duration learned from the task).
+    pub promp_params: mp_promp::ProMpParams,
 }
 
 impl Default for EvaluateOptions {
@@ -120,6 +128,13 @@ impl EvaluateOptions {
             seed: 0,
             threads: 0,
             keep_trajectories: false,
+            baselines: true,
+            promp: true,
+            promp_params: {
+                let mut p = mp_promp::ProMpParams::default();
+                p.learn_duration = true;
+                p
+            },
         }
     }
 
@@ -341,6 +356,39 @@ impl EvalData {
         self
     }
 
+    /// Every demonstration's time mapped to `[0, 1]`, `(t − t₀) / (t_end − t₀)`: the protocol
+    /// "normalised time", in which the duration of a movement is not part of the answer.
+    ///
+    /// # Errors
+    /// [`EvaluateError::Invalid`] for a demonstration with fewer than 2 samples or without a
+    /// positive, finite duration.
+    pub fn with_normalised_time(mut self) -> Result<Self> {
+        for (k, ds) in self.datasets.iter_mut().enumerate() {
+            for (i, d) in ds.iter_mut().enumerate() {
+                let s = &mut d.demo.samples;
+                let n = s.nrows();
+                let (t0, t1) = if n >= 2 {
+                    (s[(0, 0)], s[(n - 1, 0)])
+                } else {
+                    (0.0, 0.0)
+                };
+                let span = t1 - t0;
+                if !(span.is_finite() && span > 0.0) {
+                    return Err(invalid(format!(
+                        "dataset `{}`, demo {}: time cannot be normalised (from {t0} to {t1})",
+                        self.names[k],
+                        i + 1
+                    )));
+                }
+                for r in 0..n {
+                    s[(r, 0)] = (s[(r, 0)] - t0) / span;
+                }
+                s[(n - 1, 0)] = 1.0;
+            }
+        }
+        Ok(self)
+    }
+
     /// Dataset names, in order.
     pub fn dataset_names(&self) -> &[String] {
         &self.names
@@ -394,6 +442,10 @@ pub enum Outcome {
         rms: f64,
         /// Euclidean position error at the last time stamp.
         end: f64,
+        /// Path error, blind to timing: the mean distance from each predicted position to the
+        /// demonstration's polyline and from each demonstrated position to the prediction's,
+        /// averaged (symmetric mean closest-point distance).
+        path: f64,
         /// Θ entries where the fusion rule fell back to its fallback rule (0 for a single
         /// expert and TP-GMM).
         n_fallback: usize,
@@ -545,6 +597,8 @@ pub struct MethodSummary {
     pub rms: Option<Stats>,
     /// End-point error (`None` if nothing was scored).
     pub end: Option<Stats>,
+    /// Path error (`None` if nothing was scored; see [`Outcome::Ok`]).
+    pub path: Option<Stats>,
     /// Θ entries that fell back to the fallback rule, summed over the scored demonstrations.
     pub n_fallback: usize,
 }
@@ -595,7 +649,7 @@ impl Evaluation {
     }
 
     /// One CSV row per held-out demonstration and method: `fold, dataset, demo, file`, the task
-    /// parameters (named after the task names, else `q1 …`), `method, status, rms, end,
+    /// parameters (named after the task names, else `q1 …`), `method, status, rms, end, path,
     /// n_fallback, message`.
     ///
     /// # Errors
@@ -621,9 +675,17 @@ impl Evaluation {
             .collect();
         header.extend(task_cols);
         header.extend(
-            ["method", "status", "rms", "end", "n_fallback", "message"]
-                .iter()
-                .map(|s| s.to_string()),
+            [
+                "method",
+                "status",
+                "rms",
+                "end",
+                "path",
+                "n_fallback",
+                "message",
+            ]
+            .iter()
+            .map(|s| s.to_string()),
         );
         w.write_record(&header).map_err(err)?;
         for (f, h) in self.held_out() {
@@ -643,11 +705,13 @@ impl Evaluation {
                     Outcome::Ok {
                         rms,
                         end,
+                        path,
                         n_fallback,
                     } => row.extend([
                         "ok".into(),
                         rms.to_string(),
                         end.to_string(),
+                        path.to_string(),
                         n_fallback.to_string(),
                         String::new(),
                     ]),
@@ -656,10 +720,12 @@ impl Evaluation {
                         String::new(),
                         String::new(),
                         String::new(),
+                        String::new(),
                         message.clone(),
                     ]),
                     Outcome::Skipped { reason } => row.extend([
                         "skipped".into(),
+                        String::new(),
                         String::new(),
                         String::new(),
                         String::new(),
@@ -696,6 +762,123 @@ pub fn expert_method(name: &str) -> String {
 
 /// The TP-GMM baseline's method name.
 pub const TPGMM: &str = "tpgmm";
+
+/// The contextual ProMP baseline (see [`promp_predict`]).
+pub const PROMP: &str = "promp";
+
+/// The contextual ProMP baseline (mp-promp, the recipe of movement_primitives): ProMP weights
+/// of every training demonstration `demos` (rows `[t, x…]`) and one joint Gaussian over
+/// `[task, weights, duration]`, conditioned on `task`; the mean positions at the query `times`,
+/// read at phase `(t − times[0]) / T̂` clipped to `[0, 1]`, `T̂` the duration predicted from the
+/// task (with [`ProMpParams::learn_duration`](mp_promp::ProMpParams::learn_duration); else the
+/// query's own span, as on normalised time).
+///
+/// # Errors
+/// mp-promp's, rendered (too few demonstrations, a singular task covariance, …).
+pub fn promp_predict(
+    params: &mp_promp::ProMpParams,
+    demos: &[&DMatrix<f64>],
+    tasks: &[Vec<f64>],
+    task: &[f64],
+    times: &[f64],
+) -> std::result::Result<DMatrix<f64>, String> {
+    let model = mp_promp::ContextualProMp::fit(params, demos.iter().copied(), tasks)
+        .map_err(|e| format!("contextual ProMP fit: {e}"))?;
+    let t0 = times.first().copied().unwrap_or(0.0);
+    let duration = if params.learn_duration {
+        model
+            .predict_duration(task)
+            .map_err(|e| format!("contextual ProMP duration: {e}"))?
+            .0
+    } else {
+        times.last().copied().unwrap_or(1.0) - t0
+    };
+    if !(duration.is_finite() && duration > 0.0) {
+        return Err(format!(
+            "contextual ProMP predicts a duration of {duration}"
+        ));
+    }
+    let phases: Vec<f64> = times
+        .iter()
+        .map(|t| ((t - t0) / duration).clamp(0.0, 1.0))
+        .collect();
+    let traj = model
+        .predict(task, &phases)
+        .map_err(|e| format!("contextual ProMP prediction: {e}"))?;
+    let dim = traj.means.first().map_or(0, |m| m.len());
+    Ok(DMatrix::from_fn(times.len(), dim, |r, c| traj.means[r][c]))
+}
+
+/// The plain average of the fold's training demonstrations (see [`average_demonstration`]).
+pub const AVERAGE: &str = "average";
+
+/// The average shifted by the held-out start's offset, fading linearly to zero (see
+/// [`average_demonstration`]).
+pub const AVERAGE_OFFSET: &str = "average+offset";
+
+/// The sanity baselines of [`evaluate`]: the average of `demos` (rows `[t, x…]`) on a phase
+/// axis, evaluated at the query times `times`, and the same shifted by `start − mean start`
+/// with a weight fading linearly from 1 at the start to 0 at the end.
+///
+/// Every demonstration is read on its own phase `s = (t − t₀) / (t_end − t₀)` (linear
+/// interpolation between samples); the query's phase is `(t − times[0]) / T̄`, `T̄` the mean
+/// duration of `demos`, clipped to `[0, 1]` — so on normalised time the average is the
+/// pointwise mean, and on own time stamps it moves at the demonstrations' mean speed. `start`
+/// is where the query starts (the held-out demonstration's first position: where the robot
+/// stands when it executes the movement). Returns `(average, shifted)`, one row per query time;
+/// `None` without demonstrations or for a demonstration of zero duration.
+pub fn average_demonstration(
+    demos: &[&DMatrix<f64>],
+    times: &[f64],
+    start: &[f64],
+) -> Option<(DMatrix<f64>, DMatrix<f64>)> {
+    let first = demos.first()?;
+    let dim = first.ncols().checked_sub(1)?;
+    if dim == 0 || start.len() != dim || times.is_empty() {
+        return None;
+    }
+    let mut mean_duration = 0.0;
+    for d in demos {
+        let n = d.nrows();
+        if n < 2 || d.ncols() != dim + 1 {
+            return None;
+        }
+        let span = d[(n - 1, 0)] - d[(0, 0)];
+        if !(span.is_finite() && span > 0.0) {
+            return None;
+        }
+        mean_duration += span / demos.len() as f64;
+    }
+    let at = |d: &DMatrix<f64>, s: f64, c: usize| -> f64 {
+        let n = d.nrows();
+        let (t0, t1) = (d[(0, 0)], d[(n - 1, 0)]);
+        let t = t0 + s * (t1 - t0);
+        // First sample at or after t.
+        let j = (1..n).find(|&j| d[(j, 0)] >= t).unwrap_or(n - 1);
+        let (ta, tb) = (d[(j - 1, 0)], d[(j, 0)]);
+        let w = if tb > ta {
+            ((t - ta) / (tb - ta)).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        d[(j - 1, c + 1)] * (1.0 - w) + d[(j, c + 1)] * w
+    };
+    let n_d = demos.len() as f64;
+    let mean_start: Vec<f64> = (0..dim)
+        .map(|c| demos.iter().map(|d| d[(0, c + 1)]).sum::<f64>() / n_d)
+        .collect();
+    let mut avg = DMatrix::zeros(times.len(), dim);
+    let mut shifted = DMatrix::zeros(times.len(), dim);
+    for (r, &t) in times.iter().enumerate() {
+        let s = ((t - times[0]) / mean_duration).clamp(0.0, 1.0);
+        for c in 0..dim {
+            let m = demos.iter().map(|d| at(d, s, c)).sum::<f64>() / n_d;
+            avg[(r, c)] = m;
+            shifted[(r, c)] = m + (start[c] - mean_start[c]) * (1.0 - s);
+        }
+    }
+    Some((avg, shifted))
+}
 
 /// One fold's plan: what it holds out and which demonstrations train it.
 struct Plan {
@@ -766,7 +949,7 @@ pub fn evaluate(
         TpGmmMode::On if data.has_frames() => true,
         TpGmmMode::On => return Err(EvaluateError::NoFrames.into()),
     };
-    if rules.is_empty() && !opts.experts && !use_tpgmm {
+    if rules.is_empty() && !opts.experts && !use_tpgmm && !opts.baselines && !opts.promp {
         return Err(EvaluateError::NoMethods.into());
     }
     let mut notes = Vec::new();
@@ -796,6 +979,13 @@ pub fn evaluate(
     }
     if use_tpgmm {
         methods.push(TPGMM.into());
+    }
+    if opts.promp {
+        methods.push(PROMP.into());
+    }
+    if opts.baselines {
+        methods.push(AVERAGE.into());
+        methods.push(AVERAGE_OFFSET.into());
     }
     let mut tp_params = opts.tpgmm_params.clone();
     tp_params.seed = opts.seed;
@@ -1000,10 +1190,16 @@ impl Ctx<'_> {
             (Ok(l), _) => Ok(l),
             (Err(_), e) => Err(e.as_deref().unwrap_or("training failed")),
         };
+        let kept_demos: Vec<&Demonstration> = plan
+            .keep
+            .iter()
+            .enumerate()
+            .flat_map(|(k, keep)| keep.iter().map(move |&i| &data.datasets[k][i].demo))
+            .collect();
         let held_out = plan
             .held_out(data)
             .into_iter()
-            .map(|(k, i)| self.score(k, i, lib_ref, &experts, &dropped, &tp))
+            .map(|(k, i)| self.score((k, i), lib_ref, &experts, &dropped, &tp, &kept_demos))
             .collect();
         Fold {
             index,
@@ -1017,16 +1213,18 @@ impl Ctx<'_> {
         }
     }
 
-    /// Every method on held-out demonstration `i` of dataset `k`.
+    /// Every method on held-out demonstration `i` of dataset `k`; `kept_demos` are the fold's
+    /// training demonstrations (for the baselines).
     fn score(
         &self,
-        k: usize,
-        i: usize,
+        (k, i): (usize, usize),
         lib: std::result::Result<&Library, &str>,
         experts: &[usize],
         dropped: &[DroppedExpert],
         tp: &Option<std::result::Result<mp_tpgmm::TpGmm, String>>,
+        kept_demos: &[&Demonstration],
     ) -> HeldOut {
+        let kept: Vec<&DMatrix<f64>> = kept_demos.iter().map(|d| &d.samples).collect();
         let data = self.data;
         let d = &data.datasets[k][i];
         let samples = &d.demo.samples;
@@ -1149,6 +1347,41 @@ impl Ctx<'_> {
                 committee: Vec::new(),
             });
         }
+        if self.opts.promp {
+            let tasks: Vec<Vec<f64>> = kept_demos.iter().map(|d| d.task.clone()).collect();
+            let (outcome, trajectory) =
+                match promp_predict(&self.opts.promp_params, &kept, &tasks, &d.demo.task, &times) {
+                    Ok(mean) => compare(&mean, &truth, 0, keep),
+                    Err(message) => (Outcome::Failed { message }, None),
+                };
+            scores.push(MethodScore {
+                method: PROMP.into(),
+                outcome,
+                trajectory,
+                committee: Vec::new(),
+            });
+        }
+        if self.opts.baselines {
+            let start: Vec<f64> = truth.row(0).iter().copied().collect();
+            let both = average_demonstration(&kept, &times, &start);
+            for (name, pick) in [(AVERAGE, 0), (AVERAGE_OFFSET, 1)] {
+                let (outcome, trajectory) = match &both {
+                    Some(b) => compare(if pick == 0 { &b.0 } else { &b.1 }, &truth, 0, keep),
+                    None => (
+                        Outcome::Failed {
+                            message: "no training demonstration of positive duration".into(),
+                        },
+                        None,
+                    ),
+                };
+                scores.push(MethodScore {
+                    method: name.into(),
+                    outcome,
+                    trajectory,
+                    committee: Vec::new(),
+                });
+            }
+        }
         HeldOut {
             dataset: data.names[k].clone(),
             dataset_index: k,
@@ -1197,7 +1430,9 @@ fn compare(
         .collect();
     let rms = (sq.iter().sum::<f64>() / n as f64).sqrt();
     let end = sq[n - 1].sqrt();
-    if !(rms.is_finite() && end.is_finite()) {
+    let path =
+        0.5 * (mean_distance_to_polyline(pred, truth) + mean_distance_to_polyline(truth, pred));
+    if !(rms.is_finite() && end.is_finite() && path.is_finite()) {
         return (
             Outcome::Failed {
                 message: "the prediction is not finite".into(),
@@ -1209,10 +1444,48 @@ fn compare(
         Outcome::Ok {
             rms,
             end,
+            path,
             n_fallback,
         },
         trajectory,
     )
+}
+
+/// The mean over the rows of `points` of the distance to the polyline through the rows of
+/// `line` (point-to-segment distances; a one-row line is a point).
+pub fn mean_distance_to_polyline(points: &DMatrix<f64>, line: &DMatrix<f64>) -> f64 {
+    let (n, m) = (points.nrows(), line.nrows());
+    if n == 0 || m == 0 {
+        return f64::NAN;
+    }
+    let dim = points.ncols();
+    let mut total = 0.0;
+    for i in 0..n {
+        let mut best = f64::INFINITY;
+        for j in 0..m {
+            let seg_end = if j + 1 < m { j + 1 } else { j };
+            // Project point i on the segment [line_j, line_{j+1}].
+            let (mut dd, mut dp) = (0.0, 0.0);
+            for c in 0..dim {
+                let d = line[(seg_end, c)] - line[(j, c)];
+                dd += d * d;
+                dp += d * (points[(i, c)] - line[(j, c)]);
+            }
+            let u = if dd > 0.0 {
+                (dp / dd).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let mut d2 = 0.0;
+            for c in 0..dim {
+                let q = line[(j, c)] + u * (line[(seg_end, c)] - line[(j, c)]);
+                d2 += (points[(i, c)] - q).powi(2);
+            }
+            best = best.min(d2);
+        }
+        total += best.sqrt();
+    }
+    total / n as f64
 }
 
 /// The `p`-quantile of sorted `s` with linear interpolation (numpy's default).
@@ -1247,6 +1520,7 @@ fn stats(v: &[(f64, (usize, String, usize))]) -> Option<Stats> {
 fn summarise(method: &str, folds: &[Fold]) -> MethodSummary {
     let mut rms = Vec::new();
     let mut end = Vec::new();
+    let mut path = Vec::new();
     let (mut n_failed, mut n_skipped, mut n_fallback) = (0, 0, 0);
     let mut first_failure = None;
     for f in folds {
@@ -1256,9 +1530,11 @@ fn summarise(method: &str, folds: &[Fold]) -> MethodSummary {
                 Some(Outcome::Ok {
                     rms: r,
                     end: e,
+                    path: pe,
                     n_fallback: nf,
                 }) => {
                     rms.push((*r, at.clone()));
+                    path.push((*pe, at.clone()));
                     end.push((*e, at));
                     n_fallback += nf;
                 }
@@ -1279,6 +1555,7 @@ fn summarise(method: &str, folds: &[Fold]) -> MethodSummary {
         first_failure,
         rms: stats(&rms),
         end: stats(&end),
+        path: stats(&path),
         n_fallback,
     }
 }
@@ -1296,6 +1573,79 @@ mod tests {
     }
 
     #[test]
+    fn average_demonstration_reads_each_demo_on_its_phase() {
+        // Two straight demos of durations 1 and 3, from (0, 0) and (2, 0) to (1, 1): on the
+        // mean duration 2 the average at t = 1 is each demo's midpoint.
+        let a = DMatrix::from_row_slice(3, 3, &[0.0, 0.0, 0.0, 0.5, 0.5, 0.5, 1.0, 1.0, 1.0]);
+        let b = DMatrix::from_row_slice(2, 3, &[0.0, 2.0, 0.0, 3.0, 1.0, 1.0]);
+        let (avg, shifted) =
+            average_demonstration(&[&a, &b], &[0.0, 1.0, 2.0, 5.0], &[3.0, 0.0]).expect("ok");
+        let mid = [(0.5 + 1.5) / 2.0, 0.5];
+        for c in 0..2 {
+            assert!((avg[(0, c)] - [1.0, 0.0][c]).abs() < 1e-15);
+            assert!((avg[(1, c)] - mid[c]).abs() < 1e-15);
+            assert!((avg[(2, c)] - 1.0).abs() < 1e-15);
+            // Past the mean duration: the end.
+            assert!((avg[(3, c)] - 1.0).abs() < 1e-15);
+        }
+        // The start offset (3, 0) − (1, 0) = (2, 0), in full at the start, half at phase 1/2,
+        // gone at the end.
+        assert!((shifted[(0, 0)] - 3.0).abs() < 1e-15);
+        assert!((shifted[(1, 0)] - (mid[0] + 1.0)).abs() < 1e-15);
+        assert!((shifted[(2, 0)] - 1.0).abs() < 1e-15);
+        // No demo, a zero-duration demo, a start of the wrong length: None.
+        assert!(average_demonstration(&[], &[0.0], &[0.0, 0.0]).is_none());
+        let flat = DMatrix::from_row_slice(2, 3, &[1.0, 0.0, 0.0, 1.0, 1.0, 1.0]);
+        assert!(average_demonstration(&[&a, &flat], &[0.0], &[0.0, 0.0]).is_none());
+        assert!(average_demonstration(&[&a], &[0.0], &[0.0]).is_none());
+    }
+
+    #[test]
+    fn contextual_promp_regresses_on_the_task_and_ignores_identical_tasks() {
+        let demo = |k: f64| {
+            DMatrix::from_fn(20, 2, |r, c| {
+                let t = r as f64 / 19.0;
+                if c == 0 { t } else { k * t }
+            })
+        };
+        let (a, b) = (demo(1.0), demo(2.0));
+        let params = mp_promp::ProMpParams::new(8);
+        let times: Vec<f64> = (0..5).map(|i| f64::from(i) / 4.0).collect();
+        let between = promp_predict(&params, &[&a, &b], &[vec![1.0], vec![2.0]], &[1.5], &times)
+            .expect("two tasks");
+        let beyond = promp_predict(&params, &[&a, &b], &[vec![1.0], vec![2.0]], &[3.0], &times)
+            .expect("two tasks");
+        // Identical tasks carry no information: the prediction is the demonstrations' mean
+        // (the singular task covariance is jittered and reported by mp-promp, not an error).
+        let same = promp_predict(&params, &[&a, &b], &[vec![1.0], vec![1.0]], &[3.0], &times)
+            .expect("identical tasks");
+        for (r, t) in times.iter().enumerate() {
+            assert!((between[(r, 0)] - 1.5 * t).abs() < 0.02, "{between}");
+            assert!((beyond[(r, 0)] - 3.0 * t).abs() < 0.04, "{beyond}");
+            assert!((same[(r, 0)] - between[(r, 0)]).abs() < 1e-9, "{same}");
+        }
+        // A duration that cannot be read: an error naming the ProMP.
+        let mut timed = params.clone();
+        timed.learn_duration = true;
+        let err = promp_predict(&timed, &[&a], &[vec![1.0]], &[1.5], &times).expect_err("one demo");
+        assert!(err.contains("contextual ProMP"), "{err}");
+    }
+
+    #[test]
+    fn path_error_ignores_timing_and_uses_segments() {
+        // A straight line sampled at 3 points and the same line sampled at 5 points at other
+        // times: no path error at all, though the RMS over time is not 0.
+        let a = DMatrix::from_row_slice(3, 2, &[0.0, 0.0, 1.0, 0.0, 2.0, 0.0]);
+        let b = DMatrix::from_row_slice(5, 2, &[0.0, 0.0, 0.1, 0.0, 0.3, 0.0, 1.7, 0.0, 2.0, 0.0]);
+        assert_eq!(mean_distance_to_polyline(&b, &a), 0.0);
+        assert_eq!(mean_distance_to_polyline(&a, &b), 0.0);
+        // A parallel line 0.5 above: every point is 0.5 from the other polyline.
+        let c = DMatrix::from_row_slice(2, 2, &[0.0, 0.5, 2.0, 0.5]);
+        assert!((mean_distance_to_polyline(&c, &a) - 0.5).abs() < 1e-15);
+        assert!((mean_distance_to_polyline(&a, &c) - 0.5).abs() < 1e-15);
+    }
+
+    #[test]
     fn compare_is_rms_over_time_and_end_distance() {
         let truth = DMatrix::from_row_slice(2, 2, &[0.0, 0.0, 0.0, 0.0]);
         let pred = DMatrix::from_row_slice(2, 2, &[3.0, 4.0, 0.0, 1.0]);
@@ -1306,6 +1656,9 @@ mod tests {
             Outcome::Ok {
                 rms: 13f64.sqrt(),
                 end: 1.0,
+                // Prediction to the truth (a point): 5 and 1; the truth to the segment
+                // (3,4)–(0,1): 1 at its end (the foot of the perpendicular is off the segment).
+                path: 0.5 * (3.0 + 1.0),
                 n_fallback: 0
             }
         );

@@ -8,7 +8,8 @@
 //! kinematics, reachability and collisions). This crate adds what the algorithm crates
 //! deliberately leave out: [`io`] (demonstrations from CSV / NumPy `.npy`, library manifests,
 //! versioned checksummed model files, trajectory export to CSV, JSON and ABB RAPID), [`models`]
-//! (what model files hold), [`evaluate`] (cross-validation of a library on its own
+//! (what model files hold), [`train`] (the one set of training options and defaults that
+//! `mpfuse train`, Python's `Library.train` and `Library.from_manifest` share), [`evaluate`] (cross-validation of a library on its own
 //! demonstrations, `mpfuse evaluate`) and one error type, [`MpfuseError`], wrapping every crate's error.
 //! With the cargo feature `plot`, `mpfuse::plot` draws SVG pictures (plotters): a prediction
 //! with its band and experts, errors per method, the paper's Fig. 6 view; mp-bench's figures
@@ -47,11 +48,13 @@ pub mod io;
 pub mod models;
 #[cfg(feature = "plot")]
 pub mod plot;
+pub mod train;
 
 pub use mp_bcm as bcm;
 pub use mp_framework as framework;
 pub use mp_gmm as gmm;
 pub use mp_gp as gp;
+pub use mp_promp as promp;
 pub use mp_tpgmm as tpgmm;
 pub use yumi_kin as yumi;
 

@@ -388,41 +388,63 @@ pub fn linspace(lo: f64, hi: f64, n: usize) -> Vec<f64> {
 /// they are rigid (a frame given as a general matrix serves TP-GMM only; if any demonstration's
 /// frame `j` is not rigid, frame `j` is left out for all of them).
 pub fn framework_datasets(loaded: &[crate::io::ManifestDataset]) -> Vec<mp_framework::Dataset> {
-    let frame_of = |f: &crate::io::FrameSpec| -> Option<mp_framework::Frame> {
+    framework_datasets_of(
+        loaded
+            .iter()
+            .map(|ds| {
+                ds.demos
+                    .iter()
+                    .map(|d| {
+                        (
+                            table_matrix(&d.table),
+                            d.spec.task.clone(),
+                            d.spec.frames.clone(),
+                        )
+                    })
+                    .collect()
+            })
+            .collect(),
+    )
+}
+
+/// One demonstration as arrays: samples `[t, x…]`, task parameters Q and its frames as a
+/// manifest writes them.
+pub type DemoArrays = (DMatrix<f64>, Vec<f64>, Vec<FrameSpec>);
+
+/// Demonstrations `(samples, task, frames)` per dataset as the framework's datasets, the frames
+/// kept as [`framework_datasets`] keeps a manifest's (the rigid ones), so that arrays and a
+/// manifest with the same numbers train the same library.
+pub fn framework_datasets_of(datasets: Vec<Vec<DemoArrays>>) -> Vec<mp_framework::Dataset> {
+    let frame_of = |f: &FrameSpec| -> Option<mp_framework::Frame> {
         let (a, b) = f.affine().ok()?;
         let n = b.len();
         let r = nalgebra::DMatrix::from_fn(n, n, |i, j| a[i][j]);
         let fr = mp_framework::Frame::new(r, b);
         fr.validate(n).ok().map(|_| fr)
     };
-    let n_frames = loaded
+    let n_frames = datasets
         .first()
-        .and_then(|d| d.demos.first())
-        .map_or(0, |d| d.spec.frames.len());
+        .and_then(|d| d.first())
+        .map_or(0, |d| d.2.len());
     let rigid: Vec<bool> = (0..n_frames)
         .map(|j| {
-            loaded
+            datasets
                 .iter()
-                .flat_map(|d| &d.demos)
-                .all(|d| d.spec.frames.get(j).and_then(frame_of).is_some())
+                .flatten()
+                .all(|d| d.2.get(j).and_then(frame_of).is_some())
         })
         .collect();
-    loaded
-        .iter()
+    datasets
+        .into_iter()
         .map(|ds| {
             mp_framework::Dataset::new(
-                ds.demos
-                    .iter()
-                    .map(|d| {
+                ds.into_iter()
+                    .map(|(samples, task, specs)| {
                         let frames = (0..n_frames)
                             .filter(|&j| rigid[j])
-                            .filter_map(|j| d.spec.frames.get(j).and_then(frame_of))
+                            .filter_map(|j| specs.get(j).and_then(frame_of))
                             .collect();
-                        mp_framework::Demonstration::with_frames(
-                            table_matrix(&d.table),
-                            d.spec.task.clone(),
-                            frames,
-                        )
+                        mp_framework::Demonstration::with_frames(samples, task, frames)
                     })
                     .collect(),
             )

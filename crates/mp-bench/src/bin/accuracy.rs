@@ -1,5 +1,5 @@
-//! `accuracy [--out DIR] [--quick] [--seed N] [--no-loo] [--loo-all] [--only SCENARIO] [--commit SHA]`: the
-//! accuracy harness of issue 12 (every scenario × every framework configuration, TP-GMM on all
+//! `accuracy [--out DIR] [--quick] [--seed N] [--no-loo] [--loo-all] [--only SCENARIO] [--no-real] [--commit SHA]`: the
+//! accuracy harness of issues 12 and 20 (every scenario × every framework configuration, TP-GMM on all
 //! demonstrations and per dataset, leave-one-out, the targets' PASS/MISS lines). Writes
 //! `accuracy.md`, `accuracy.json` and one CSV + Markdown per table to `DIR` (default
 //! `target/accuracy`); prints the target lines and the summary table.
@@ -8,8 +8,9 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use mp_bench::accuracy::{self, CaseName, HarnessOptions};
+use mp_bench::real;
 
-const USAGE: &str = "usage: accuracy [--out DIR] [--quick] [--seed N] [--no-loo] [--loo-all] [--only SCENARIO] [--commit SHA]";
+const USAGE: &str = "usage: accuracy [--out DIR] [--quick] [--seed N] [--no-loo] [--loo-all] [--only SCENARIO] [--no-real] [--commit SHA]";
 
 fn main() {
     if let Err(e) = real_main() {
@@ -24,12 +25,14 @@ fn real_main() -> Result<(), String> {
     let mut opts = HarnessOptions::default();
     let mut commit = String::from("unknown");
     let mut only: Vec<CaseName> = Vec::new();
+    let mut with_real = true;
     let mut it = args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
             "--out" => out = PathBuf::from(it.next().ok_or("--out needs a directory")?),
             "--quick" => opts.scenario.quick = true,
             "--no-loo" => opts.loo = false,
+            "--no-real" => with_real = false,
             "--loo-all" => opts.loo_all = true,
             "--seed" => {
                 let v = it.next().ok_or("--seed needs a number")?;
@@ -52,10 +55,24 @@ fn real_main() -> Result<(), String> {
     }
     let t0 = Instant::now();
     let reports = accuracy::run_cases(&only, &opts).map_err(|e| e.to_string())?;
+    // Real demonstrations (issue 20): the LASA shapes, both time protocols.
+    let real_reports = if with_real {
+        let shapes: &[&str] = if opts.scenario.quick {
+            &real::LASA_REDUCED
+        } else {
+            &real::LASA_SHAPES
+        };
+        real::run(&real::lasa_dir(), shapes, real::LASA_K, opts.seed).map_err(|e| e.to_string())?
+    } else {
+        Vec::new()
+    };
     let wall = t0.elapsed().as_secs_f64();
     std::fs::create_dir_all(&out).map_err(|e| format!("creating {}: {e}", out.display()))?;
     let tables = accuracy::tables(&reports);
     mp_bench::table::write_all(&out, &tables).map_err(|e| e.to_string())?;
+    let real_tables = real::tables(&real_reports);
+    mp_bench::table::write_all(&out, &real_tables).map_err(|e| e.to_string())?;
+    let real_checks = real::checks(&real_reports);
     let command = format!(
         "accuracy {}",
         args.iter()
@@ -68,18 +85,35 @@ fn real_main() -> Result<(), String> {
         let p = out.join(name);
         std::fs::write(&p, body).map_err(|e| format!("writing {}: {e}", p.display()))
     };
-    write(
-        "accuracy.md",
-        accuracy::markdown(&reports, command.trim(), &commit, wall),
-    )?;
+    let mut md = accuracy::markdown(&reports, command.trim(), &commit, wall);
+    if !real_reports.is_empty() {
+        md.push_str("## Real demonstrations: LASA handwriting (issue 20)\n\n```text\n");
+        for c in &real_checks {
+            md.push_str(&c.line());
+            md.push('\n');
+        }
+        md.push_str("```\n\n");
+        for t in &real_tables {
+            md.push_str(&t.to_markdown());
+            md.push('\n');
+        }
+    }
+    write("accuracy.md", md)?;
     write(
         "accuracy.json",
         serde_json::to_string(&reports).map_err(|e| e.to_string())?,
+    )?;
+    write(
+        "lasa.json",
+        serde_json::to_string(&real_reports).map_err(|e| e.to_string())?,
     )?;
     for r in &reports {
         for c in accuracy::checks(r) {
             println!("{}", c.line());
         }
+    }
+    for c in &real_checks {
+        println!("{}", c.line());
     }
     println!();
     print!("{}", tables[0].to_markdown());

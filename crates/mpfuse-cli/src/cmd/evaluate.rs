@@ -20,7 +20,10 @@ fn preset_name(p: PresetArg) -> &'static str {
 
 pub fn evaluate(a: &EvaluateArgs, json: bool) -> CliResult<ExitCode> {
     let manifest = Manifest::load(&a.manifest)?;
-    let data = EvalData::from_manifest(&manifest)?;
+    let mut data = EvalData::from_manifest(&manifest)?;
+    if a.normalise_time {
+        data = data.with_normalised_time()?;
+    }
     let n_demos = data.n_demos();
     let mut params = library_params(&a.model);
     // A communication expert (as `mpfuse train --grbcm`) when there are demonstrations to spare,
@@ -38,6 +41,7 @@ pub fn evaluate(a: &EvaluateArgs, json: bool) -> CliResult<ExitCode> {
         .as_ref()
         .map(|v| v.iter().map(|f| rule_of(*f)).collect());
     opts.experts = !a.no_experts;
+    opts.baselines = !a.no_baselines;
     if a.no_tpgmm {
         opts.tpgmm = TpGmmMode::Off;
     }
@@ -132,8 +136,13 @@ fn print_table(ev: &Evaluation, a: &EvaluateArgs, n_demos: usize) {
         ev.seed,
     );
     outln!(
-        "errors in the units of the demonstrations' columns {}: RMS over each held-out demonstration's time stamps, and the distance at its last one",
-        ev.columns.join(", ")
+        "errors in the units of the demonstrations' columns {}: RMS over each held-out demonstration's time stamps{}, the distance at its last one, and the path error (mean closest-point distance, both ways)",
+        ev.columns.join(", "),
+        if a.normalise_time {
+            " (normalised to [0, 1])"
+        } else {
+            ""
+        }
     );
     let d = decimals(ev);
     let w = (d + 4).max(6);
@@ -148,13 +157,14 @@ fn print_table(ev: &Evaluation, a: &EvaluateArgs, n_demos: usize) {
         )
     };
     outln!(
-        "{:<name_w$} {:>3} {:>4} {:>4} | {} | {}",
+        "{:<name_w$} {:>3} {:>4} {:>4} | {} | {} | {}",
         "method",
         "n",
         "fail",
         "skip",
         stat_head("RMS med"),
         stat_head("end med"),
+        stat_head("path med"),
     );
     let cells = |s: &Option<mpfuse::evaluate::Stats>| match s {
         Some(s) => format!(
@@ -170,13 +180,39 @@ fn print_table(ev: &Evaluation, a: &EvaluateArgs, n_demos: usize) {
     };
     for s in &ev.summary {
         outln!(
-            "{:<name_w$} {:>3} {:>4} {:>4} | {} | {}",
+            "{:<name_w$} {:>3} {:>4} {:>4} | {} | {} | {}",
             s.method,
             s.n,
             s.n_failed,
             s.n_skipped,
             cells(&s.rms),
-            cells(&s.end)
+            cells(&s.end),
+            cells(&s.path)
+        );
+    }
+    // The verdict: which method is best on each mean (single experts aside, they are not
+    // alternatives to the library).
+    let best = |f: &dyn Fn(&MethodSummary) -> Option<f64>| {
+        ev.summary
+            .iter()
+            .filter(|s| !s.method.starts_with("expert:"))
+            .filter_map(|s| f(s).map(|v| (v, s.method.as_str())))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+    };
+    let mean = |s: &Option<mpfuse::evaluate::Stats>| s.as_ref().map(|s| s.mean);
+    if let (Some(r), Some(e), Some(p)) = (
+        best(&|s| mean(&s.rms)),
+        best(&|s| mean(&s.end)),
+        best(&|s| mean(&s.path)),
+    ) {
+        outln!(
+            "verdict (lowest mean): RMS {} ({:.d$}), end {} ({:.d$}), path {} ({:.d$})",
+            r.1,
+            r.0,
+            e.1,
+            e.0,
+            p.1,
+            p.0
         );
     }
     if let Some(r) = ev.summary.first().and_then(|s| s.rms.as_ref()) {

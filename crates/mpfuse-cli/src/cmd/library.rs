@@ -9,9 +9,10 @@ use mpfuse::framework::{
 };
 use mpfuse::io::Manifest;
 use mpfuse::models::{LibraryModel, io_trajectory};
+use mpfuse::train::{Communication, MIN_AUTO_COMMUNICATION_LIBRARY};
 use serde_json::json;
 
-use super::{communication, emit_trajectory, library_params, rapid_options, rule_of};
+use super::{emit_trajectory, rapid_options, rule_of, train_options};
 use crate::cli::{HyperArg, PredictArgs, TrainArgs};
 use crate::out::{CliError, CliResult, print_json, save_model};
 
@@ -29,30 +30,28 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
     });
     let manifest = Manifest::load(&a.manifest)?;
     let n_demos: usize = manifest.datasets.iter().map(|d| d.demos.len()).sum();
-    let mut params = library_params(&a.model);
-    let k = params.n_components;
-    params.seed = a.seed;
-    params.n_threads = a.threads;
-    if let Some(h) = a.hyper {
-        params.hyper_mode = match h {
-            HyperArg::PerExpert => HyperMode::PerExpert,
-            HyperArg::Shared => HyperMode::Shared,
-        };
-    }
+    let mut opts = train_options(&a.model);
+    opts.seed = a.seed;
+    opts.n_threads = a.threads;
+    opts.hyper_mode = a.hyper.map(|h| match h {
+        HyperArg::PerExpert => HyperMode::PerExpert,
+        HyperArg::Shared => HyperMode::Shared,
+    });
     // A communication expert makes `--fusion grbcm` available; it needs demonstrations to spare.
     if a.grbcm {
-        if n_demos < 4 {
+        if n_demos < MIN_AUTO_COMMUNICATION_LIBRARY {
             return Err(CliError::Usage(format!(
-                "--grbcm needs at least 4 demonstrations for a communication set, the manifest has {n_demos}"
+                "--grbcm needs at least {MIN_AUTO_COMMUNICATION_LIBRARY} demonstrations for a communication set, the manifest has {n_demos}"
             )));
         }
-        params.communication = Some(communication(n_demos, a.seed));
+        opts.communication = Communication::Auto;
     }
+    let k = opts.n_components;
     if let Some(pb) = &spinner {
         pb.set_message(format!(
             "training {} experts on {n_demos} demonstrations (K = {})",
             manifest.datasets.len(),
-            if params.select_k.is_some() {
+            if opts.select_k.is_some() {
                 "auto".to_string()
             } else {
                 k.to_string()
@@ -71,7 +70,7 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
             pb.set_position(t.done as u64);
         }
     };
-    let model = LibraryModel::train_with_progress(&manifest, &params, &progress);
+    let model = opts.train_manifest(&manifest, &progress);
     if let Some(pb) = &spinner {
         pb.finish_and_clear();
     }

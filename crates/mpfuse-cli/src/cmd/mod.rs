@@ -13,10 +13,10 @@ use std::path::Path;
 use std::process::ExitCode;
 
 use mpfuse::framework::{
-    CommunicationParams, CovarianceEncoding, FusionRule, GmrRefit, LibraryParams, ThetaEnd,
-    TimePartition,
+    CommunicationParams, FusionRule, GmrRefit, LibraryParams, ThetaEnd, TimePartition,
 };
 use mpfuse::io::{RapidOptions, Trajectory};
+use mpfuse::train::{MAX_AUTO_COMMUNICATION_DEMOS, Preset, TrainOptions};
 
 use crate::cli::{
     Cli, Cmd, Components, FusionArg, GmmCmd, GpCmd, ModelArgs, PresetArg, RapidArgs, RefitArg,
@@ -24,11 +24,10 @@ use crate::cli::{
 };
 use crate::out::{CliError, CliResult, print_json, write_output};
 
-/// Largest communication subset drawn for GRBCM (`train --grbcm`, `evaluate`).
-const MAX_COMMUNICATION_DEMOS: usize = 8;
-
-/// The library parameters of `--preset` and `-k` (`auto`: K by BIC in `2..=10`, starting at 3).
-fn library_params(m: &ModelArgs) -> LibraryParams {
+/// The training options of `--preset`, `-k` (`auto`: K by BIC in `2..=10`, starting at 3),
+/// `--gmr-refit`, `--theta-end` and `--time-windows`: the facade's [`TrainOptions`], which
+/// Python's `Library.train` and `Library.from_manifest` build too.
+fn train_options(m: &ModelArgs) -> TrainOptions {
     let ModelArgs {
         components,
         preset,
@@ -36,48 +35,47 @@ fn library_params(m: &ModelArgs) -> LibraryParams {
         theta_end,
         time_windows,
     } = *m;
-    let k = match components {
+    let mut opts = TrainOptions::new(match components {
         Components::Fixed(k) => k,
         Components::Auto => 3,
-    };
-    let mut params = match preset {
-        PresetArg::Default => LibraryParams::new(k),
-        PresetArg::Paper => LibraryParams::paper(k),
+    });
+    opts.preset = match preset {
+        PresetArg::Default => Preset::Default,
+        PresetArg::Paper => Preset::Paper,
     };
     if components == Components::Auto {
-        params.select_k = Some((2, 10));
+        opts.select_k = Some((2, 10));
     }
-    if let Some(r) = refit {
-        params.gmr_refit = match r {
-            RefitArg::None => GmrRefit::None,
-            RefitArg::LeastSquares => GmrRefit::LeastSquares,
-            RefitArg::End => GmrRefit::AnchorEnd,
-            RefitArg::EndMeans => GmrRefit::AnchorEndMeansOnly,
-            RefitArg::BothEnds => GmrRefit::AnchorBothEnds,
-        };
-    }
-    if let Some(e) = theta_end {
-        params.theta_end = match e {
-            ThetaEndArg::ComponentMean => ThetaEnd::ComponentMean,
-            ThetaEndArg::EndPoint => ThetaEnd::EndPoint,
-        };
-    }
-    match time_windows {
-        None => {}
-        Some(TimeWindowsArg::PerDemo) => params.time_partition = TimePartition::PerDemo,
-        // Shared windows are kept only in the regression form of the covariances.
-        Some(TimeWindowsArg::Shared) => {
-            params.time_partition = TimePartition::Shared;
-            params.encoding = CovarianceEncoding::Regression;
-        }
-    }
-    params
+    opts.gmr_refit = refit.map(|r| match r {
+        RefitArg::None => GmrRefit::None,
+        RefitArg::LeastSquares => GmrRefit::LeastSquares,
+        RefitArg::End => GmrRefit::AnchorEnd,
+        RefitArg::EndMeans => GmrRefit::AnchorEndMeansOnly,
+        RefitArg::BothEnds => GmrRefit::AnchorBothEnds,
+    });
+    opts.theta_end = theta_end.map(|e| match e {
+        ThetaEndArg::ComponentMean => ThetaEnd::ComponentMean,
+        ThetaEndArg::EndPoint => ThetaEnd::EndPoint,
+    });
+    opts.time_partition = time_windows.map(|t| match t {
+        TimeWindowsArg::PerDemo => TimePartition::PerDemo,
+        TimeWindowsArg::Shared => TimePartition::Shared,
+    });
+    opts
 }
 
-/// GRBCM's communication set for a library of `n_demos` demonstrations: half of them, at most
-/// [`MAX_COMMUNICATION_DEMOS`].
+/// The library parameters of the modelling flags ([`train_options`] without a communication
+/// expert or task frame, which cannot fail).
+fn library_params(m: &ModelArgs) -> LibraryParams {
+    train_options(m)
+        .library_params(0)
+        .expect("no communication expert, no task frame: nothing to fail")
+}
+
+/// GRBCM's communication set for a library of `n_demos` demonstrations (`evaluate`): as
+/// [`mpfuse::train::Communication::Auto`], half of them, at most [`MAX_AUTO_COMMUNICATION_DEMOS`].
 fn communication(n_demos: usize, seed: u64) -> CommunicationParams {
-    CommunicationParams::new((n_demos / 2).min(MAX_COMMUNICATION_DEMOS), seed)
+    CommunicationParams::new((n_demos / 2).min(MAX_AUTO_COMMUNICATION_DEMOS), seed)
 }
 
 /// The fusion rule of `--fusion`.

@@ -50,12 +50,12 @@ pub fn suggest(a: &SuggestArgs, json: bool) -> CliResult<ExitCode> {
         print_json(&json!({
             "within": { "lo": range.lo, "hi": range.hi },
             "task_names": model.meta.task_names,
-            "score": "mean fused variance / prior variance over the informative Θ entries (BCM)",
+            "score": "mean fused variance / prior variance (basis term included) over the informative Θ entries (BCM): 0 = certain, 1 = knows no more than the prior",
             "suggestions": items,
         }));
     } else {
         outln!(
-            "most uncertain task vectors in [{}] (score: fused / prior variance of Θ, BCM; 1 = knows no more than the prior):",
+            "most uncertain task vectors in [{}] (score: fused / prior variance of Θ, BCM; 0 = certain, 1 = knows no more than the prior):",
             range
                 .lo
                 .iter()

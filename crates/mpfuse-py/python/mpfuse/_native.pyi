@@ -89,19 +89,19 @@ class NativeLibrary:
     summary_json: str
     @staticmethod
     def train(
-        datasets: list[tuple[str, list[tuple[_F64, list[float]]]]], n_components: int,
+        datasets: list[tuple[str, list[tuple[_F64, list[float], list[Any]]]]], n_components: int,
         preset: str, hyper: str, kernel: str, seed: int, n_threads: int,
         communication: Any = None, columns: Optional[list[str]] = None,
         task_names: Optional[list[str]] = None, name: Optional[str] = None,
         gmr_refit: Optional[str] = None, theta_end: Optional[str] = None,
-        time_windows: Optional[str] = None,
+        time_windows: Optional[str] = None, task_frame: Optional[str] = None,
     ) -> NativeLibrary: ...
     @staticmethod
     def from_manifest(
         path: str, n_components: int, preset: str, hyper: str, kernel: str, seed: int,
         n_threads: int, communication: Any = None,
         gmr_refit: Optional[str] = None, theta_end: Optional[str] = None,
-        time_windows: Optional[str] = None,
+        time_windows: Optional[str] = None, task_frame: Optional[str] = None,
     ) -> NativeLibrary: ...
     def predict(
         self, task: list[float], fusion: str, steps: int, band: bool,
@@ -111,7 +111,7 @@ class NativeLibrary:
         self, tasks: _F64, fusion: str, steps: int, band: bool,
         times: Optional[list[float]] = None,
     ) -> list[dict[str, Any]]: ...
-    def add_dataset(self, name: str, demos: list[tuple[_F64, list[float]]]) -> int: ...
+    def add_dataset(self, name: str, demos: list[tuple[_F64, list[float], list[Any]]]) -> int: ...
     def save(self, path: str) -> None: ...
     @staticmethod
     def load(path: str) -> NativeLibrary: ...

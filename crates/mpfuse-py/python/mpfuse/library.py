@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
-from typing import Any, Optional, Sequence, Union
+from typing import Any, Mapping, Optional, Sequence, Union
 
 import numpy as np
 
@@ -63,8 +63,11 @@ class Dataset:
     def __len__(self) -> int:
         return len(self.demos)
 
-    def _native(self) -> tuple[str, list[tuple[np.ndarray, list[float]]]]:
-        return (self.name, [(d.samples, d.task.tolist()) for d in self.demos])
+    def _native(self) -> tuple[str, list[tuple[np.ndarray, list[float], list[Any]]]]:
+        return (
+            self.name,
+            [(d.samples, d.task.tolist(), [f._native() for f in d.frames]) for d in self.demos],
+        )
 
 
 @dataclass
@@ -185,6 +188,31 @@ class Prediction:
         return np.array([e.weight for e in self.experts])
 
 
+def _task_frame_json(task_frame: Optional[Mapping[str, Any]]) -> Optional[str]:
+    """A manifest-style task-frame dict as the JSON the native layer parses (and validates)."""
+    if task_frame is None:
+        return None
+    if not isinstance(task_frame, Mapping):
+        raise _native.InputError(
+            'task_frame must be a dict like {"position": [0, 1], "yaw": [2, 3]}, got '
+            f"{type(task_frame).__name__}"
+        )
+
+    def plain(v: Any) -> Any:
+        if isinstance(v, np.ndarray):
+            return v.tolist()
+        if isinstance(v, (list, tuple)):
+            return [plain(x) for x in v]
+        if isinstance(v, np.generic):
+            return v.item()
+        return v
+
+    try:
+        return json.dumps({str(k): plain(v) for k, v in task_frame.items()})
+    except (TypeError, ValueError) as e:
+        raise _native.InputError(f"task_frame: {e}") from None
+
+
 class Library:
     """A trained library of movement primitives: one GP expert per dataset mapping task
     parameters Q to GMM parameters Θ, fused by a committee (BCM by default).
@@ -215,8 +243,12 @@ class Library:
         gmr_refit: str = "preset",
         theta_end: str = "preset",
         time_windows: str = "preset",
+        task_frame: Optional[Mapping[str, Any]] = None,
     ) -> "Library":
         """Trains a library: per demonstration a K-component GMM by EM, per dataset a GP expert.
+
+        The defaults and options are those of ``mpfuse train`` and :meth:`from_manifest`: the
+        same numbers with the same options train the same model, bit for bit.
 
         Parameters
         ----------
@@ -243,6 +275,14 @@ class Library:
         time_windows : ``"preset"`` (``"per_demo"`` for both presets) or ``"shared"``: each
             demonstration's own EM time windows, or the library's mean windows with every
             demonstration re-estimated on them.
+        task_frame : the task frame as a function of the task vector, as a manifest's
+            ``task_frame`` table: a dict with ``position`` (indices of the origin's coordinates
+            in the task), optionally ``yaw`` (``[cos_index, sin_index]``) or ``yaw_angle`` (an
+            index; ``yaw_degrees=True`` for degrees) and ``position_scale`` (default 1), e.g.
+            ``{"position": [0, 1], "yaw": [2, 3]}``. With it Θ is written in task frames (the
+            default preset's best accuracy); without it, no task frames. A cos/sin ``yaw`` also
+            gives exported RAPID targets their orientation. Unknown keys or wrong types are an
+            :class:`InputError`. Demonstrations' explicit ``frames`` are used as a manifest's.
         """
         if isinstance(datasets, Dataset):
             datasets = [datasets]
@@ -256,6 +296,7 @@ class Library:
             gmr_refit=str(gmr_refit),
             theta_end=str(theta_end),
             time_windows=str(time_windows),
+            task_frame=_task_frame_json(task_frame),
         )
         return cls(native)
 
@@ -270,20 +311,23 @@ class Library:
         kernel: str = "se",
         seed: int = 0,
         n_threads: int = 0,
-        communication: Union[None, str, int] = "auto",
+        communication: Union[None, str, int] = None,
         gmr_refit: str = "preset",
         theta_end: str = "preset",
         time_windows: str = "preset",
+        task_frame: Optional[Mapping[str, Any]] = None,
     ) -> "Library":
         """Trains on a library manifest (TOML or JSON), exactly as ``mpfuse train`` does with
-        the same settings (``communication="auto"`` is ``mpfuse train --grbcm``, ``None`` plain
-        ``mpfuse train``)."""
+        the same settings, and as :meth:`train` does on the same arrays with the manifest's
+        ``task_frame``: the same defaults everywhere (``communication=None``, no GRBCM, is plain
+        ``mpfuse train``; ``"auto"`` is ``mpfuse train --grbcm``). ``task_frame`` (as in
+        :meth:`train`) overrides the manifest's."""
         return cls(
             _native.NativeLibrary.from_manifest(
                 str(path), int(n_components), str(preset), str(hyper), str(kernel),
                 int(seed), int(n_threads), communication,
                 gmr_refit=str(gmr_refit), theta_end=str(theta_end),
-                time_windows=str(time_windows),
+                time_windows=str(time_windows), task_frame=_task_frame_json(task_frame),
             )
         )
 

@@ -1,0 +1,64 @@
+//! Scans framework configurations on the 12 LASA shapes under both time protocols and prints
+//! the mean RMS / path / end error of each, beside TP-GMM, contextual ProMP and the sanity
+//! baselines (a development aid for issue 20: every lead is measured on all shapes, never one).
+//!
+//! `cargo run --release -p mp-bench --example lasa_scan [FILTER…]`: only the variants whose name
+//! contains one of the filters (all without one).
+use mp_bench::real::{self, Protocol};
+use mpfuse::framework::{
+    CovarianceEncoding, FramePolicy, HyperMode, LibraryParams, MeanFunction, ThetaEnd,
+    TimePartition,
+};
+
+fn main() {
+    let dir = real::lasa_dir();
+    let k = 8;
+    let mut configs: Vec<(String, LibraryParams)> = real::configurations(k);
+    let which: Vec<String> = std::env::args().skip(1).collect();
+    let mut add = |name: &str, f: &dyn Fn(&mut LibraryParams)| {
+        if which.is_empty() || which.iter().any(|w| name.contains(w.as_str())) {
+            let mut p = LibraryParams::new(k);
+            f(&mut p);
+            configs.push((name.to_string(), p));
+        }
+    };
+    add("zero-mean", &|p| p.mean = MeanFunction::Zero);
+    add("shared-windows", &|p| {
+        p.time_partition = TimePartition::Shared;
+        p.encoding = CovarianceEncoding::Regression;
+    });
+    add("per-expert", &|p| p.hyper_mode = HyperMode::PerExpert);
+    add("basis-0.1", &|p| p.basis_variance = 0.1);
+    add("zero+product", &|p| {
+        p.mean = MeanFunction::Zero;
+        p.frames = FramePolicy::Product;
+        p.theta_end = ThetaEnd::ComponentMean;
+    });
+    add("product", &|p| {
+        p.frames = FramePolicy::Product;
+        p.theta_end = ThetaEnd::ComponentMean;
+    });
+    add("zero+shared", &|p| {
+        p.mean = MeanFunction::Zero;
+        p.time_partition = TimePartition::Shared;
+        p.encoding = CovarianceEncoding::Regression;
+    });
+    add("zero+per-expert", &|p| {
+        p.mean = MeanFunction::Zero;
+        p.hyper_mode = HyperMode::PerExpert;
+    });
+    for protocol in Protocol::ALL {
+        let mut reports = Vec::new();
+        for shape in real::LASA_SHAPES {
+            let r = real::eval_shape(&dir, shape, protocol, &configs, 0).expect("eval");
+            reports.push(r);
+        }
+        println!("{}", protocol.id());
+        for (name, m) in real::overall(&reports, protocol) {
+            println!(
+                "  {name:32} RMS {:.3} path {:.3} end {:.3}",
+                m.rms, m.path, m.end
+            );
+        }
+    }
+}
