@@ -107,15 +107,7 @@ impl ContextualProMp {
             }
         }
         let (joint_mean, joint_cov) = mean_and_ml_cov(&x, params.covariance_regularizer);
-        let mut report = ProMpReport {
-            n_demos: demos.len(),
-            max_jitter: 0.0,
-            n_jittered: 0,
-            covariance_regularizer: params.covariance_regularizer,
-        };
-        for j in jitters {
-            report.note_jitter(j);
-        }
+        let mut report = ProMpReport::new(demos.len(), params.covariance_regularizer, jitters);
         let s_cc = joint_cov.view((0, 0), (n_context, n_context)).into_owned();
         let s_co = joint_cov
             .view((0, n_context), (n_context, n_out))

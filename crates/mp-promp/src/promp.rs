@@ -23,6 +23,25 @@ pub struct ProMpReport {
 }
 
 impl ProMpReport {
+    /// The report of a fit on `n_demos` demonstrations with `covariance_regularizer`, after the
+    /// factorisations that needed `jitters` (0 for none).
+    pub(crate) fn new(
+        n_demos: usize,
+        covariance_regularizer: f64,
+        jitters: impl IntoIterator<Item = f64>,
+    ) -> Self {
+        let mut report = Self {
+            n_demos,
+            max_jitter: 0.0,
+            n_jittered: 0,
+            covariance_regularizer,
+        };
+        for j in jitters {
+            report.note_jitter(j);
+        }
+        report
+    }
+
     pub(crate) fn note_jitter(&mut self, jitter: f64) {
         if jitter > 0.0 {
             self.n_jittered += 1;
@@ -194,15 +213,7 @@ impl ProMp {
         let demos: Vec<&DMatrix<f64>> = demos.into_iter().collect();
         let (weights, n_dims, jitters) = weights_of_all(params, &demos)?;
         let (weight_mean, weight_cov) = mean_and_ml_cov(&weights, params.covariance_regularizer);
-        let mut report = ProMpReport {
-            n_demos: demos.len(),
-            max_jitter: 0.0,
-            n_jittered: 0,
-            covariance_regularizer: params.covariance_regularizer,
-        };
-        for j in jitters {
-            report.note_jitter(j);
-        }
+        let report = ProMpReport::new(demos.len(), params.covariance_regularizer, jitters);
         Ok(Self {
             params: params.clone(),
             n_dims,
