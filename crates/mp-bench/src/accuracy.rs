@@ -33,7 +33,9 @@ use crate::experiment::{fw_frame, samples, tp_frame};
 use crate::geom::dist;
 use crate::outcome::rms_error;
 use crate::reproduce::{self, Options};
-use crate::scenario::{Demo, Scenario, TaskEncoding, TestCase, Trajectory, clustered, pick, sec51};
+use crate::scenario::{
+    Demo, Scenario, TaskEncoding, TestCase, Trajectory, clustered, pick, pickplace, sec51,
+};
 
 /// Name of the TP-GMM row trained on every demonstration.
 pub const TPGMM_ALL: &str = "TP-GMM (all demos)";
@@ -71,16 +73,19 @@ pub enum CaseName {
     Clustered,
     /// The same library, tests outside every cluster.
     Outside,
+    /// 3-D pick-and-place, start and goal both varying, the lift growing with the move (issue 20).
+    PickPlace,
 }
 
 impl CaseName {
     /// Every scenario, in table order.
-    pub const ALL: [CaseName; 5] = [
+    pub const ALL: [CaseName; 6] = [
         Self::Sec51,
         Self::Rivets,
         Self::Nutplates,
         Self::Clustered,
         Self::Outside,
+        Self::PickPlace,
     ];
 
     /// Identifier (file stems, labels).
@@ -91,6 +96,7 @@ impl CaseName {
             Self::Nutplates => "nutplates",
             Self::Clustered => "clustered",
             Self::Outside => "outside",
+            Self::PickPlace => "pickplace",
         }
     }
 
@@ -287,6 +293,49 @@ pub fn case(name: CaseName, opts: &Options) -> Case {
                 .collect();
             (s, 5, probes, 1.0)
         }
+        CaseName::PickPlace => {
+            let mut c = pickplace::PickPlaceConfig::default();
+            if let Some(seed) = opts.seed {
+                c.seed = seed;
+            }
+            if opts.quick {
+                c.n_demos = 4;
+                c.n_steps = 50;
+                c.n_tests = 3;
+            }
+            let s = pickplace::generate(&c);
+            // Probes: the mean start and the mean goal of a dataset's demonstrations.
+            let probes = probe_datasets(s.datasets.len())
+                .into_iter()
+                .map(|k| {
+                    let d = &s.datasets[k];
+                    let n = d.demos.len() as f64;
+                    let mean = |f: &dyn Fn(&Demo) -> &crate::geom::Frame| {
+                        let p: Vec<f64> = (0..3)
+                            .map(|a| d.demos.iter().map(|x| f(x).position[a]).sum::<f64>() / n)
+                            .collect();
+                        crate::geom::Frame {
+                            position: p,
+                            yaw_rad: 0.0,
+                        }
+                    };
+                    let (start, goal) = (mean(&|x| &x.start), mean(&|x| &x.target));
+                    Probe {
+                        dataset: k,
+                        test: TestCase {
+                            label: format!("centre {}", d.name),
+                            target_idx: usize::MAX,
+                            truth: pickplace::truth(&c, &start, &goal),
+                            start,
+                            target: goal.clone(),
+                            true_target: goal,
+                            tool_yaw_rad: 0.0,
+                        },
+                    }
+                })
+                .collect();
+            (s, 5, probes, 100.0)
+        }
     };
     Case {
         name,
@@ -471,7 +520,7 @@ pub fn configurations(k: usize, seed: u64) -> Vec<Configuration> {
 /// The declared map from the task vector of [`task_vector`] to the task frame.
 pub fn task_frame_map(s: &Scenario, units: TaskUnits) -> TaskFrameMap {
     let orientation = match (s.encoding, units.yaw) {
-        (TaskEncoding::SurfacePosition, _) => Orientation::None,
+        (TaskEncoding::SurfacePosition | TaskEncoding::StartAndGoal, _) => Orientation::None,
         (TaskEncoding::PlanarPose, YawAs::CosSin) => Orientation::CosSin { cos: 2, sin: 3 },
         (TaskEncoding::PlanarPose, YawAs::Radians) => Orientation::Angle {
             index: 2,
@@ -485,11 +534,23 @@ pub fn task_frame_map(s: &Scenario, units: TaskUnits) -> TaskFrameMap {
     TaskFrameMap::new(vec![0, 1], orientation).with_position_scale(1.0 / units.per_unit)
 }
 
-/// The framework's task vector of a frame: positions in `units.per_unit` task units per scenario
-/// unit, then (planar poses) the yaw as `units.yaw` says.
-pub fn task_vector(s: &Scenario, f: &crate::geom::Frame, units: TaskUnits) -> Vec<f64> {
+/// The framework's task vector of a query from `start` to the frame `f`: positions in
+/// `units.per_unit` task units per scenario unit, then (planar poses) the yaw as `units.yaw`
+/// says, or (start and goal) the start's position.
+pub fn task_vector(
+    s: &Scenario,
+    start: &crate::geom::Frame,
+    f: &crate::geom::Frame,
+    units: TaskUnits,
+) -> Vec<f64> {
     let p = &f.position;
     let mut q = vec![p[0] * units.per_unit, p[1] * units.per_unit];
+    if s.encoding == TaskEncoding::StartAndGoal {
+        q.extend([
+            start.position[0] * units.per_unit,
+            start.position[1] * units.per_unit,
+        ]);
+    }
     if s.encoding == TaskEncoding::PlanarPose {
         match units.yaw {
             YawAs::CosSin => q.extend([f.yaw_rad.cos(), f.yaw_rad.sin()]),
@@ -503,7 +564,7 @@ pub fn task_vector(s: &Scenario, f: &crate::geom::Frame, units: TaskUnits) -> Ve
 fn framework_demo(s: &Scenario, d: &Demo, units: TaskUnits) -> fw::Demonstration {
     fw::Demonstration::with_frames(
         samples(&d.traj),
-        task_vector(s, &d.target, units),
+        task_vector(s, &d.start, &d.target, units),
         vec![fw_frame(&d.start)],
     )
 }
@@ -685,15 +746,16 @@ pub fn eval_framework(
     let t0 = Instant::now();
     let lib = Library::train(&params, &data).map_err(err)?;
     let train_ms = t0.elapsed().as_secs_f64() * 1e3;
-    let predict = |lib: &Library, f: &crate::geom::Frame, times: &[f64]| {
-        lib.predict(&task_vector(s, f, units), &fused(cfg.rule, times))
-            .map_err(err)
-    };
+    let predict =
+        |lib: &Library, start: &crate::geom::Frame, f: &crate::geom::Frame, times: &[f64]| {
+            lib.predict(&task_vector(s, start, f, units), &fused(cfg.rule, times))
+                .map_err(err)
+        };
     let tests = s
         .tests
         .iter()
         .map(|t| {
-            let p = predict(&lib, &t.target, &t.truth.t)?;
+            let p = predict(&lib, &t.start, &t.target, &t.truth.t)?;
             Ok(Score::of(
                 &traj_of(&p.trajectory),
                 &t.truth,
@@ -705,7 +767,7 @@ pub fn eval_framework(
         .probes
         .iter()
         .map(|pr| {
-            let p = predict(&lib, &pr.test.target, &pr.test.truth.t)?;
+            let p = predict(&lib, &pr.test.start, &pr.test.target, &pr.test.truth.t)?;
             Ok(ProbeScore {
                 score: Score::of(
                     &traj_of(&p.trajectory),
@@ -722,7 +784,7 @@ pub fn eval_framework(
             for (i, demo) in d.demos.iter().enumerate() {
                 let data = framework_datasets(case, units, Some((k, i)));
                 let lib = Library::train(&params, &data).map_err(err)?;
-                let p = predict(&lib, &demo.target, &demo.traj.t)?;
+                let p = predict(&lib, &demo.start, &demo.target, &demo.traj.t)?;
                 loo_scores.push(Score::of(
                     &traj_of(&p.trajectory),
                     &demo.traj,
@@ -768,7 +830,7 @@ pub fn unit_change(
         for (units, lib) in &libs {
             let p = lib
                 .predict(
-                    &task_vector(s, &t.target, *units),
+                    &task_vector(s, &t.start, &t.target, *units),
                     &fused(cfg.rule, &t.truth.t),
                 )
                 .map_err(err)?;
@@ -907,8 +969,9 @@ pub fn eval_tpgmm_all(case: &Case, seed: u64, loo: bool) -> Result<MethodEval, B
 /// `mpfuse evaluate` scores them ([`mpfuse::evaluate::promp_predict`],
 /// [`mpfuse::evaluate::average_demonstration`]): contextual ProMP on the task vector (mp-promp's
 /// defaults, the duration learned), the average demonstration, and the average shifted by the
-/// query's start offset (its start frame's origin), fading linearly to zero. With `loo`, each is
-/// also refitted without every demonstration in turn and scored on it.
+/// query's start offset (its start frame's origin), fading linearly to zero; on every test and
+/// probe. With `loo`, each is also refitted without every demonstration in turn and scored on
+/// it.
 ///
 /// # Errors
 /// [`BenchError::Method`] when ProMP fails on a query.
@@ -919,7 +982,7 @@ pub fn eval_baselines(case: &Case, loo: bool) -> Result<Vec<MethodEval>, BenchEr
     let mats: Vec<nalgebra::DMatrix<f64>> = all.iter().map(|d| samples(&d.traj)).collect();
     let tasks: Vec<Vec<f64>> = all
         .iter()
-        .map(|d| task_vector(s, &d.target, case.units))
+        .map(|d| task_vector(s, &d.start, &d.target, case.units))
         .collect();
     let mut params = mpfuse::promp::ProMpParams::default();
     params.learn_duration = true;
@@ -951,10 +1014,22 @@ pub fn eval_baselines(case: &Case, loo: bool) -> Result<Vec<MethodEval>, BenchEr
     let every: Vec<usize> = (0..all.len()).collect();
     let mut rows: [Vec<Score>; 3] = Default::default();
     for t in &s.tests {
-        let task = task_vector(s, &t.target, case.units);
+        let task = task_vector(s, &t.start, &t.target, case.units);
         let p = predict(&every, &task, &t.start.position, &t.truth.t)?;
         for (row, tr) in rows.iter_mut().zip(&p) {
             row.push(Score::of(tr, &t.truth, &t.true_target.position));
+        }
+    }
+    let mut probe_rows: [Vec<ProbeScore>; 3] = Default::default();
+    for pr in &case.probes {
+        let t = &pr.test;
+        let task = task_vector(s, &t.start, &t.target, case.units);
+        let p = predict(&every, &task, &t.start.position, &t.truth.t)?;
+        for (row, tr) in probe_rows.iter_mut().zip(&p) {
+            row.push(ProbeScore {
+                score: Score::of(tr, &t.truth, &t.true_target.position),
+                variance_ratio: None,
+            });
         }
     }
     let mut loo_rows: [Vec<Score>; 3] = Default::default();
@@ -970,11 +1045,11 @@ pub fn eval_baselines(case: &Case, loo: bool) -> Result<Vec<MethodEval>, BenchEr
     }
     Ok([PROMP, AVERAGE, AVERAGE_OFFSET]
         .into_iter()
-        .zip(rows.into_iter().zip(loo_rows))
-        .map(|(name, (tests, loo))| MethodEval {
+        .zip(rows.into_iter().zip(loo_rows).zip(probe_rows))
+        .map(|(name, ((tests, loo), probes))| MethodEval {
             method: name.into(),
             tests,
-            probes: Vec::new(),
+            probes,
             loo,
             train_ms: f64::NAN,
             k: case.n_components,
@@ -1434,7 +1509,7 @@ pub fn checks(r: &CaseReport) -> Vec<Check> {
                 paper_size.then_some(d.train_ms < 20.0),
             );
         }
-        CaseName::Clustered | CaseName::Outside => {}
+        CaseName::Clustered | CaseName::Outside | CaseName::PickPlace => {}
     }
     out
 }

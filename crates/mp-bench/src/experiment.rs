@@ -201,7 +201,9 @@ pub fn task_params(s: &Scenario, f: &Frame) -> Vec<f64> {
     let q = s.encoding.encode(f);
     match s.encoding {
         TaskEncoding::PlanarPose => q,
-        TaskEncoding::SurfacePosition => q.into_iter().map(|v| 100.0 * v).collect(),
+        TaskEncoding::SurfacePosition | TaskEncoding::StartAndGoal => {
+            q.into_iter().map(|v| 100.0 * v).collect()
+        }
     }
 }
 
@@ -214,7 +216,7 @@ pub fn task_frame_map(s: &Scenario) -> fw::TaskFrameMap {
         TaskEncoding::PlanarPose => {
             fw::TaskFrameMap::new(vec![0, 1], fw::Orientation::CosSin { cos: 2, sin: 3 })
         }
-        TaskEncoding::SurfacePosition => {
+        TaskEncoding::SurfacePosition | TaskEncoding::StartAndGoal => {
             fw::TaskFrameMap::new(vec![0, 1], fw::Orientation::None).with_position_scale(0.01)
         }
     }

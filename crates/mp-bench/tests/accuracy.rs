@@ -129,8 +129,9 @@ fn harness_is_deterministic_and_outside_shares_the_clustered_leave_one_out() {
     let a = accuracy::run_cases(&names, &opts).unwrap();
     let b = accuracy::run_cases(&names, &opts).unwrap();
     assert_eq!(without_times(&a), without_times(&b));
-    // The configurations, TP-GMM on all demos, per dataset (mean and best) and the floor.
-    let n_methods = accuracy::configurations(5, 7).len() + 4;
+    // The configurations, TP-GMM on all demos, per dataset (mean and best), the floor, and
+    // issue 20's contextual ProMP, average and average + start offset.
+    let n_methods = accuracy::configurations(5, 7).len() + 4 + 3;
     for r in &a {
         // Plus TP-GMM at the K that BIC chose when it differs from the case's.
         let bic_k = r.method(accuracy::DEFAULT_BIC).unwrap().k;
@@ -146,8 +147,16 @@ fn harness_is_deterministic_and_outside_shares_the_clustered_leave_one_out() {
             }
             assert_eq!(m.tests.len(), r.case.scenario.tests.len());
             assert_eq!(m.probes.len(), r.case.probes.len());
-            // Leave-one-out for the presets and TP-GMM, not for the single switches.
-            let presets = [accuracy::PAPER, DEFAULT, accuracy::DEFAULT_BIC];
+            // Leave-one-out for the presets, TP-GMM and issue 20's baselines, not for the
+            // single switches.
+            let presets = [
+                accuracy::PAPER,
+                DEFAULT,
+                accuracy::DEFAULT_BIC,
+                accuracy::PROMP,
+                accuracy::AVERAGE,
+                accuracy::AVERAGE_OFFSET,
+            ];
             let n_loo = if presets.contains(&m.method.as_str()) || m.method.starts_with("TP-GMM") {
                 r.case.scenario.n_demos()
             } else {

@@ -51,10 +51,16 @@ fn the_table_has_one_row_per_method_with_every_demo_scored() {
         assert_eq!(r.len(), 16, "{method}: {r:?}");
         assert_eq!(&r[1..4], ["12", "0", "0"], "{method}: n, fail, skip");
         let v: Vec<f64> = r[4..].iter().map(|c| c.parse().unwrap()).collect();
-        // median <= p95 <= worst, for RMS, the end and the path error; all below 10 cm.
+        // median <= p95 <= worst, for RMS, the end and the path error; all below 10 cm but
+        // for the sanity baselines (the average ignores the task: up to 13 cm off at the end).
         for s in [&v[..4], &v[4..8], &v[8..]] {
             assert!(s[0] <= s[2] && s[2] <= s[3], "{method}: {s:?}");
-            assert!(s[3] < 0.1, "{method}: {s:?}");
+            let bound = if method.starts_with("average") {
+                0.2
+            } else {
+                0.1
+            };
+            assert!(s[3] < bound, "{method}: {s:?}");
         }
     }
     assert!(
@@ -208,9 +214,10 @@ fn plot_writes_the_error_charts_and_the_fig6_view() {
         }
         text.matches("<circle").count()
     };
-    // The example: 12 demonstrations, 3 datasets, 9 methods (5 rules, 3 experts, TP-GMM).
-    assert_eq!(circles("ev.svg"), 12 * 9 + 9);
-    assert_eq!(circles("ev-end.svg"), 12 * 9 + 9);
+    // The example: 12 demonstrations, 3 datasets, 12 methods (5 rules, 3 experts, TP-GMM,
+    // ProMP and the two sanity baselines).
+    assert_eq!(circles("ev.svg"), 12 * 12 + 12);
+    assert_eq!(circles("ev-end.svg"), 12 * 12 + 12);
     assert_eq!(circles("ev-fig6.svg"), 12 * 3 + 3);
     // An unwritable picture is an output error (exit 5).
     let bad = dir.path().join("no/such/dir/ev.svg");

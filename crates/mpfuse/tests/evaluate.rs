@@ -95,7 +95,16 @@ fn leave_one_demo_out_scores_every_demo_and_beats_a_constant_prediction() {
     assert_eq!(
         ev.methods,
         [
-            "bcm", "rbcm", "gpoe", "poe", "expert:a", "expert:b", "expert:c"
+            "bcm",
+            "rbcm",
+            "gpoe",
+            "poe",
+            "expert:a",
+            "expert:b",
+            "expert:c",
+            "promp",
+            "average",
+            "average+offset"
         ],
         "no GRBCM without a communication expert, no TP-GMM without frames"
     );
@@ -247,6 +256,8 @@ fn plans_that_cannot_train_are_typed_errors() {
     o.rules = Some(Vec::new());
     o.experts = false;
     o.tpgmm = TpGmmMode::Off;
+    o.promp = false;
+    o.baselines = false;
     assert!(matches!(
         evaluate(&data(2, 3), &o, None),
         Err(MpfuseError::Evaluate(EvaluateError::NoMethods))
@@ -273,7 +284,10 @@ fn grbcm_asked_for_trains_a_communication_expert_per_fold() {
     o.rules = Some(vec![FusionRule::Grbcm, FusionRule::Bcm]);
     o.experts = false;
     let ev = evaluate(&data(3, 4), &o, None).unwrap();
-    assert_eq!(ev.methods, ["grbcm", "bcm"]);
+    assert_eq!(
+        ev.methods,
+        ["grbcm", "bcm", "promp", "average", "average+offset"]
+    );
     assert!(
         ev.notes.iter().any(|n| n.starts_with("grbcm")),
         "{:?}",
@@ -313,7 +327,16 @@ fn the_example_manifest_runs_tpgmm_on_its_frames_and_writes_csv() {
     let ev = example();
     assert_eq!(
         ev.methods,
-        ["bcm", "expert:near", "expert:far", "expert:inner", "tpgmm"]
+        [
+            "bcm",
+            "expert:near",
+            "expert:far",
+            "expert:inner",
+            "tpgmm",
+            "promp",
+            "average",
+            "average+offset"
+        ]
     );
     assert_eq!(ev.columns, ["x", "y", "z"]);
     let tp = ev.method("tpgmm").unwrap();
@@ -323,9 +346,9 @@ fn the_example_manifest_runs_tpgmm_on_its_frames_and_writes_csv() {
     let mut lines = csv.lines();
     assert_eq!(
         lines.next().unwrap(),
-        "fold,dataset,demo,file,x,y,cos_yaw,sin_yaw,method,status,rms,end,n_fallback,message"
+        "fold,dataset,demo,file,x,y,cos_yaw,sin_yaw,method,status,rms,end,path,n_fallback,message"
     );
-    assert_eq!(lines.count(), 12 * 5);
+    assert_eq!(lines.count(), 12 * 8);
     let json = serde_json::to_value(&ev).unwrap();
     assert_eq!(json["folds"][0]["held_out"][0]["scores"][0]["status"], "ok");
     assert!(json["summary"][0]["rms"]["median"].is_f64());

@@ -9,6 +9,7 @@
 pub mod clustered;
 pub mod nutplates;
 pub mod pick;
+pub mod pickplace;
 pub mod rivets;
 pub mod sec51;
 
@@ -101,10 +102,23 @@ pub enum TaskEncoding {
     /// `Q = (x, y)`: position on a horizontal work surface (rivet block, nutplate board); the
     /// height is fixed by the surface and orientation is not learned (as in the paper, §5.2).
     SurfacePosition,
+    /// `Q = (g_x, g_y, s_x, s_y)`: the goal's and the start's positions on the work surface (the
+    /// pick-and-place scenario of issue 20, where both vary); [`TaskEncoding::encode`] gives the
+    /// goal part, [`TaskEncoding::encode_pair`] all of it.
+    StartAndGoal,
 }
 
 impl TaskEncoding {
-    /// The task-parameter vector of `frame`.
+    /// The task-parameter vector of a query from `start` to `target`.
+    pub fn encode_pair(self, start: &Frame, target: &Frame) -> Vec<f64> {
+        let mut q = self.encode(target);
+        if self == Self::StartAndGoal {
+            q.extend([start.position[0], start.position[1]]);
+        }
+        q
+    }
+
+    /// The task-parameter vector of `frame` (for [`TaskEncoding::StartAndGoal`] its goal part).
     pub fn encode(self, frame: &Frame) -> Vec<f64> {
         match self {
             Self::PlanarPose => vec![
@@ -113,7 +127,9 @@ impl TaskEncoding {
                 frame.yaw_rad.cos(),
                 frame.yaw_rad.sin(),
             ],
-            Self::SurfacePosition => vec![frame.position[0], frame.position[1]],
+            Self::SurfacePosition | Self::StartAndGoal => {
+                vec![frame.position[0], frame.position[1]]
+            }
         }
     }
 }

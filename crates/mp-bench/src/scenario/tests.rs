@@ -242,3 +242,53 @@ fn outside_tests_are_outside_every_cluster() {
         );
     }
 }
+
+#[test]
+fn pickplace_varies_start_and_goal_and_lifts_more_on_longer_moves() {
+    let cfg = pickplace::PickPlaceConfig::default();
+    let s = pickplace::generate(&cfg);
+    assert_eq!(s, pickplace::generate(&cfg), "deterministic for a seed");
+    assert_eq!((s.dim, s.datasets.len(), s.tests.len()), (3, 4, 5));
+    assert_eq!(s.encoding, TaskEncoding::StartAndGoal);
+    let mut starts = Vec::new();
+    for (k, d) in s.datasets.iter().enumerate() {
+        let c = pickplace::goal_centre(k);
+        for demo in &d.demos {
+            let g = &demo.target.position;
+            assert!((g[0] - c[0]).abs() <= cfg.goal_half_width);
+            assert!((g[1] - c[1]).abs() <= cfg.goal_half_width);
+            // Starts exactly on the start frame (wobble, tremor and end noise vanish there).
+            assert!(dist(&demo.traj.points[0], &demo.start.position) < 1e-12);
+            starts.push(demo.start.position[0]);
+            let q = s.encoding.encode_pair(&demo.start, &demo.target);
+            assert_eq!(
+                q,
+                vec![g[0], g[1], demo.start.position[0], demo.start.position[1]]
+            );
+        }
+    }
+    assert!(
+        starts.iter().any(|&x| (x - starts[0]).abs() > 0.01),
+        "the start varies"
+    );
+    // The truth: from start to goal, with its highest point at the middle, higher for a longer
+    // move (the shape changes with the task, not only its placement).
+    let at = |x: f64, y: f64| crate::geom::Frame {
+        position: vec![x, y, 0.0],
+        yaw_rad: 0.0,
+    };
+    let peak = |goal: &crate::geom::Frame| {
+        let t = pickplace::truth(&cfg, &at(0.35, -0.25), goal);
+        assert!(dist(t.end(), &goal.position) < 1e-12);
+        t.points.iter().map(|p| p[2]).fold(0.0, f64::max)
+    };
+    let (near, far) = (peak(&at(0.35, 0.0)), peak(&at(0.35, 0.25)));
+    assert!(
+        (near - (cfg.lift_base + cfg.lift_gain * 0.25)).abs() < 1e-3,
+        "{near}"
+    );
+    assert!(
+        (far - (cfg.lift_base + cfg.lift_gain * 0.5)).abs() < 1e-3,
+        "{far}"
+    );
+}
