@@ -7,7 +7,7 @@
 use mp_bench::real::{self, Protocol};
 use mpfuse::framework::{
     CovarianceEncoding, FramePolicy, HyperMode, LibraryParams, MeanFunction, ThetaEnd,
-    TimePartition,
+    TimePartition, Trend,
 };
 
 fn main() {
@@ -22,30 +22,16 @@ fn main() {
             configs.push((name.to_string(), p));
         }
     };
-    add("zero-mean", &|p| p.mean = MeanFunction::Zero);
+    add("no-trend", &|p| p.trend = Trend::None);
+    add("linear-basis", &|p| p.mean = MeanFunction::Linear);
     add("shared-windows", &|p| {
         p.time_partition = TimePartition::Shared;
         p.encoding = CovarianceEncoding::Regression;
     });
     add("per-expert", &|p| p.hyper_mode = HyperMode::PerExpert);
-    add("basis-0.1", &|p| p.basis_variance = 0.1);
-    add("zero+product", &|p| {
-        p.mean = MeanFunction::Zero;
-        p.frames = FramePolicy::Product;
-        p.theta_end = ThetaEnd::ComponentMean;
-    });
     add("product", &|p| {
         p.frames = FramePolicy::Product;
         p.theta_end = ThetaEnd::ComponentMean;
-    });
-    add("zero+shared", &|p| {
-        p.mean = MeanFunction::Zero;
-        p.time_partition = TimePartition::Shared;
-        p.encoding = CovarianceEncoding::Regression;
-    });
-    add("zero+per-expert", &|p| {
-        p.mean = MeanFunction::Zero;
-        p.hyper_mode = HyperMode::PerExpert;
     });
     for protocol in Protocol::ALL {
         let mut reports = Vec::new();

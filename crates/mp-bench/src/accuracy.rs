@@ -21,7 +21,7 @@ use std::time::Instant;
 use mpfuse::framework::{
     self as fw, CovarianceEncoding, FramePolicy, FusionRule, GmrRefit, GpStructure, HyperMode,
     LengthScaleBounds, Library, LibraryParams, MeanFunction, Orientation, PredictOptions,
-    TaskFrameMap, TaskScaling, ThetaEnd, TimeGrid, TimePartition,
+    TaskFrameMap, TaskScaling, ThetaEnd, TimeGrid, TimePartition, Trend,
 };
 use mpfuse::tpgmm::{
     Frame as TpFrame, Reproduction, TpDemonstration, TpGmm, TpGmmParams, reproduce_per_dataset,
@@ -53,6 +53,10 @@ pub const DEFAULT: &str = "default";
 pub const DEFAULT_BIC: &str = "default + K by BIC in [2, 8]";
 /// Row name of [`eval_floor`].
 pub const FLOOR: &str = "floor: GMM of the noise-free truth (no learning)";
+/// Row name of the default as it was before issue 20's library trend: no trend, a linear basis
+/// per expert.
+pub const BEFORE_TREND: &str =
+    "default before issue 20 (per-expert linear basis, no library trend)";
 /// Row name of contextual ProMP (mp-promp; issue 20).
 pub const PROMP: &str = "contextual ProMP (all demos)";
 /// Row name of the average demonstration (issue 20's sanity row).
@@ -496,9 +500,30 @@ pub fn configurations(k: usize, seed: u64) -> Vec<Configuration> {
             p.gmr_refit = GmrRefit::AnchorBothEnds;
             p
         }),
-        c("default, zero prior mean (no linear basis)", {
+        c(BEFORE_TREND, {
             let mut p = LibraryParams::new(k);
-            p.mean = MeanFunction::Zero;
+            p.trend = Trend::None;
+            p.mean = MeanFunction::Linear;
+            p
+        }),
+        c(
+            "default, no library trend (zero mean around the library mean)",
+            {
+                let mut p = LibraryParams::new(k);
+                p.trend = Trend::None;
+                p
+            },
+        ),
+        c("default + per-expert linear basis on top of the trend", {
+            let mut p = LibraryParams::new(k);
+            p.mean = MeanFunction::Linear;
+            p
+        }),
+        c("default, K = 8", LibraryParams::new(8)),
+        c("default + shared time windows, K = 8", {
+            let mut p = LibraryParams::new(8);
+            p.time_partition = TimePartition::Shared;
+            p.encoding = CovarianceEncoding::Regression;
             p
         }),
         c("default, frames combined by product (TP-GMM's rule)", {

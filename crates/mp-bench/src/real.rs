@@ -67,13 +67,21 @@ pub const DEFAULT: &str = "default";
 /// The paper preset's row.
 pub const PAPER: &str = "paper preset";
 
-/// The framework configurations scored on real data: the default and the paper preset.
+/// The framework configurations scored on real data: the default, the paper preset and the
+/// default as it was before the library trend.
 pub fn configurations(k: usize) -> Vec<(String, LibraryParams)> {
+    let mut before = LibraryParams::new(k);
+    before.trend = mpfuse::framework::Trend::None;
+    before.mean = mpfuse::framework::MeanFunction::Linear;
     vec![
         (DEFAULT.into(), LibraryParams::new(k)),
         (PAPER.into(), LibraryParams::paper(k)),
+        (BEFORE_TREND.into(), before),
     ]
 }
+
+/// The row of the default as it was before issue 20's library trend.
+pub const BEFORE_TREND: &str = "default before issue 20";
 
 /// Mean errors of one method over the folds of one shape (mm).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -260,7 +268,10 @@ pub fn checks(reports: &[ShapeReport]) -> Vec<crate::accuracy::Check> {
             continue;
         };
         let scenario = format!("lasa/{}", protocol.id());
-        for (name, m) in all.iter().filter(|m| m.0 != DEFAULT && m.0 != PAPER) {
+        for (name, m) in all
+            .iter()
+            .filter(|m| ![DEFAULT, PAPER, BEFORE_TREND].contains(&m.0.as_str()))
+        {
             let wins = reports
                 .iter()
                 .filter(|r| r.protocol == protocol)

@@ -52,6 +52,7 @@ mod suggest;
 #[cfg(test)]
 mod tests;
 mod theta;
+pub(crate) mod trend;
 
 pub use data::{Dataset, Demonstration, Dims};
 pub use error::{COMMUNICATION_EXPERT, FrameworkError, Result};
@@ -61,7 +62,7 @@ pub use library::{BOUND_TOLERANCE, BoundCounts, Library, TrainProgress, TrainRep
 pub use mp_bcm::{Fused, FusionRule};
 pub use params::{
     CommunicationParams, FramePolicy, GmrRefit, GpSettings, GpStructure, HyperMode,
-    LengthScaleBounds, LibraryParams, MeanFunction, TaskScaling, ThetaEnd, TimePartition,
+    LengthScaleBounds, LibraryParams, MeanFunction, TaskScaling, ThetaEnd, TimePartition, Trend,
 };
 pub use predict::{
     Band, BandMethod, COMPETENCE_THRESHOLD, Competence, Diagnostics, ExpertKind, ExpertPrediction,
@@ -69,3 +70,4 @@ pub use predict::{
 };
 pub use suggest::{SuggestOptions, Suggestion, TaskBox};
 pub use theta::{CovarianceEncoding, Standardisation, ThetaCodec};
+pub use trend::{LibraryTrend, RIDGE_GRID};

@@ -196,6 +196,9 @@ pub struct Library {
     pub(crate) shared: Option<SharedHyper>,
     pub(crate) communication: Option<Communication>,
     pub(crate) report: TrainReport,
+    /// The library-wide linear trend of the standardised Θ in the scaled task
+    /// ([`crate::trend::LibraryTrend`]); the experts model what it leaves.
+    pub(crate) trend: Option<crate::trend::LibraryTrend>,
 }
 
 /// The stored form of a [`Library`]; decoding goes through [`Library::validate`], so an edited
@@ -216,6 +219,9 @@ pub(crate) struct LibraryData {
     shared: Option<SharedHyper>,
     communication: Option<Communication>,
     report: TrainReport,
+    /// Absent in a hand-written JSON library: no trend.
+    #[serde(default)]
+    trend: Option<crate::trend::LibraryTrend>,
 }
 
 impl TryFrom<LibraryData> for Library {
@@ -236,6 +242,7 @@ impl TryFrom<LibraryData> for Library {
             shared: d.shared,
             communication: d.communication,
             report: d.report,
+            trend: d.trend,
         };
         lib.validate()?;
         Ok(lib)
@@ -259,6 +266,7 @@ impl From<Library> for LibraryData {
             shared: l.shared,
             communication: l.communication,
             report: l.report,
+            trend: l.trend,
         }
     }
 }
@@ -384,10 +392,19 @@ impl Library {
                 .iter()
                 .map(|d| task_matrix(&task_scaler, &d.demos))
                 .collect();
-            let ys: Vec<DMatrix<f64>> = thetas
+            let mut ys: Vec<DMatrix<f64>> = thetas
                 .iter()
                 .map(|t| theta_matrix(&standardisation, t))
                 .collect();
+            let trend = match params.trend {
+                crate::params::Trend::None => None,
+                crate::params::Trend::LibraryLinear => crate::trend::LibraryTrend::fit(&xs, &ys),
+            };
+            if let Some(t) = &trend {
+                for (x, y) in xs.iter().zip(ys.iter_mut()) {
+                    t.subtract(x, y);
+                }
+            }
             let scaled: Vec<Vec<f64>> = task_rows.iter().map(|q| task_scaler.apply(q)).collect();
             let mut grouped: Vec<Vec<&[f64]>> = Vec::with_capacity(datasets.len());
             let mut next = scaled.iter();
@@ -438,6 +455,7 @@ impl Library {
                 prior_variance,
                 shared,
                 communication: None,
+                trend,
             };
             // 4. GRBCM's communication expert.
             if let Some(cp) = &params.communication {
@@ -518,7 +536,10 @@ impl Library {
             })
             .collect::<Result<Vec<_>>>()?;
         let x = task_matrix(&self.task_scaler, &dataset.demos);
-        let y = theta_matrix(&self.standardisation, &thetas);
+        let mut y = theta_matrix(&self.standardisation, &thetas);
+        if let Some(t) = &self.trend {
+            t.subtract(&x, &mut y);
+        }
         let gp = self.fit_expert(k, &x, &y)?;
         let augmented = match &self.communication {
             Some(c) => Some(self.fit_expert(k, &vstack(&x, &c.x), &vstack(&y, &c.y))?),
@@ -605,6 +626,14 @@ impl Library {
         }
         self.standardisation.check(p, "Θ standardisation")?;
         self.task_scaler.check(q, "task scaling")?;
+        if let Some(t) = &self.trend
+            && (t.coef.shape() != (q + 1, p) || t.coef.iter().any(|v| !v.is_finite()))
+        {
+            return bad(format!(
+                "trend of shape {:?} for {q} task parameters and {p} Θ entries, or not finite",
+                t.coef.shape()
+            ));
+        }
         if self.length_scale_bounds.len() != q
             || self
                 .length_scale_bounds
@@ -712,6 +741,12 @@ impl Library {
     /// The Θ codec.
     pub fn codec(&self) -> &ThetaCodec {
         &self.codec
+    }
+
+    /// The library-wide trend of the standardised Θ in the scaled task ([`Trend`](crate::Trend)),
+    /// if it has one.
+    pub fn trend(&self) -> Option<&crate::trend::LibraryTrend> {
+        self.trend.as_ref()
     }
 
     /// The frozen library-wide Θ standardisation.

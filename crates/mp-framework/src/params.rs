@@ -113,16 +113,39 @@ pub enum GpStructure {
     PerEntry,
 }
 
-/// The GP's prior mean.
+/// The GP's prior mean (of what the library-wide [`Trend`] leaves, when there is one).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub enum MeanFunction {
-    /// Zero mean in standardised Θ units (the library mean), as in the paper.
+    /// Zero mean in standardised Θ units: the library mean (the paper), or the library-wide
+    /// trend with [`Trend::LibraryLinear`] (the default).
+    #[default]
     Zero,
     /// An explicit linear basis `h(Q) = [1, Q]` with a common zero-mean Gaussian prior on its
     /// coefficients (Rasmussen & Williams §2.7), marginalised into the kernel; far from an
-    /// expert's data it returns the linear trend, not the library mean. The default.
-    #[default]
+    /// expert's data it returns its own linear trend. The default before issue 20: fitted to an
+    /// expert's 4–6 demonstrations the trend is noisy (measured worse than the library-wide
+    /// [`Trend`] on every scenario, docs/results.md).
     Linear,
+}
+
+/// A library-wide trend of Θ in the task, fitted before the experts (issue 20).
+///
+/// The experts of a dataset see 4–6 demonstrations: too few to tell a trend of Θ in the task
+/// from noise, and a per-expert linear basis ([`MeanFunction::Linear`]) fits and extrapolates
+/// that noise. One linear trend over *all* the library's demonstrations is well determined; the
+/// experts (and BCM's prior) then model what it leaves, locally.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum Trend {
+    /// No trend: the experts model Θ itself around the library mean (the paper).
+    None,
+    /// A ridge regression of the standardised Θ on `[1, Q]` (scaled task) over every
+    /// demonstration, the ridge chosen from a fixed grid by closed-form leave-one-out (the
+    /// intercept unpenalised; an infinite ridge, i.e. no trend, is on the grid, so a library
+    /// whose Θ does not vary with the task gets none). Frozen at the first training
+    /// ([`Library::add_dataset`](crate::Library::add_dataset) subtracts the same trend).
+    /// [`LibraryParams::new`]'s choice.
+    #[default]
+    LibraryLinear,
 }
 
 /// How the task parameters are scaled before the GP sees them.
@@ -416,8 +439,11 @@ pub struct LibraryParams {
     pub task_frame: Option<TaskFrameMap>,
     /// GP structure over Θ (default [`GpStructure::PerEntry`]).
     pub gp_structure: GpStructure,
-    /// Prior mean of the GPs (default [`MeanFunction::Linear`]).
+    /// Prior mean of the GPs (default [`MeanFunction::Zero`]: around the library-wide trend).
     pub mean: MeanFunction,
+    /// The library-wide trend of Θ in the task, fitted before the experts (default
+    /// [`Trend::LibraryLinear`]; the paper's is [`Trend::None`]).
+    pub trend: Trend,
     /// Variance of the linear basis' coefficients, `σ_b² = σ_l²`, in standardised Θ units per
     /// standardised task unit (default 1: a trend as large as the library's spread over one
     /// standard deviation of the task is a priori typical). Fixed, so every expert keeps the
@@ -456,7 +482,8 @@ impl Default for LibraryParams {
             frames: FramePolicy::default(),
             task_frame: None,
             gp_structure: GpStructure::default(),
-            mean: MeanFunction::default(),
+            mean: MeanFunction::Zero,
+            trend: Trend::LibraryLinear,
             basis_variance: 1.0,
             task_scaling: TaskScaling::default(),
             select_k: None,
@@ -491,6 +518,7 @@ impl LibraryParams {
             time_partition: TimePartition::PerDemo,
             gp_structure: GpStructure::Joint,
             mean: MeanFunction::Zero,
+            trend: Trend::None,
             task_scaling: TaskScaling::Raw,
             hyper_mode: HyperMode::PerExpert,
             gp: GpSettings {

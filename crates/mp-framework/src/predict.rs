@@ -361,7 +361,7 @@ impl Library {
             .transpose()?;
         let prior_var = outs[0].prior.clone();
         let bcm = Bcm::new(BcmParams::new(opts.rule).parallel(false))?;
-        let fusion = bcm.fuse(
+        let mut fusion = bcm.fuse(
             &mean,
             &var,
             &Prior::zero_mean(&prior_var),
@@ -369,6 +369,18 @@ impl Library {
                 .as_ref()
                 .map(|o| (o.mean.as_slice(), o.var.as_slice())),
         )?;
+        let trend = self.trend.as_ref().map(|t| t.at(&q));
+        if let Some(t) = &trend {
+            for (m, v) in fusion.mean.iter_mut().zip(t) {
+                *m += v;
+            }
+        }
+        let with_trend = |z: &[f64]| -> Vec<f64> {
+            match &trend {
+                Some(t) => z.iter().zip(t).map(|(a, b)| a + b).collect(),
+                None => z.to_vec(),
+            }
+        };
         let s = &self.standardisation;
         let theta = s.invert(&fusion.mean);
         let theta_var = fusion
@@ -400,7 +412,7 @@ impl Library {
             let g = gain(o);
             ExpertPrediction {
                 kind,
-                theta: s.invert(&o.mean),
+                theta: s.invert(&with_trend(&o.mean)),
                 latent_variance: v,
                 latent_variances: o.var.clone(),
                 prior_variances: o.prior.clone(),
@@ -589,12 +601,18 @@ impl Library {
                 let c = comm.map(|e| one(COMMUNICATION_EXPERT, e)).transpose()?;
                 let mean: Vec<f64> = outs.iter().flat_map(|o| o.mean.iter().copied()).collect();
                 let var: Vec<f64> = outs.iter().flat_map(|o| o.var.iter().copied()).collect();
-                Ok(bcm.fuse(
+                let mut f = bcm.fuse(
                     &mean,
                     &var,
                     &Prior::zero_mean(&outs[0].prior),
                     c.as_ref().map(|o| (o.mean.as_slice(), o.var.as_slice())),
-                )?)
+                )?;
+                if let Some(t) = &self.trend {
+                    for (m, v) in f.mean.iter_mut().zip(t.at(&q)) {
+                        *m += v;
+                    }
+                }
+                Ok(f)
             })
             .collect::<Result<Vec<Fused>>>()?;
         Ok(mp_bcm::FusedBatch::from_queries(rule, p, &fused))
@@ -622,7 +640,13 @@ impl Library {
         let pr = expert
             .predict(&q, self.theta_len(), false)
             .map_err(|source| FrameworkError::Gp { expert: k, source })?;
-        let theta = self.standardisation.invert(&pr.mean);
+        let mut z = pr.mean.clone();
+        if let Some(t) = &self.trend {
+            for (m, v) in z.iter_mut().zip(t.at(&q)) {
+                *m += v;
+            }
+        }
+        let theta = self.standardisation.invert(&z);
         let mean_var = self.mean_uncertainty(&pr.var, std::slice::from_ref(expert));
         let (gmm, _) = self.decode_theta(&theta, &mean_var, task.as_ref())?;
         let traj = retrieve(&gmm, &times)?;

@@ -784,8 +784,12 @@ fn k_by_bic_takes_the_smallest_summed_bic() {
 #[test]
 fn an_expert_is_informed_at_its_own_data_and_at_the_prior_far_away() {
     let sets = frame_library(9);
+    // The per-expert linear basis without the library trend (the default before issue 20): the
+    // mechanism this test is about.
     let mut p = LibraryParams::new(3);
     p.task_frame = Some(planar_map());
+    p.mean = crate::MeanFunction::Linear;
+    p.trend = crate::Trend::None;
     let lib = Library::train(&p, &sets).unwrap();
     // The centre of dataset 0's task vectors.
     let n = sets[0].demos.len() as f64;
@@ -854,6 +858,11 @@ fn a_decoded_library_is_checked_for_consistency() {
         v["experts"].as_array_mut().unwrap().clear();
     });
     assert!(e.contains("no experts"), "{e}");
+    assert!(lib.trend().is_some(), "the default has a library trend");
+    let e = tamper(&|v| {
+        v["trend"]["coef"] = serde_json::json!([[1.0, 2.0], 1, 2]);
+    });
+    assert!(e.contains("trend of shape"), "{e}");
     // Accessors that used to panic on a bad index return None / a typed error.
     assert!(lib.expert(99).is_none());
     assert!(matches!(
@@ -959,6 +968,26 @@ fn competence_at_the_data_and_far_away() {
     let sets = frame_library(9);
     let mut p = LibraryParams::new(3);
     p.task_frame = Some(planar_map());
+    // The default (library trend, zero-mean experts): informed at every demonstration.
+    let lib = Library::train(&p, &sets).unwrap();
+    for (k, set) in sets.iter().enumerate() {
+        for d in &set.demos {
+            let c = lib
+                .predict(&d.task, &PredictOptions::default())
+                .unwrap()
+                .competence;
+            assert!(c.informed && c.best_expert == Some(k), "dataset {k}: {c:?}");
+            assert!(c.best_local_reduction > 0.8, "{c:?}");
+        }
+    }
+    let c = lib
+        .predict(&[40.0, 40.0, 1.0, 0.0], &PredictOptions::default())
+        .unwrap()
+        .competence;
+    assert!(!c.informed && c.best_local_reduction < 1e-6, "{c:?}");
+    // The per-expert linear basis without the trend (the default before issue 20).
+    p.mean = crate::MeanFunction::Linear;
+    p.trend = crate::Trend::None;
     let lib = Library::train(&p, &sets).unwrap();
     for (k, set) in sets.iter().enumerate() {
         for d in &set.demos {
@@ -1306,4 +1335,86 @@ fn length_scale_floor_follows_the_demonstrations_spacing() {
     for k in 0..lib.n_experts() {
         assert_inside(lib.expert(k).unwrap(), &bounds, "expert");
     }
+}
+
+/// The library trend (issue 20): a Θ that is exactly linear in the task is carried by the trend
+/// (the experts see nothing left), a Θ that does not depend on the task gets none, and the
+/// trend travels with the model and through `add_dataset`.
+#[test]
+fn the_library_trend_carries_what_is_linear_in_the_task() {
+    use crate::trend::LibraryTrend;
+    // Three datasets of four demos; scaled tasks on a spread grid; Θ = a + B q exactly.
+    let xs: Vec<DMatrix<f64>> = (0..3)
+        .map(|k| {
+            DMatrix::from_fn(4, 2, |i, j| {
+                let v = (k * 4 + i) as f64;
+                if j == 0 {
+                    (v * 0.37).sin()
+                } else {
+                    (v * 0.91).cos()
+                }
+            })
+        })
+        .collect();
+    let lin = |q: &[f64]| vec![0.5 + 2.0 * q[0] - q[1], -1.0 + 0.25 * q[1], 3.0];
+    let ys: Vec<DMatrix<f64>> = xs
+        .iter()
+        .map(|x| DMatrix::from_fn(x.nrows(), 3, |i, e| lin(&[x[(i, 0)], x[(i, 1)]])[e]))
+        .collect();
+    let t = LibraryTrend::fit(&xs, &ys).expect("12 demos");
+    assert_eq!(t.coef.shape(), (3, 3));
+    assert!(
+        t.ridge <= 1e-3,
+        "an exact trend is not shrunk: ridge {}",
+        t.ridge
+    );
+    assert!(t.loo_mse < 1e-6 && t.loo_mse_flat > 0.1, "{t:?}");
+    for q in [[0.3, -0.2], [2.0, 3.0]] {
+        for (a, b) in t.at(&q).iter().zip(lin(&q)) {
+            assert!((a - b).abs() < 1e-3, "{a} vs {b}");
+        }
+    }
+    let mut y = ys[1].clone();
+    t.subtract(&xs[1], &mut y);
+    assert!(y.amax() < 1e-3, "nothing left for the experts: {y}");
+    // Θ that does not depend on the task (orthogonal to [1, q] but for its mean): no slope at
+    // any ridge, the trend is the mean.
+    let mut x = DMatrix::zeros(12, 3);
+    for (r, (k, i)) in (0..3).flat_map(|k| (0..4).map(move |i| (k, i))).enumerate() {
+        x[(r, 0)] = 1.0;
+        x[(r, 1)] = xs[k][(i, 0)];
+        x[(r, 2)] = xs[k][(i, 1)];
+    }
+    let raw = DMatrix::from_fn(12, 1, |r, _| ((r * 7919) % 13) as f64 / 13.0);
+    let proj = &x
+        * (x.transpose() * &x)
+            .cholesky()
+            .unwrap()
+            .solve(&(x.transpose() * &raw));
+    let mean = raw.mean();
+    let flat_y = raw - proj + DMatrix::from_element(12, 1, mean);
+    let noise: Vec<DMatrix<f64>> = (0..3).map(|k| flat_y.rows(4 * k, 4).into_owned()).collect();
+    let flat = LibraryTrend::fit(&xs, &noise).expect("12 demos");
+    assert!(flat.coef.rows(1, 2).amax() < 1e-9, "{flat:?}");
+    assert!((flat.at(&[5.0, -5.0])[0] - mean).abs() < 1e-9);
+    // Too few demonstrations for a trend in 2 task dimensions.
+    assert!(LibraryTrend::fit(&xs[..1], &ys[..1]).is_none());
+
+    // In a library: the paper preset has none, the default one, kept by add_dataset.
+    let sets = frame_library(4);
+    let mut p = LibraryParams::new(2);
+    p.task_frame = Some(planar_map());
+    let mut lib = Library::train(&p, &sets[..sets.len() - 1]).unwrap();
+    let before = lib.trend().cloned().expect("a trend");
+    lib.add_dataset(&sets[sets.len() - 1]).unwrap();
+    assert_eq!(lib.trend(), Some(&before), "frozen at the first training");
+    let mut none = p.clone();
+    none.trend = crate::Trend::None;
+    assert!(Library::train(&none, &sets).unwrap().trend().is_none());
+    assert!(
+        Library::train(&LibraryParams::paper(2), &sets)
+            .unwrap()
+            .trend()
+            .is_none()
+    );
 }

@@ -23,7 +23,7 @@ fn train_predict_check_export() {
 
     let info = ok(&["inspect", &model, "--json"]).json();
     assert_eq!(info["kind"], "library");
-    assert_eq!(info["format_version"], 4);
+    assert_eq!(info["format_version"], 5);
     assert_eq!(info["summary"]["n_experts"], 3);
     assert_eq!(info["summary"]["task_dim"], 4);
     assert_eq!(info["summary"]["gmr_refit"], "AnchorEnd");
@@ -645,16 +645,17 @@ fn bad_model_files_are_model_errors() {
 
     let newer = p(&dir, "newer.mpf");
     let mut n = bytes.clone();
-    n[8] = 5;
+    n[8] = 6;
     std::fs::write(&newer, &n).unwrap();
     fails(
         &["predict", &newer, task[0], task[1]],
         4,
-        "format version 5 is newer",
+        "format version 6 is newer",
     );
     // Libraries of the previous formats (version 1, before task frames and per-entry experts;
-    // version 2, before the GMR refit; version 3, before the time windows).
-    for v in [1u8, 2, 3] {
+    // version 2, before the GMR refit; version 3, before the time windows; version 4, before
+    // the library trend).
+    for v in [1u8, 2, 3, 4] {
         let older = p(&dir, "older.mpf");
         let mut o = bytes.clone();
         o[8] = v;
@@ -1255,9 +1256,10 @@ fn suggest_scores_are_shares_of_the_prior_variance_on_the_example() {
             .contains("1 = knows no more than the prior")
     );
     let lib: mpfuse::models::LibraryModel = mpfuse::io::load_model(&model).unwrap();
+    // At a demonstration what is left is the experts' noise around the library trend (0.07).
     let at_demo = lib.library.suggest_score(&[0.3, -0.3, 1.0, 0.0]).unwrap();
     assert!(
-        (0.0..0.05).contains(&at_demo),
+        (0.0..0.1).contains(&at_demo),
         "at a demonstration: {at_demo}"
     );
 }

@@ -137,6 +137,18 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
             );
         }
         outln!("  components' frames: {:?}", lib.frames().per_component);
+        match lib.trend() {
+            Some(t) if t.ridge.is_finite() => outln!(
+                "  library trend of Θ in the task: ridge {} by leave-one-out (LOO error {:.3} vs {:.3} without a trend, standardised)",
+                t.ridge,
+                t.loo_mse,
+                t.loo_mse_flat
+            ),
+            Some(_) => outln!(
+                "  library trend of Θ in the task: none (leave-one-out preferred the library mean)"
+            ),
+            None => {}
+        }
         outln!(
             "  time windows: {:?}; GMR refit: {:?}; Θ's last component: {}",
             lib.params().time_partition,

@@ -34,7 +34,7 @@ pub const MAGIC: [u8; 8] = *b"MPFUSE\x00M";
 /// (`TimePartition`) and libraries store the shared windows. Files older than their kind's
 /// [`PayloadKind::oldest_readable_version`] are refused with [`ModelFileError::OlderVersion`]
 /// (retrain from the manifest).
-pub const FORMAT_VERSION: u16 = 4;
+pub const FORMAT_VERSION: u16 = 5;
 
 /// The oldest container format version this build reads for any payload kind (libraries need
 /// a newer one: [`PayloadKind::oldest_readable_version`]).
@@ -88,7 +88,7 @@ impl PayloadKind {
     /// others.
     pub fn oldest_readable_version(self) -> u16 {
         match self {
-            PayloadKind::Library => 4,
+            PayloadKind::Library => 5,
             PayloadKind::Gmm | PayloadKind::Gp | PayloadKind::TpGmm => OLDEST_READABLE_VERSION,
         }
     }
