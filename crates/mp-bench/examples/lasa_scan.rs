@@ -6,7 +6,7 @@
 //! contains one of the filters (all without one).
 use mp_bench::real::{self, Protocol};
 use mpfuse::framework::{
-    CovarianceEncoding, FramePolicy, HyperMode, LibraryParams, MeanFunction, ThetaEnd,
+    CovarianceEncoding, FramePolicy, HyperMode, LibraryParams, MeanFunction, ThetaEnd, TimeAxis,
     TimePartition, Trend,
 };
 
@@ -23,6 +23,7 @@ fn main() {
         }
     };
     add("no-trend", &|p| p.trend = Trend::None);
+    add("given-time", &|p| p.time_axis = TimeAxis::Given);
     add("linear-basis", &|p| p.mean = MeanFunction::Linear);
     add("shared-windows", &|p| {
         p.time_partition = TimePartition::Shared;

@@ -21,7 +21,7 @@ use std::time::Instant;
 use mpfuse::framework::{
     self as fw, CovarianceEncoding, FramePolicy, FusionRule, GmrRefit, GpStructure, HyperMode,
     LengthScaleBounds, Library, LibraryParams, MeanFunction, Orientation, PredictOptions,
-    TaskFrameMap, TaskScaling, ThetaEnd, TimeGrid, TimePartition, Trend,
+    TaskFrameMap, TaskScaling, ThetaEnd, TimeAxis, TimeGrid, TimePartition, Trend,
 };
 use mpfuse::tpgmm::{
     Frame as TpFrame, Reproduction, TpDemonstration, TpGmm, TpGmmParams, reproduce_per_dataset,
@@ -53,10 +53,10 @@ pub const DEFAULT: &str = "default";
 pub const DEFAULT_BIC: &str = "default + K by BIC in [2, 8]";
 /// Row name of [`eval_floor`].
 pub const FLOOR: &str = "floor: GMM of the noise-free truth (no learning)";
-/// Row name of the default as it was before issue 20's library trend: no trend, a linear basis
-/// per expert.
+/// Row name of the default as it was before issue 20: no library trend, a linear basis per
+/// expert, the demonstrations' own time.
 pub const BEFORE_TREND: &str =
-    "default before issue 20 (per-expert linear basis, no library trend)";
+    "default before issue 20 (per-expert linear basis, no library trend, given time)";
 /// Row name of contextual ProMP (mp-promp; issue 20).
 pub const PROMP: &str = "contextual ProMP (all demos)";
 /// Row name of the average demonstration (issue 20's sanity row).
@@ -504,6 +504,7 @@ pub fn configurations(k: usize, seed: u64) -> Vec<Configuration> {
             let mut p = LibraryParams::new(k);
             p.trend = Trend::None;
             p.mean = MeanFunction::Linear;
+            p.time_axis = TimeAxis::Given;
             p
         }),
         c(

@@ -73,6 +73,7 @@ pub fn configurations(k: usize) -> Vec<(String, LibraryParams)> {
     let mut before = LibraryParams::new(k);
     before.trend = mpfuse::framework::Trend::None;
     before.mean = mpfuse::framework::MeanFunction::Linear;
+    before.time_axis = mpfuse::framework::TimeAxis::Given;
     vec![
         (DEFAULT.into(), LibraryParams::new(k)),
         (PAPER.into(), LibraryParams::paper(k)),

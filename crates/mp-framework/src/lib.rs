@@ -62,7 +62,8 @@ pub use library::{BOUND_TOLERANCE, BoundCounts, Library, TrainProgress, TrainRep
 pub use mp_bcm::{Fused, FusionRule};
 pub use params::{
     CommunicationParams, FramePolicy, GmrRefit, GpSettings, GpStructure, HyperMode,
-    LengthScaleBounds, LibraryParams, MeanFunction, TaskScaling, ThetaEnd, TimePartition, Trend,
+    LengthScaleBounds, LibraryParams, MeanFunction, TaskScaling, ThetaEnd, TimeAxis, TimePartition,
+    Trend,
 };
 pub use predict::{
     Band, BandMethod, COMPETENCE_THRESHOLD, Competence, Diagnostics, ExpertKind, ExpertPrediction,
@@ -70,4 +71,4 @@ pub use predict::{
 };
 pub use suggest::{SuggestOptions, Suggestion, TaskBox};
 pub use theta::{CovarianceEncoding, Standardisation, ThetaCodec};
-pub use trend::{LibraryTrend, RIDGE_GRID};
+pub use trend::{LibraryTrend, RIDGE_GRID, Timing};

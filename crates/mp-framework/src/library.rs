@@ -199,6 +199,8 @@ pub struct Library {
     /// The library-wide linear trend of the standardised Θ in the scaled task
     /// ([`crate::trend::LibraryTrend`]); the experts model what it leaves.
     pub(crate) trend: Option<crate::trend::LibraryTrend>,
+    /// The duration model of [`TimeAxis::Phase`](crate::TimeAxis::Phase).
+    pub(crate) timing: Option<crate::trend::Timing>,
 }
 
 /// The stored form of a [`Library`]; decoding goes through [`Library::validate`], so an edited
@@ -222,6 +224,9 @@ pub(crate) struct LibraryData {
     /// Absent in a hand-written JSON library: no trend.
     #[serde(default)]
     trend: Option<crate::trend::LibraryTrend>,
+    /// Absent in a hand-written JSON library: given time.
+    #[serde(default)]
+    timing: Option<crate::trend::Timing>,
 }
 
 impl TryFrom<LibraryData> for Library {
@@ -243,6 +248,7 @@ impl TryFrom<LibraryData> for Library {
             communication: d.communication,
             report: d.report,
             trend: d.trend,
+            timing: d.timing,
         };
         lib.validate()?;
         Ok(lib)
@@ -267,6 +273,7 @@ impl From<Library> for LibraryData {
             communication: l.communication,
             report: l.report,
             trend: l.trend,
+            timing: l.timing,
         }
     }
 }
@@ -339,6 +346,23 @@ impl Library {
         if let Some(map) = &params.task_frame {
             map.validate(dims.task_dim, n_out)?;
         }
+        // Phase: every demonstration on [0, 1], its duration kept for the timing model.
+        let phased: Option<Phased> = match params.time_axis {
+            crate::params::TimeAxis::Given => None,
+            crate::params::TimeAxis::Phase => {
+                let mut sets = Vec::with_capacity(datasets.len());
+                let mut durations = Vec::with_capacity(datasets.len());
+                let mut starts = Vec::new();
+                for d in datasets {
+                    let (set, dur, st) = phase_dataset(d)?;
+                    sets.push(set);
+                    durations.push(dur);
+                    starts.extend(st);
+                }
+                Some((sets, durations, starts))
+            }
+        };
+        let datasets: &[Dataset] = phased.as_ref().map_or(datasets, |p| p.0.as_slice());
         let demos: Vec<&Demonstration> = datasets.iter().flat_map(|d| &d.demos).collect();
         check_explicit_frames(datasets, n_out)?;
         in_pool(params.n_threads, || {
@@ -405,6 +429,9 @@ impl Library {
                     t.subtract(x, y);
                 }
             }
+            let timing = phased
+                .as_ref()
+                .map(|(_, durations, starts)| crate::trend::Timing::fit(&xs, durations, starts));
             let scaled: Vec<Vec<f64>> = task_rows.iter().map(|q| task_scaler.apply(q)).collect();
             let mut grouped: Vec<Vec<&[f64]>> = Vec::with_capacity(datasets.len());
             let mut next = scaled.iter();
@@ -456,6 +483,7 @@ impl Library {
                 shared,
                 communication: None,
                 trend,
+                timing,
             };
             // 4. GRBCM's communication expert.
             if let Some(cp) = &params.communication {
@@ -515,6 +543,12 @@ impl Library {
         let k = self.experts.len();
         let mut dims = Some(self.dims);
         validate_dataset(k, dataset, &mut dims, self.params.n_components)?;
+        // On phase like the library (the timing model stays frozen).
+        let phased = match self.timing {
+            Some(_) => Some(phase_dataset(dataset)?.0),
+            None => None,
+        };
+        let dataset = phased.as_ref().unwrap_or(dataset);
         check_explicit_frames(std::slice::from_ref(dataset), self.dims.n_outputs())?;
         let mut fitted = fit_dataset(&self.params, self.params.n_components, k, dataset)?;
         finish_dataset(
@@ -626,6 +660,13 @@ impl Library {
         }
         self.standardisation.check(p, "Θ standardisation")?;
         self.task_scaler.check(q, "task scaling")?;
+        if let Some(t) = &self.timing
+            && (t.log_duration.coef.shape() != (q + 1, 1)
+                || !t.t0.is_finite()
+                || t.log_duration.coef.iter().any(|v| !v.is_finite()))
+        {
+            return bad("timing model (phase time axis)".into());
+        }
         if let Some(t) = &self.trend
             && (t.coef.shape() != (q + 1, p) || t.coef.iter().any(|v| !v.is_finite()))
         {
@@ -749,6 +790,12 @@ impl Library {
         self.trend.as_ref()
     }
 
+    /// The duration model of [`TimeAxis::Phase`](crate::TimeAxis::Phase), if the library is on
+    /// phase.
+    pub fn timing(&self) -> Option<&crate::trend::Timing> {
+        self.timing.as_ref()
+    }
+
     /// The frozen library-wide Θ standardisation.
     pub fn standardisation(&self) -> &Standardisation {
         &self.standardisation
@@ -790,6 +837,9 @@ impl Library {
     }
 
     /// Time range `[t_min, t_max]` of the training demonstrations (default retrieval grid).
+    ///
+    /// On [`TimeAxis::Phase`](crate::TimeAxis::Phase) this is the phase range `[0, 1]`; a
+    /// prediction reports absolute times `t₀ + s D̂` ([`Library::timing`]).
     pub fn time_range(&self) -> (f64, f64) {
         self.time_range
     }
@@ -1250,6 +1300,38 @@ fn theta_matrix(s: &Standardisation, thetas: &[Vec<f64>]) -> DMatrix<f64> {
     let p = s.mean.len();
     let z: Vec<Vec<f64>> = thetas.iter().map(|t| s.apply(t)).collect();
     DMatrix::from_fn(thetas.len(), p, |r, c| z[r][c])
+}
+
+/// Datasets on phase, their demonstrations' durations (per dataset) and start times.
+type Phased = (Vec<Dataset>, Vec<Vec<f64>>, Vec<f64>);
+
+/// `d` with every demonstration's time mapped to its phase `(t − t₀) / (t_end − t₀)`, and the
+/// demonstrations' durations and start times.
+fn phase_dataset(d: &Dataset) -> Result<(Dataset, Vec<f64>, Vec<f64>)> {
+    let mut demos = Vec::with_capacity(d.demos.len());
+    let (mut durations, mut starts) = (Vec::new(), Vec::new());
+    for demo in &d.demos {
+        let s = &demo.samples;
+        let n = s.nrows();
+        let (t0, t1) = (s[(0, 0)], s[(n - 1, 0)]);
+        let span = t1 - t0;
+        if !(span.is_finite() && span > 0.0) {
+            return Err(FrameworkError::InvalidParam {
+                name: "time",
+                value: span,
+                reason: "a demonstration of zero duration has no phase (TimeAxis::Phase)",
+            });
+        }
+        let mut p = demo.clone();
+        for r in 0..n {
+            p.samples[(r, 0)] = (s[(r, 0)] - t0) / span;
+        }
+        p.samples[(n - 1, 0)] = 1.0;
+        demos.push(p);
+        durations.push(span);
+        starts.push(t0);
+    }
+    Ok((Dataset::new(demos), durations, starts))
 }
 
 fn time_range(datasets: &[Dataset]) -> (f64, f64) {

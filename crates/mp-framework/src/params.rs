@@ -128,6 +128,27 @@ pub enum MeanFunction {
     Linear,
 }
 
+/// The time axis the GMMs are fitted on (issue 20).
+///
+/// Human demonstrations of one movement take different times (LASA: up to 30 % within a shape);
+/// on absolute time the components of a slow and a fast demonstration sit at different times,
+/// their Θ disagree for reasons the task does not explain, and a prediction has no duration of
+/// its own.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum TimeAxis {
+    /// The demonstrations' own time stamps (the paper).
+    Given,
+    /// Each demonstration's time mapped to its phase `s = (t − t₀) / (t_end − t₀)` before
+    /// encoding; its duration `ln(t_end − t₀)` is regressed on the task by the library trend's
+    /// leave-one-out ridge ([`crate::LibraryTrend`], the library mean when there are too few
+    /// demonstrations). A prediction runs on phase and reports absolute times `t₀ + s D̂(Q*)`
+    /// (`t₀`: the demonstrations' mean start); given times are read as phases `(t − t₀) / D̂`,
+    /// clamped to `[0, 1]` (before the start the movement waits, after the end it stays). On
+    /// demonstrations that all span `[0, 1]` it changes nothing. [`LibraryParams::new`]'s choice.
+    #[default]
+    Phase,
+}
+
 /// A library-wide trend of Θ in the task, fitted before the experts (issue 20).
 ///
 /// The experts of a dataset see 4–6 demonstrations: too few to tell a trend of Θ in the task
@@ -444,6 +465,9 @@ pub struct LibraryParams {
     /// The library-wide trend of Θ in the task, fitted before the experts (default
     /// [`Trend::LibraryLinear`]; the paper's is [`Trend::None`]).
     pub trend: Trend,
+    /// The time axis of the encoding (default [`TimeAxis::Phase`]; the paper's is
+    /// [`TimeAxis::Given`]).
+    pub time_axis: TimeAxis,
     /// Variance of the linear basis' coefficients, `σ_b² = σ_l²`, in standardised Θ units per
     /// standardised task unit (default 1: a trend as large as the library's spread over one
     /// standard deviation of the task is a priori typical). Fixed, so every expert keeps the
@@ -484,6 +508,7 @@ impl Default for LibraryParams {
             gp_structure: GpStructure::default(),
             mean: MeanFunction::Zero,
             trend: Trend::LibraryLinear,
+            time_axis: TimeAxis::Phase,
             basis_variance: 1.0,
             task_scaling: TaskScaling::default(),
             select_k: None,
@@ -519,6 +544,7 @@ impl LibraryParams {
             gp_structure: GpStructure::Joint,
             mean: MeanFunction::Zero,
             trend: Trend::None,
+            time_axis: TimeAxis::Given,
             task_scaling: TaskScaling::Raw,
             hyper_mode: HyperMode::PerExpert,
             gp: GpSettings {

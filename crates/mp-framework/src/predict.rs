@@ -328,9 +328,9 @@ impl Library {
     /// errors.
     pub fn predict(&self, q_star: &[f64], opts: &PredictOptions) -> Result<Prediction> {
         self.check_query(q_star)?;
-        let times = self.times(&opts.times)?;
         let task = self.task_frame_of(q_star)?;
         let q = self.task_scaler.apply(q_star);
+        let (times, out_times) = self.phase_times(&q, &opts.times)?;
         let p = self.theta_len();
         let (experts, comm) = self.committee(opts.rule)?;
         let mut n_variance_floored = 0;
@@ -470,6 +470,8 @@ impl Library {
             n_fallback: fusion.n_fallback(),
             n_clamped_beta: fusion.n_clamped_beta,
         };
+        let mut trajectory = trajectory;
+        trajectory.times = out_times;
         Ok(Prediction {
             theta,
             theta_var,
@@ -630,13 +632,13 @@ impl Library {
         times: &TimeGrid,
     ) -> Result<(Gmm, Trajectory)> {
         self.check_query(q_star)?;
-        let times = self.times(times)?;
         let expert = self.experts.get(k).ok_or(FrameworkError::NoSuchExpert {
             index: k,
             n_experts: self.experts.len(),
         })?;
         let task = self.task_frame_of(q_star)?;
         let q = self.task_scaler.apply(q_star);
+        let (times, out_times) = self.phase_times(&q, times)?;
         let pr = expert
             .predict(&q, self.theta_len(), false)
             .map_err(|source| FrameworkError::Gp { expert: k, source })?;
@@ -649,7 +651,8 @@ impl Library {
         let theta = self.standardisation.invert(&z);
         let mean_var = self.mean_uncertainty(&pr.var, std::slice::from_ref(expert));
         let (gmm, _) = self.decode_theta(&theta, &mean_var, task.as_ref())?;
-        let traj = retrieve(&gmm, &times)?;
+        let mut traj = retrieve(&gmm, &times)?;
+        traj.times = out_times;
         Ok((gmm, traj))
     }
 
@@ -806,7 +809,41 @@ impl Library {
         }
     }
 
-    /// The resolved time grid.
+    /// The times GMR runs at and the times reported: the grid itself on a given time axis; on
+    /// [`TimeAxis::Phase`](crate::TimeAxis::Phase) a uniform grid is a grid of phases reported
+    /// as `t₀ + s D̂(q)`, and given times `t` are read as phases `(t − t₀) / D̂(q)` clamped to
+    /// `[0, 1]` and reported as given.
+    fn phase_times(&self, q: &[f64], grid: &TimeGrid) -> Result<(Vec<f64>, Vec<f64>)> {
+        let times = self.times(grid)?;
+        let Some(timing) = &self.timing else {
+            return Ok((times.clone(), times));
+        };
+        let d = timing.duration(q);
+        if !(d.is_finite() && d > 0.0) {
+            return Err(FrameworkError::NonFinite {
+                what: "predicted duration",
+                dataset: 0,
+                demo: 0,
+                index: 0,
+                value: d,
+            });
+        }
+        Ok(match grid {
+            TimeGrid::Uniform { .. } => {
+                let out = times.iter().map(|s| timing.t0 + s * d).collect();
+                (times, out)
+            }
+            TimeGrid::Given(_) => {
+                let phases = times
+                    .iter()
+                    .map(|t| ((t - timing.t0) / d).clamp(0.0, 1.0))
+                    .collect();
+                (phases, times)
+            }
+        })
+    }
+
+    /// The resolved time grid (on phase: the grid of phases for a uniform grid).
     ///
     /// # Errors
     /// [`FrameworkError::InvalidParam`] for zero steps, [`FrameworkError::NonFinite`].

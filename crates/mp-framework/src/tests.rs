@@ -1364,8 +1364,8 @@ fn the_library_trend_carries_what_is_linear_in_the_task() {
     let t = LibraryTrend::fit(&xs, &ys).expect("12 demos");
     assert_eq!(t.coef.shape(), (3, 3));
     assert!(
-        t.ridge <= 1e-3,
-        "an exact trend is not shrunk: ridge {}",
+        t.ridge.is_some_and(|r| r <= 1e-3),
+        "an exact trend is not shrunk: ridge {:?}",
         t.ridge
     );
     assert!(t.loo_mse < 1e-6 && t.loo_mse_flat > 0.1, "{t:?}");
@@ -1417,4 +1417,93 @@ fn the_library_trend_carries_what_is_linear_in_the_task() {
             .trend()
             .is_none()
     );
+}
+
+/// The phase time axis (issue 20): on demonstrations that all span [0, 1] it changes nothing;
+/// with durations that grow with the task the library learns them, reports absolute times
+/// `t₀ + s D̂` and reads given times past the end as the end.
+#[test]
+fn phase_time_axis_learns_the_duration_and_changes_nothing_on_unit_time() {
+    let sets = frame_library(3);
+    let mut p = LibraryParams::new(2);
+    p.task_frame = Some(planar_map());
+    let phase = Library::train(&p, &sets).unwrap();
+    let mut given = p.clone();
+    given.time_axis = crate::TimeAxis::Given;
+    let plain = Library::train(&given, &sets).unwrap();
+    assert!(phase.timing().is_some() && plain.timing().is_none());
+    let q = sets[1].demos[2].task.clone();
+    let (a, b) = (
+        phase.predict(&q, &PredictOptions::default()).unwrap(),
+        plain.predict(&q, &PredictOptions::default()).unwrap(),
+    );
+    assert_eq!(a.trajectory.times, b.trajectory.times);
+    assert_eq!(
+        a.trajectory.mean, b.trajectory.mean,
+        "unit time: phase is the identity"
+    );
+
+    // Durations 1 + 0.5 q over q in [0, 2]; the same path on phase.
+    let demo = |q: f64, wobble: f64| {
+        let duration = 1.0 + 0.5 * q;
+        let samples = DMatrix::from_fn(25, 3, |i, c| {
+            let s = i as f64 / 24.0;
+            match c {
+                0 => 3.0 + duration * s,
+                1 => s + wobble * (std::f64::consts::PI * s).sin(),
+                _ => q * s * (1.0 - s),
+            }
+        });
+        Demonstration::new(samples, vec![q])
+    };
+    let sets: Vec<Dataset> = (0..3)
+        .map(|k| {
+            Dataset::new(
+                (0..4)
+                    .map(|i| {
+                        let q = 0.7 * k as f64 + 0.15 * i as f64;
+                        demo(q, 0.01 * ((k * 4 + i) as f64).sin())
+                    })
+                    .collect(),
+            )
+        })
+        .collect();
+    let lib = Library::train(&LibraryParams::new(3), &sets).unwrap();
+    let timing = lib.timing().expect("on phase");
+    assert!((timing.t0 - 3.0).abs() < 1e-12);
+    assert_eq!(lib.time_range(), (0.0, 1.0));
+    let q_star = 1.1;
+    let pred = lib.predict(&[q_star], &PredictOptions::default()).unwrap();
+    let times = &pred.trajectory.times;
+    let want = 1.0 + 0.5 * q_star;
+    let d = times[times.len() - 1] - times[0];
+    assert!(
+        times[0] == 3.0 && (d - want).abs() < 0.03 * want,
+        "duration {d} vs {want}"
+    );
+    // Given times: before the start and past the end the movement waits and stays.
+    let at = |t: f64| {
+        let o = PredictOptions {
+            times: TimeGrid::Given(vec![t]),
+            band: None,
+            ..Default::default()
+        };
+        let p = lib.predict(&[q_star], &o).unwrap();
+        (p.trajectory.mean[(0, 0)], p.trajectory.mean[(0, 1)])
+    };
+    assert_eq!(at(3.0 + 2.0 * d), at(3.0 + 5.0 * d));
+    assert_eq!(at(3.0), at(-10.0));
+    let end = at(3.0 + d);
+    assert!((end.0 - 1.0).abs() < 0.02 && end.1.abs() < 0.02, "{end:?}");
+    // Given on the same data, the duration is not learned: the prediction ends where the
+    // library's time range ends, not at the task's duration.
+    let mut g = LibraryParams::new(3);
+    g.time_axis = crate::TimeAxis::Given;
+    let lg = Library::train(&g, &sets).unwrap();
+    let tg = lg
+        .predict(&[q_star], &PredictOptions::default())
+        .unwrap()
+        .trajectory
+        .times;
+    assert_eq!(tg[tg.len() - 1], lg.time_range().1);
 }

@@ -36,18 +36,29 @@ pub struct LibraryTrend {
     /// `(d + 1) × p`: the intercept row, then one row per task dimension.
     #[serde(with = "mp_gmm::serde_matrix::one")]
     pub coef: DMatrix<f64>,
-    /// The ridge that leave-one-out chose.
-    pub ridge: f64,
-    /// Leave-one-out mean squared error (standardised units, per entry) at that ridge.
+    /// The ridge that leave-one-out chose; `None`: no trend (the intercept alone, an infinite
+    /// ridge), also when there were too few demonstrations to choose.
+    pub ridge: Option<f64>,
+    /// Leave-one-out mean squared error (standardised units, per entry) at that ridge (0 when
+    /// nothing was chosen).
     pub loo_mse: f64,
-    /// The same without a trend (intercept only), for comparison.
+    /// The same without a trend (intercept only), for comparison (0 when nothing was chosen).
     pub loo_mse_flat: f64,
 }
 
 impl LibraryTrend {
     /// Fits the trend on the stacked `xs` (scaled tasks, one matrix per dataset) and `ys`
-    /// (standardised Θ); `None` with fewer than `d + 3` demonstrations.
+    /// (standardised Θ); `None` with fewer than `d + 3` demonstrations. The ridge with the
+    /// smallest leave-one-out error (averaged over the outputs, which steadies the choice).
     pub fn fit(xs: &[DMatrix<f64>], ys: &[DMatrix<f64>]) -> Option<Self> {
+        Self::fit_with(xs, ys, false)
+    }
+
+    /// As [`LibraryTrend::fit`]; with `one_se`, the most regularised ridge whose leave-one-out
+    /// error is within one standard error of the smallest (the one-standard-error rule, Hastie,
+    /// Tibshirani & Friedman §7.10): for a single output, where the minimum over the grid is
+    /// itself noisy and "no trend" is the simpler model.
+    pub fn fit_with(xs: &[DMatrix<f64>], ys: &[DMatrix<f64>], one_se: bool) -> Option<Self> {
         let n: usize = xs.iter().map(DMatrix::nrows).sum();
         let d = xs.first()?.ncols();
         let p = ys.first()?.ncols();
@@ -71,7 +82,9 @@ impl LibraryTrend {
         }
         let xtx = x.transpose() * &x;
         let xty = x.transpose() * &y;
-        let mut best: Option<(f64, f64, DMatrix<f64>)> = None;
+        // Per ridge: the coefficients, the LOO mean squared error and its standard error over
+        // the demonstrations.
+        let mut fits: Vec<(f64, f64, f64, DMatrix<f64>)> = Vec::with_capacity(RIDGE_GRID.len());
         let mut flat = f64::NAN;
         for &lambda in &RIDGE_GRID {
             let (coef, hat_diag) = if lambda.is_infinite() {
@@ -95,25 +108,33 @@ impl LibraryTrend {
                 (coef, h)
             };
             let resid = &y - &x * &coef;
-            let mut sse = 0.0;
-            for i in 0..n {
-                let den = (1.0 - hat_diag[i]).max(1e-9);
-                for e in 0..p {
-                    sse += (resid[(i, e)] / den).powi(2);
-                }
-            }
-            let mse = sse / (n * p) as f64;
+            let per_demo: Vec<f64> = (0..n)
+                .map(|i| {
+                    let den = (1.0 - hat_diag[i]).max(1e-9);
+                    (0..p).map(|e| (resid[(i, e)] / den).powi(2)).sum::<f64>() / p as f64
+                })
+                .collect();
+            let mse = per_demo.iter().sum::<f64>() / n as f64;
+            let var = per_demo.iter().map(|v| (v - mse).powi(2)).sum::<f64>() / (n - 1) as f64;
+            let se = (var / n as f64).sqrt();
             if lambda.is_infinite() {
                 flat = mse;
             }
-            if best.as_ref().is_none_or(|b| mse < b.0) {
-                best = Some((mse, lambda, coef));
-            }
+            fits.push((lambda, mse, se, coef));
         }
-        let (loo_mse, ridge, coef) = best?;
+        let (i_min, min) = fits
+            .iter()
+            .enumerate()
+            .min_by(|a, b| a.1.1.total_cmp(&b.1.1))
+            .map(|(i, f)| (i, if one_se { f.1 + f.2 } else { f.1 }))?;
+        let pick = (i_min..fits.len())
+            .rev()
+            .find(|&i| fits[i].1 <= min)
+            .unwrap_or(i_min);
+        let (ridge, loo_mse, _, coef) = fits.swap_remove(pick);
         Some(Self {
             coef,
-            ridge,
+            ridge: ridge.is_finite().then_some(ridge),
             loo_mse,
             loo_mse_flat: flat,
         })
@@ -141,5 +162,61 @@ impl LibraryTrend {
                 y[(i, e)] -= v;
             }
         }
+    }
+}
+
+/// The duration model of [`TimeAxis::Phase`](crate::TimeAxis::Phase): the demonstrations' mean
+/// start time and their log duration as a trend in the scaled task.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Timing {
+    /// Mean start time `t₀` of the demonstrations.
+    pub t0: f64,
+    /// `ln(t_end − t₀)` as a trend in the scaled task (one output).
+    pub log_duration: LibraryTrend,
+}
+
+impl Timing {
+    /// Fits the duration model: `xs` the scaled tasks per dataset, `durations` and `starts` per
+    /// dataset and demonstration (durations > 0); the ridge by the one-standard-error rule (one
+    /// output: [`LibraryTrend::fit_with`]). With too few demonstrations for a trend, the mean log
+    /// duration.
+    pub fn fit(xs: &[DMatrix<f64>], durations: &[Vec<f64>], starts: &[f64]) -> Self {
+        let ys: Vec<DMatrix<f64>> = durations
+            .iter()
+            .map(|d| DMatrix::from_fn(d.len(), 1, |i, _| d[i].ln()))
+            .collect();
+        let all_equal = durations.iter().flatten().all(|&d| {
+            d == durations
+                .first()
+                .and_then(|v| v.first())
+                .copied()
+                .unwrap_or(d)
+        });
+        // Equal durations (every demonstration on [0, 1], say): exactly that duration, so that
+        // phase changes nothing, not even in the last bit.
+        let fitted = if all_equal {
+            None
+        } else {
+            LibraryTrend::fit_with(xs, &ys, true)
+        };
+        let log_duration = fitted.unwrap_or_else(|| {
+            let all: Vec<f64> = ys.iter().flat_map(|y| y.iter().copied()).collect();
+            let d = xs.first().map_or(0, DMatrix::ncols);
+            let mut coef = DMatrix::zeros(d + 1, 1);
+            coef[(0, 0)] = all.iter().sum::<f64>() / all.len().max(1) as f64;
+            LibraryTrend {
+                coef,
+                ridge: None,
+                loo_mse: 0.0,
+                loo_mse_flat: 0.0,
+            }
+        });
+        let t0 = starts.iter().sum::<f64>() / starts.len().max(1) as f64;
+        Self { t0, log_duration }
+    }
+
+    /// The predicted duration at the scaled task `q`.
+    pub fn duration(&self, q: &[f64]) -> f64 {
+        self.log_duration.at(q)[0].exp()
     }
 }

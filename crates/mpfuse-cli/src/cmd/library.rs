@@ -138,9 +138,9 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
         }
         outln!("  components' frames: {:?}", lib.frames().per_component);
         match lib.trend() {
-            Some(t) if t.ridge.is_finite() => outln!(
+            Some(t) if t.ridge.is_some() => outln!(
                 "  library trend of Θ in the task: ridge {} by leave-one-out (LOO error {:.3} vs {:.3} without a trend, standardised)",
-                t.ridge,
+                t.ridge.unwrap_or_default(),
                 t.loo_mse,
                 t.loo_mse_flat
             ),
