@@ -33,7 +33,10 @@
 //! training), so that an expert with four demonstrations cannot stay confident a library-width
 //! away from its data, with the lower bound raised to the spacing of a dataset's own
 //! demonstrations, below which the evidence cannot tell signal from noise (the paper does not
-//! say how its bounds were set).
+//! say how its bounds were set). Since issue 20 the default also encodes every demonstration on
+//! its phase with its duration learned from the task ([`TimeAxis`], [`Timing`]) and lets the
+//! experts model what a library-wide linear trend of Θ in the task leaves ([`Trend`],
+//! [`LibraryTrend`]); the paper preset keeps neither.
 //!
 //! Cost: training `O(Σ_demos EM) + O(M n³)` per hyperparameter evaluation, parallel over
 //! demonstrations and experts with rayon (identical results for any thread count); a

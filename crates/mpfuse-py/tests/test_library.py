@@ -94,9 +94,10 @@ def test_add_dataset_keeps_the_others() -> None:
     assert k == 2 and lib.n_experts == 3 and lib.dataset_names[-1] == "far"
     assert lib.n_demos == [4, 4, 3]
     after = lib.predict([0.1], steps=10)
-    # the new expert knows nothing about q = 0.1: it predicts the prior (variance 1, standardised),
-    # which BCM's prior correction cancels, so the fused trajectory stays where it was
-    assert after.experts[2].latent_variance > 0.999
+    # the new expert knows nothing about q = 0.1: it predicts its prior (no variance reduction;
+    # with the library trend the prior is the experts' residual variance, not 1), which BCM's
+    # prior correction cancels, so the fused trajectory stays where it was
+    assert after.experts[2].variance_reduction < 1e-3
     np.testing.assert_allclose(after.mean, before.mean, atol=1e-3)
 
 

@@ -31,7 +31,9 @@ pub const MAGIC: [u8; 8] = *b"MPFUSE\x00M";
 /// each demonstration's mixture was refitted to its path (`GmrRefit`); GMM, GP and TP-GMM
 /// payloads are unchanged, so their version-2 files still read. Version 4 (issue 12, shared
 /// time windows): library parameters say whose time windows the components use
-/// (`TimePartition`) and libraries store the shared windows. Files older than their kind's
+/// (`TimePartition`) and libraries store the shared windows. Version 5 (issue 20): library
+/// parameters hold the library trend (`Trend`) and the time axis (`TimeAxis`), and libraries
+/// store the fitted trend and duration model. Files older than their kind's
 /// [`PayloadKind::oldest_readable_version`] are refused with [`ModelFileError::OlderVersion`]
 /// (retrain from the manifest).
 pub const FORMAT_VERSION: u16 = 5;
