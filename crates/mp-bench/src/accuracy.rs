@@ -678,6 +678,10 @@ pub struct ProbeScore {
     pub score: Score,
     /// The probed dataset's expert's latent variance / prior variance (framework only).
     pub variance_ratio: Option<f64>,
+    /// The probed dataset's expert alone at the probe (framework only; issue 20: the fused
+    /// prediction at a dataset's centre must be at least as good).
+    #[serde(default)]
+    pub expert_alone: Option<Score>,
 }
 
 /// Everything one method produced on one case.
@@ -793,14 +797,23 @@ pub fn eval_framework(
         .probes
         .iter()
         .map(|pr| {
-            let p = predict(&lib, &pr.test.start, &pr.test.target, &pr.test.truth.t)?;
+            let t = &pr.test;
+            let p = predict(&lib, &t.start, &t.target, &t.truth.t)?;
+            let (_, alone) = lib
+                .predict_expert(
+                    pr.dataset,
+                    &task_vector(s, &t.start, &t.target, units),
+                    &TimeGrid::Given(t.truth.t.clone()),
+                )
+                .map_err(err)?;
             Ok(ProbeScore {
-                score: Score::of(
-                    &traj_of(&p.trajectory),
-                    &pr.test.truth,
-                    &pr.test.true_target.position,
-                ),
+                score: Score::of(&traj_of(&p.trajectory), &t.truth, &t.true_target.position),
                 variance_ratio: variance_ratio(&p, pr.dataset),
+                expert_alone: Some(Score::of(
+                    &traj_of(&alone),
+                    &t.truth,
+                    &t.true_target.position,
+                )),
             })
         })
         .collect::<Result<Vec<_>, BenchError>>()?;
@@ -982,6 +995,7 @@ pub fn eval_tpgmm_all(case: &Case, seed: u64, loo: bool) -> Result<MethodEval, B
             .map(|score| ProbeScore {
                 score,
                 variance_ratio: None,
+                expert_alone: None,
             })
             .collect(),
         loo: loo_scores,
@@ -1055,6 +1069,7 @@ pub fn eval_baselines(case: &Case, loo: bool) -> Result<Vec<MethodEval>, BenchEr
             row.push(ProbeScore {
                 score: Score::of(tr, &t.truth, &t.true_target.position),
                 variance_ratio: None,
+                expert_alone: None,
             });
         }
     }
@@ -1214,6 +1229,7 @@ pub fn eval_tpgmm_per_dataset(
             .map(|score| ProbeScore {
                 score,
                 variance_ratio: None,
+                expert_alone: None,
             })
             .collect()
     };
@@ -1483,6 +1499,28 @@ pub fn checks(r: &CaseReport) -> Vec<Check> {
         format!("worst ratio {worst_ratio:.3}"),
         (!d.probes.is_empty()).then_some(worst_ratio <= 0.1),
     );
+    // Issue 20: fusion must not dilute a dataset's own expert at its centre.
+    let pairs: Vec<(f64, f64)> = d
+        .probes
+        .iter()
+        .filter_map(|p| p.expert_alone.map(|a| (p.score.rms, a.rms)))
+        .collect();
+    if !pairs.is_empty() {
+        let worst = pairs.iter().map(|(f, a)| f / a).fold(0.0_f64, f64::max);
+        push(
+            "at dataset centres: fused RMS ≤ that dataset's expert alone".into(),
+            format!(
+                "worst fused / alone {worst:.3} over {} probes ({})",
+                pairs.len(),
+                pairs
+                    .iter()
+                    .map(|(f, a)| format!("{:.3} vs {:.3} {unit}", f * scale, a * scale))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+            Some(worst <= 1.0),
+        );
+    }
     if let Some(u) = d.unit_change {
         push(
             "unit invariance: positions in units 1000× smaller change no prediction > 1e-6 rel."

@@ -196,6 +196,7 @@ fn eval(method: &str, rms: f64, end: f64, probe_end: f64, ratio: Option<f64>) ->
                 ..s
             },
             variance_ratio: ratio,
+            expert_alone: None,
         }],
         loo: Vec::new(),
         train_ms: 1.0,
