@@ -369,17 +369,12 @@ impl Library {
                 .as_ref()
                 .map(|o| (o.mean.as_slice(), o.var.as_slice())),
         )?;
-        let trend = self.trend.as_ref().map(|t| t.at(&q));
-        if let Some(t) = &trend {
-            for (m, v) in fusion.mean.iter_mut().zip(t) {
-                *m += v;
-            }
-        }
+        let trend = self.trend_at(&q);
+        add_trend(trend.as_deref(), &mut fusion.mean);
         let with_trend = |z: &[f64]| -> Vec<f64> {
-            match &trend {
-                Some(t) => z.iter().zip(t).map(|(a, b)| a + b).collect(),
-                None => z.to_vec(),
-            }
+            let mut z = z.to_vec();
+            add_trend(trend.as_deref(), &mut z);
+            z
         };
         let s = &self.standardisation;
         let theta = s.invert(&fusion.mean);
@@ -609,11 +604,7 @@ impl Library {
                     &Prior::zero_mean(&outs[0].prior),
                     c.as_ref().map(|o| (o.mean.as_slice(), o.var.as_slice())),
                 )?;
-                if let Some(t) = &self.trend {
-                    for (m, v) in f.mean.iter_mut().zip(t.at(&q)) {
-                        *m += v;
-                    }
-                }
+                add_trend(self.trend_at(&q).as_deref(), &mut f.mean);
                 Ok(f)
             })
             .collect::<Result<Vec<Fused>>>()?;
@@ -643,11 +634,7 @@ impl Library {
             .predict(&q, self.theta_len(), false)
             .map_err(|source| FrameworkError::Gp { expert: k, source })?;
         let mut z = pr.mean.clone();
-        if let Some(t) = &self.trend {
-            for (m, v) in z.iter_mut().zip(t.at(&q)) {
-                *m += v;
-            }
-        }
+        add_trend(self.trend_at(&q).as_deref(), &mut z);
         let theta = self.standardisation.invert(&z);
         let mean_var = self.mean_uncertainty(&pr.var, std::slice::from_ref(expert));
         let (gmm, _) = self.decode_theta(&theta, &mean_var, task.as_ref())?;
@@ -843,6 +830,11 @@ impl Library {
         })
     }
 
+    /// The library trend at the scaled task `q` (standardised Θ), if the library has one.
+    fn trend_at(&self, q: &[f64]) -> Option<Vec<f64>> {
+        self.trend.as_ref().map(|t| t.at(q))
+    }
+
     /// The resolved time grid (on phase: the grid of phases for a uniform grid).
     ///
     /// # Errors
@@ -990,6 +982,15 @@ impl Library {
             n_points: trajs.len(),
             n_decode_clamped,
         })
+    }
+}
+
+/// `z += trend` (standardised Θ), with a trend.
+fn add_trend(trend: Option<&[f64]>, z: &mut [f64]) {
+    if let Some(t) = trend {
+        for (m, v) in z.iter_mut().zip(t) {
+            *m += v;
+        }
     }
 }
 

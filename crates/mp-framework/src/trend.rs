@@ -185,13 +185,9 @@ impl Timing {
             .iter()
             .map(|d| DMatrix::from_fn(d.len(), 1, |i, _| d[i].ln()))
             .collect();
-        let all_equal = durations.iter().flatten().all(|&d| {
-            d == durations
-                .first()
-                .and_then(|v| v.first())
-                .copied()
-                .unwrap_or(d)
-        });
+        let mut all = durations.iter().flatten();
+        let first = all.next().copied();
+        let all_equal = all.all(|&d| Some(d) == first);
         // Equal durations (every demonstration on [0, 1], say): exactly that duration, so that
         // phase changes nothing, not even in the last bit.
         let fitted = if all_equal {
