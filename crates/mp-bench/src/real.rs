@@ -10,7 +10,7 @@
 
 use std::path::{Path, PathBuf};
 
-use mpfuse::evaluate::{self, EvalData, EvaluateOptions, Evaluation, Outcome, TpGmmMode};
+use mpfuse::evaluate::{self, EvalData, EvaluateOptions, Evaluation, TpGmmMode};
 use mpfuse::framework::{FusionRule, LibraryParams};
 use mpfuse::io::Manifest;
 use serde::{Deserialize, Serialize};
@@ -353,12 +353,4 @@ pub fn tables(reports: &[ShapeReport]) -> Vec<crate::table::Table> {
         });
     }
     v
-}
-
-/// Scores of one fold's method (for tests): the outcome's RMS, end and path.
-pub fn scores(o: &Outcome) -> Option<(f64, f64, f64)> {
-    match o {
-        Outcome::Ok { rms, end, path, .. } => Some((*rms, *end, *path)),
-        _ => None,
-    }
 }
