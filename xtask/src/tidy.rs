@@ -23,7 +23,7 @@ pub const ALLOWED_EDGES: &[(&str, &[&str])] = &[
     ("yumi-kin", &[]),
     ("mp-tpgmm", &["mp-gmm"]),
     ("mp-promp", &[]),
-    ("mp-framework", &["mp-gmm", "mp-gp", "mp-bcm"]),
+    ("mp-framework", &["mp-gmm", "mp-gp", "mp-bcm", "mp-promp"]),
     (
         "mpfuse",
         &[

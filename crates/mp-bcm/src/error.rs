@@ -81,6 +81,48 @@ pub enum BcmError {
         /// Its value.
         value: f64,
     },
+    /// Fusion statistics were computed for another rule than the one merging or finishing them.
+    #[error("fusion statistics for rule {got:?} where {expected:?} was expected")]
+    StatsRuleMismatch {
+        /// The rule of the receiving statistics (or of the engine).
+        expected: FusionRule,
+        /// The rule of the statistics given.
+        got: FusionRule,
+    },
+    /// Fusion statistics of another shape (queries × outputs).
+    #[error(
+        "fusion statistics of {got_queries} x {got_outputs} where {expected_queries} x {expected_outputs} was expected"
+    )]
+    StatsShapeMismatch {
+        /// Queries expected.
+        expected_queries: usize,
+        /// Outputs expected.
+        expected_outputs: usize,
+        /// Queries of the statistics given.
+        got_queries: usize,
+        /// Outputs of the statistics given.
+        got_outputs: usize,
+    },
+    /// Fusion statistics computed against another base: the prior, or GRBCM's communication
+    /// expert, compared bit for bit (`0.0` and `-0.0` differ).
+    #[error(
+        "fusion statistics against another {what} at index {index}: N({got_mean}, {got_var}) where N({expected_mean}, {expected_var}) was expected"
+    )]
+    StatsBaseMismatch {
+        /// "prior" or "communication expert".
+        what: &'static str,
+        /// Flat index of the first difference (output for the prior, query * n_outputs + output
+        /// for the communication expert).
+        index: usize,
+        /// Base mean of the receiving statistics.
+        expected_mean: f64,
+        /// Base variance of the receiving statistics.
+        expected_var: f64,
+        /// Base mean of the statistics given.
+        got_mean: f64,
+        /// Base variance of the statistics given.
+        got_var: f64,
+    },
     /// The fallback rule must itself never fail (PoE or gPoE).
     #[error("fallback rule {rule:?} can fail itself; use Poe or Gpoe")]
     InvalidFallback {

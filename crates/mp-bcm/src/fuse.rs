@@ -1,6 +1,6 @@
-//! Fusion rules, parameters, inputs, results and the fused kernel.
+//! Fusion rules, parameters, inputs and results; the kernel (sums over experts, then the fused
+//! moments) lives in `merge`, shared by single-machine and sharded fusion.
 
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::BcmError;
@@ -183,11 +183,11 @@ impl<'a> Prior<'a> {
 /// output `o` is at `(k · n_queries + q) · n_outputs + o`.
 #[derive(Debug, Clone, Copy)]
 pub struct ExpertPredictions<'a> {
-    mean: &'a [f64],
-    var: &'a [f64],
-    n_experts: usize,
-    n_queries: usize,
-    n_outputs: usize,
+    pub(crate) mean: &'a [f64],
+    pub(crate) var: &'a [f64],
+    pub(crate) n_experts: usize,
+    pub(crate) n_queries: usize,
+    pub(crate) n_outputs: usize,
 }
 
 impl<'a> ExpertPredictions<'a> {
@@ -239,7 +239,7 @@ impl<'a> ExpertPredictions<'a> {
     }
 }
 
-fn check_len(what: &'static str, expected: usize, got: usize) -> Result<(), BcmError> {
+pub(crate) fn check_len(what: &'static str, expected: usize, got: usize) -> Result<(), BcmError> {
     if expected == got {
         Ok(())
     } else {
@@ -280,7 +280,57 @@ pub struct Fused {
 }
 
 impl Fused {
-    /// Number of experts.
+    /// Attaches per-expert weights `w_k` (layout `k · n_outputs + o`, as [`Fused::weights`])
+    /// and derives [`Fused::base_weight`] and [`Fused::expert_weight`] from them, exactly as
+    /// [`Bcm::fuse`] does. For a result of [`Bcm::finish`], whose weights are the
+    /// concatenation of every shard's [`Bcm::shard_weights`].
+    ///
+    /// # Panics
+    /// If `weights.len()` is not a multiple of the number of outputs.
+    pub fn with_weights(mut self, weights: Vec<f64>) -> Self {
+        let n_outputs = self.n_outputs();
+        assert!(
+            n_outputs > 0 && weights.len().is_multiple_of(n_outputs),
+            "{} weights for {n_outputs} outputs",
+            weights.len()
+        );
+        let n_experts = weights.len() / n_outputs;
+        let totals: Vec<f64> = (0..n_outputs)
+            .map(|o| (0..n_experts).map(|k| weights[k * n_outputs + o]).sum())
+            .collect();
+        let mut expert_weight = vec![0.0; n_experts];
+        let mut n_counted = 0usize;
+        for (o, &s) in totals.iter().enumerate() {
+            if s > 0.0 {
+                n_counted += 1;
+                for (k, ew) in expert_weight.iter_mut().enumerate() {
+                    *ew += weights[k * n_outputs + o] / s;
+                }
+            }
+        }
+        if n_counted > 0 {
+            expert_weight
+                .iter_mut()
+                .for_each(|w| *w /= n_counted as f64);
+        }
+        // Exact zeros for PoE/gPoE, whose weights sum to one by construction.
+        self.base_weight = totals
+            .iter()
+            .enumerate()
+            .map(|(o, s)| {
+                if self.fallback[o] || !self.rule.can_fail() {
+                    0.0
+                } else {
+                    1.0 - s
+                }
+            })
+            .collect();
+        self.weights = weights;
+        self.expert_weight = expert_weight;
+        self
+    }
+
+    /// Number of experts (0 for a result of [`Bcm::finish`] before [`Fused::with_weights`]).
     pub fn n_experts(&self) -> usize {
         self.expert_weight.len()
     }
@@ -381,24 +431,24 @@ pub struct Bcm {
 /// `f64` per cell) then stay in L2, while every expert's slice of the chunk is read
 /// contiguously. The chunking never changes the result (each cell sums over the experts in
 /// expert order), so it may depend on the thread count.
-const MAX_CHUNK_CELLS: usize = 4096;
+pub(crate) const MAX_CHUNK_CELLS: usize = 4096;
 /// Smallest number of cells per parallel task.
-const MIN_CHUNK_CELLS: usize = 1024;
+pub(crate) const MIN_CHUNK_CELLS: usize = 1024;
 
 /// Per-output base (prior or communication expert): precision, mean, log-variance.
 #[derive(Clone, Copy)]
-struct Base {
-    prec: f64,
-    mean: f64,
-    ln_var: f64,
+pub(crate) struct Base {
+    pub(crate) prec: f64,
+    pub(crate) mean: f64,
+    pub(crate) ln_var: f64,
 }
 
 /// Fused result of one output before the weights pass.
 #[derive(Clone, Copy, Default)]
-struct Cell {
-    mean: f64,
-    var: f64,
-    fallback: bool,
+pub(crate) struct Cell {
+    pub(crate) mean: f64,
+    pub(crate) var: f64,
+    pub(crate) fallback: bool,
 }
 
 impl Bcm {
@@ -421,6 +471,8 @@ impl Bcm {
     /// `mean` and `var` are expert-major (`k · n_outputs + o`), `n_outputs = prior.var.len()`.
     /// `communication` is the communication expert's `(mean, var)` (one per output); required by
     /// GRBCM, ignored by the other rules. Cost `O(M · n_outputs)`, one pass plus the weights.
+    /// Implemented as [`Bcm::stats`], [`Bcm::finish`], [`Bcm::shard_weights`] over all experts
+    /// and [`Fused::with_weights`].
     ///
     /// # Errors
     /// Shape errors, [`BcmError::InvalidPrediction`] for NaN/inf means or variances that are not
@@ -432,62 +484,11 @@ impl Bcm {
         prior: &Prior<'_>,
         communication: Option<(&[f64], &[f64])>,
     ) -> Result<Fused, BcmError> {
-        let n_outputs = prior.n_outputs();
-        if n_outputs == 0 {
-            return Err(BcmError::Empty {
-                n_queries: 1,
-                n_outputs,
-            });
-        }
-        let n_experts = mean.len() / n_outputs;
-        let experts = ExpertPredictions::new(mean, var, n_experts, 1, n_outputs)?;
-        let batch = self.run(&experts, prior, communication, true, false)?;
-        let weights = batch.weights.unwrap_or_default();
-        let base_weight: Vec<f64> = (0..n_outputs)
-            .map(|o| {
-                let s: f64 = (0..n_experts).map(|k| weights[k * n_outputs + o]).sum();
-                1.0 - s
-            })
-            .collect();
-        let mut expert_weight = vec![0.0; n_experts];
-        let mut n_counted = 0usize;
-        for o in 0..n_outputs {
-            let s: f64 = (0..n_experts).map(|k| weights[k * n_outputs + o]).sum();
-            if s > 0.0 {
-                n_counted += 1;
-                for (k, ew) in expert_weight.iter_mut().enumerate() {
-                    *ew += weights[k * n_outputs + o] / s;
-                }
-            }
-        }
-        if n_counted > 0 {
-            expert_weight
-                .iter_mut()
-                .for_each(|w| *w /= n_counted as f64);
-        }
-        // Exact zeros for PoE/gPoE, whose weights sum to one by construction.
-        let base_weight = base_weight
-            .into_iter()
-            .enumerate()
-            .map(|(o, w)| {
-                if batch.fallback[o] || !self.params.rule.can_fail() {
-                    0.0
-                } else {
-                    w
-                }
-            })
-            .collect();
-        Ok(Fused {
-            mean: batch.mean,
-            var: batch.var,
-            weights,
-            base_weight,
-            expert_weight,
-            rule: batch.rule,
-            fallback_rule: batch.fallback_rule,
-            fallback: batch.fallback,
-            n_clamped_beta: batch.n_clamped_beta,
-        })
+        let stats = self.stats(mean, var, prior, communication)?;
+        let fused = self.finish(&stats)?;
+        let experts = ExpertPredictions::new(mean, var, stats.n_experts, 1, prior.n_outputs())?;
+        let weights = self.weights_impl(&stats, &fused.var, &fused.fallback, &experts, false);
+        Ok(fused.with_weights(weights))
     }
 
     /// Fuses the predictions at many query points (see [`ExpertPredictions`] for the layout).
@@ -515,6 +516,7 @@ impl Bcm {
         )
     }
 
+    /// Statistics, finish and (optionally) weights: the one code path of every fusion.
     fn run(
         &self,
         experts: &ExpertPredictions<'_>,
@@ -523,214 +525,18 @@ impl Bcm {
         with_weights: bool,
         parallel: bool,
     ) -> Result<FusedBatch, BcmError> {
-        let (nq, no) = (experts.n_queries, experts.n_outputs);
-        let n_cells = nq * no;
-        check_len("prior.var", no, prior.var.len())?;
-        if let Some(m) = prior.mean {
-            check_len("prior.mean", no, m.len())?;
+        let stats = self.stats_impl(experts, prior, communication, parallel)?;
+        let mut batch = self.finish_impl(&stats)?;
+        if with_weights {
+            batch.weights =
+                Some(self.weights_impl(&stats, &batch.var, &batch.fallback, experts, parallel));
         }
-        let rule = self.params.rule;
-        // Bases: the prior per output, or the communication expert per (query, output).
-        let bases: Vec<Base> = if rule.needs_communication() {
-            let (cm, cv) = communication.ok_or(BcmError::MissingCommunication)?;
-            check_len("communication.mean", n_cells, cm.len())?;
-            check_len("communication.var", n_cells, cv.len())?;
-            make_bases("communication expert", cm, cv)?
-        } else {
-            let zeros;
-            let pm = match prior.mean {
-                Some(m) => m,
-                None => {
-                    zeros = vec![0.0; no];
-                    &zeros
-                }
-            };
-            make_bases("prior", pm, prior.var)?
-        };
-        let base_of = |j: usize| -> Base {
-            if bases.len() == n_cells {
-                bases[j]
-            } else {
-                bases[j % no]
-            }
-        };
-
-        let mut cells = vec![Cell::default(); n_cells];
-        // At least MIN_CHUNK_CELLS per task (small chunks lose the contiguous reads per expert),
-        // at most MAX_CHUNK_CELLS (accumulators in L2), about two tasks per thread.
-        let max_q = (MAX_CHUNK_CELLS / no).max(1);
-        let chunk_queries = if parallel {
-            nq.div_ceil(2 * rayon::current_num_threads())
-                .max(MIN_CHUNK_CELLS.div_ceil(no))
-                .min(max_q)
-        } else {
-            max_q
-        };
-        let chunk = chunk_queries * no;
-        let kernel = |(ci, out): (usize, &mut [Cell])| -> (bool, usize) {
-            let j0 = ci * chunk;
-            let b: Vec<Base> = (j0..j0 + out.len()).map(base_of).collect();
-            self.kernel(experts, j0, &b, out)
-        };
-        let (ok, n_clamped_beta) = if parallel && nq > chunk_queries {
-            let parts: Vec<(bool, usize)> = cells
-                .par_chunks_mut(chunk)
-                .enumerate()
-                .map(kernel)
-                .collect();
-            parts
-                .into_iter()
-                .fold((true, 0), |(a, n), (b, m)| (a && b, n + m))
-        } else {
-            cells
-                .chunks_mut(chunk)
-                .enumerate()
-                .map(kernel)
-                .fold((true, 0), |(a, n), (b, m)| (a && b, n + m))
-        };
-        if !ok {
-            return Err(first_invalid(experts));
-        }
-        // Finite inputs can still overflow the precision-weighted sums (e.g. means ±1e300 with
-        // variances 1e-10): never return a non-finite fused Gaussian.
-        if let Some(j) = cells
-            .iter()
-            .position(|c| !(c.mean.is_finite() && c.var.is_finite() && c.var > 0.0))
-        {
-            return Err(BcmError::NonFiniteResult {
-                query: j / no,
-                output: j % no,
-                mean: cells[j].mean,
-                var: cells[j].var,
-            });
-        }
-
-        let weights = with_weights.then(|| {
-            let block = n_cells;
-            let mut w = vec![0.0; experts.n_experts * block];
-            let fill = |(k, wk): (usize, &mut [f64])| {
-                let v = &experts.var[k * block..(k + 1) * block];
-                for (j, wj) in wk.iter_mut().enumerate() {
-                    let c = cells[j];
-                    let r = if c.fallback {
-                        self.params.fallback
-                    } else {
-                        rule
-                    };
-                    let beta = beta_of(r, experts.n_experts, base_of(j).ln_var, v[j]);
-                    *wj = beta / v[j] * c.var;
-                }
-            };
-            if parallel {
-                w.par_chunks_mut(block).enumerate().for_each(fill);
-            } else {
-                w.chunks_mut(block).enumerate().for_each(fill);
-            }
-            w
-        });
-        let fallback: Vec<bool> = cells.iter().map(|c| c.fallback).collect();
-        Ok(FusedBatch {
-            mean: cells.iter().map(|c| c.mean).collect(),
-            var: cells.iter().map(|c| c.var).collect(),
-            weights,
-            n_fallback: fallback.iter().filter(|&&f| f).count(),
-            fallback,
-            n_clamped_beta,
-            rule,
-            fallback_rule: self.params.fallback,
-            n_queries: nq,
-            n_outputs: no,
-        })
-    }
-
-    /// Fuses the cells `j0 .. j0 + out.len()`; returns (all inputs valid, clamped betas).
-    fn kernel(
-        &self,
-        experts: &ExpertPredictions<'_>,
-        j0: usize,
-        bases: &[Base],
-        out: &mut [Cell],
-    ) -> (bool, usize) {
-        let n = out.len();
-        let m_f = experts.n_experts as f64;
-        let block = experts.n_queries * experts.n_outputs;
-        let rule = self.params.rule;
-        let robust = matches!(rule, FusionRule::Rbcm | FusionRule::Grbcm);
-        // Plain sums Σσ⁻², Σσ⁻²μ (PoE, gPoE, BCM and the fallback) and β-weighted sums (rBCM).
-        let mut s1 = vec![0.0; n];
-        let mut s2 = vec![0.0; n];
-        let (mut sb, mut sb1, mut sb2) = if robust {
-            (vec![0.0; n], vec![0.0; n], vec![0.0; n])
-        } else {
-            (Vec::new(), Vec::new(), Vec::new())
-        };
-        let mut ok = true;
-        let mut n_clamped = 0usize;
-        for k in 0..experts.n_experts {
-            let off = k * block + j0;
-            let mk = &experts.mean[off..off + n];
-            let vk = &experts.var[off..off + n];
-            for i in 0..n {
-                let (m, v) = (mk[i], vk[i]);
-                ok &= valid(m, v);
-                let p = 1.0 / v;
-                s1[i] += p;
-                s2[i] += p * m;
-            }
-            if robust {
-                for i in 0..n {
-                    let (m, v) = (mk[i], vk[i]);
-                    let raw = 0.5 * (bases[i].ln_var - v.ln());
-                    n_clamped += usize::from(raw < 0.0);
-                    let b = raw.max(0.0);
-                    let bp = b / v;
-                    sb[i] += b;
-                    sb1[i] += bp;
-                    sb2[i] += bp * m;
-                }
-            }
-        }
-        let ratio = self.params.min_precision_ratio;
-        for i in 0..n {
-            let base = bases[i];
-            let (prec, eta) = match rule {
-                FusionRule::Poe => (s1[i], s2[i]),
-                FusionRule::Gpoe => (s1[i] / m_f, s2[i] / m_f),
-                FusionRule::Bcm => {
-                    let c = (m_f - 1.0) * base.prec;
-                    (s1[i] - c, s2[i] - c * base.mean)
-                }
-                FusionRule::Rbcm | FusionRule::Grbcm => {
-                    let c = (1.0 - sb[i]) * base.prec;
-                    (sb1[i] + c, sb2[i] + c * base.mean)
-                }
-            };
-            let failed = rule.can_fail()
-                && !(prec > ratio * base.prec && prec.is_finite() && eta.is_finite());
-            out[i] = if failed {
-                let (p, e) = match self.params.fallback {
-                    FusionRule::Poe => (s1[i], s2[i]),
-                    _ => (s1[i] / m_f, s2[i] / m_f),
-                };
-                Cell {
-                    mean: e / p,
-                    var: 1.0 / p,
-                    fallback: true,
-                }
-            } else {
-                Cell {
-                    mean: eta / prec,
-                    var: 1.0 / prec,
-                    fallback: false,
-                }
-            };
-        }
-        (ok, n_clamped)
+        Ok(batch)
     }
 }
 
 /// `β_k` of a rule for an expert of variance `v` against a base of log-variance `ln_base`.
-fn beta_of(rule: FusionRule, n_experts: usize, ln_base: f64, v: f64) -> f64 {
+pub(crate) fn beta_of(rule: FusionRule, n_experts: usize, ln_base: f64, v: f64) -> f64 {
     match rule {
         FusionRule::Poe | FusionRule::Bcm => 1.0,
         FusionRule::Gpoe => 1.0 / n_experts as f64,
@@ -740,11 +546,15 @@ fn beta_of(rule: FusionRule, n_experts: usize, ln_base: f64, v: f64) -> f64 {
 
 /// A usable Gaussian: finite mean, finite normal positive variance.
 #[inline]
-fn valid(m: f64, v: f64) -> bool {
+pub(crate) fn valid(m: f64, v: f64) -> bool {
     (f64::MIN_POSITIVE..f64::INFINITY).contains(&v) & m.is_finite()
 }
 
-fn make_bases(what: &'static str, mean: &[f64], var: &[f64]) -> Result<Vec<Base>, BcmError> {
+pub(crate) fn make_bases(
+    what: &'static str,
+    mean: &[f64],
+    var: &[f64],
+) -> Result<Vec<Base>, BcmError> {
     mean.iter()
         .zip(var)
         .enumerate()
@@ -767,7 +577,7 @@ fn make_bases(what: &'static str, mean: &[f64], var: &[f64]) -> Result<Vec<Base>
         .collect()
 }
 
-fn first_invalid(experts: &ExpertPredictions<'_>) -> BcmError {
+pub(crate) fn first_invalid(experts: &ExpertPredictions<'_>) -> BcmError {
     let no = experts.n_outputs;
     let nq = experts.n_queries;
     let idx = experts

@@ -25,15 +25,21 @@ fn main() {
     add("no-trend", &|p| p.trend = Trend::None);
     add("given-time", &|p| p.time_axis = TimeAxis::Given);
     add("linear-basis", &|p| p.mean = MeanFunction::Linear);
-    add("shared-windows", &|p| {
-        p.time_partition = TimePartition::Shared;
-        p.encoding = CovarianceEncoding::Regression;
+    add("per-demo-windows", &|p| {
+        p.time_partition = TimePartition::PerDemo;
+        p.encoding = CovarianceEncoding::MatrixLog;
     });
     add("per-expert", &|p| p.hyper_mode = HyperMode::PerExpert);
     add("product", &|p| {
         p.frames = FramePolicy::Product;
         p.theta_end = ThetaEnd::ComponentMean;
     });
+    add("no-residual", &|p| p.path_residual = 0);
+    add("no-blend", &|p| p.task_blend = false);
+    add("residual-20", &|p| p.path_residual = 20);
+    add("global-frames", &|p| p.frames = FramePolicy::Global);
+    add("k5", &|p| p.n_components = 5);
+    add("k12", &|p| p.n_components = 12);
     for protocol in Protocol::ALL {
         let mut reports = Vec::new();
         for shape in real::LASA_SHAPES {

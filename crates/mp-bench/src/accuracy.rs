@@ -455,19 +455,22 @@ pub fn configurations(k: usize, seed: u64) -> Vec<Configuration> {
             p
         }),
         c(
-            "default + shared time windows (Θ's covariances in regression form)",
+            "default, per-demo time windows (EM's own; matrix-log covariances)",
             {
                 let mut p = LibraryParams::new(k);
-                p.time_partition = TimePartition::Shared;
-                p.encoding = CovarianceEncoding::Regression;
+                p.time_partition = TimePartition::PerDemo;
+                p.encoding = CovarianceEncoding::MatrixLog;
                 p
             },
         ),
-        c("default, Θ's covariances in regression form", {
-            let mut p = LibraryParams::new(k);
-            p.encoding = CovarianceEncoding::Regression;
-            p
-        }),
+        c(
+            "default, per-demo time windows, regression-form covariances",
+            {
+                let mut p = LibraryParams::new(k);
+                p.time_partition = TimePartition::PerDemo;
+                p
+            },
+        ),
         c(
             "default, length scales down to R/10 (no floor at the demos' spacing)",
             {
@@ -505,6 +508,10 @@ pub fn configurations(k: usize, seed: u64) -> Vec<Configuration> {
             p.trend = Trend::None;
             p.mean = MeanFunction::Linear;
             p.time_axis = TimeAxis::Given;
+            p.path_residual = 0;
+            p.task_blend = false;
+            p.time_partition = TimePartition::PerDemo;
+            p.encoding = CovarianceEncoding::MatrixLog;
             p
         }),
         c(
@@ -520,13 +527,17 @@ pub fn configurations(k: usize, seed: u64) -> Vec<Configuration> {
             p.mean = MeanFunction::Linear;
             p
         }),
-        c("default, K = 8", LibraryParams::new(8)),
-        c("default + shared time windows, K = 8", {
-            let mut p = LibraryParams::new(8);
-            p.time_partition = TimePartition::Shared;
-            p.encoding = CovarianceEncoding::Regression;
+        c("default, no path residual", {
+            let mut p = LibraryParams::new(k);
+            p.path_residual = 0;
             p
         }),
+        c("default, no task blend", {
+            let mut p = LibraryParams::new(k);
+            p.task_blend = false;
+            p
+        }),
+        c("default, K = 8", LibraryParams::new(8)),
         c("default, frames combined by product (TP-GMM's rule)", {
             let mut p = LibraryParams::new(k);
             p.frames = FramePolicy::Product;

@@ -74,6 +74,10 @@ pub fn configurations(k: usize) -> Vec<(String, LibraryParams)> {
     before.trend = mpfuse::framework::Trend::None;
     before.mean = mpfuse::framework::MeanFunction::Linear;
     before.time_axis = mpfuse::framework::TimeAxis::Given;
+    before.path_residual = 0;
+    before.task_blend = false;
+    before.time_partition = mpfuse::framework::TimePartition::PerDemo;
+    before.encoding = mpfuse::framework::CovarianceEncoding::MatrixLog;
     vec![
         (DEFAULT.into(), LibraryParams::new(k)),
         (PAPER.into(), LibraryParams::paper(k)),

@@ -36,7 +36,10 @@
 //! say how its bounds were set). Since issue 20 the default also encodes every demonstration on
 //! its phase with its duration learned from the task ([`TimeAxis`], [`Timing`]) and lets the
 //! experts model what a library-wide linear trend of Θ in the task leaves ([`Trend`],
-//! [`LibraryTrend`]); the paper preset keeps neither.
+//! [`LibraryTrend`]); since its second round it writes every demonstration relative to a task
+//! offset blended over the movement ([`TaskBlend`]), appends the path detail the mixture cannot
+//! draw to Θ as RBF weights ([`ResidualBasis`]) and shares the time windows
+//! ([`TimePartition::Shared`]); the paper preset keeps none of these.
 //!
 //! Cost: training `O(Σ_demos EM) + O(M n³)` per hyperparameter evaluation, parallel over
 //! demonstrations and experts with rayon (identical results for any thread count); a
@@ -44,6 +47,7 @@
 //! (release, loaded 2-core machine): training M = 1,000 experts of n = 4 demonstrations in
 //! ≈ 0.7 s, one prediction for M = 12 in ≈ 22 µs (GMR over 100 steps included).
 
+mod blend;
 mod data;
 mod error;
 mod experts;
@@ -51,12 +55,14 @@ mod frames;
 mod library;
 mod params;
 mod predict;
+mod residual;
 mod suggest;
 #[cfg(test)]
 mod tests;
 mod theta;
 pub(crate) mod trend;
 
+pub use blend::TaskBlend;
 pub use data::{Dataset, Demonstration, Dims};
 pub use error::{COMMUNICATION_EXPERT, FrameworkError, Result};
 pub use experts::Expert;
@@ -64,14 +70,15 @@ pub use frames::{Frame, FrameAssignment, FrameChoice, Orientation, TaskFrameMap,
 pub use library::{BOUND_TOLERANCE, BoundCounts, Library, TrainProgress, TrainReport, TrainStage};
 pub use mp_bcm::{Fused, FusionRule};
 pub use params::{
-    CommunicationParams, FramePolicy, GmrRefit, GpSettings, GpStructure, HyperMode,
-    LengthScaleBounds, LibraryParams, MeanFunction, TaskScaling, ThetaEnd, TimeAxis, TimePartition,
-    Trend,
+    CommunicationParams, DEFAULT_PATH_RESIDUAL, FramePolicy, GmrRefit, GpSettings, GpStructure,
+    HyperMode, LengthScaleBounds, LibraryParams, MeanFunction, TaskScaling, ThetaEnd, TimeAxis,
+    TimePartition, Trend,
 };
 pub use predict::{
     Band, BandMethod, COMPETENCE_THRESHOLD, Competence, Diagnostics, ExpertKind, ExpertPrediction,
     NearestDataset, PredictOptions, Prediction, TimeGrid, Trajectory, retrieve,
 };
+pub use residual::ResidualBasis;
 pub use suggest::{SuggestOptions, Suggestion, TaskBox};
 pub use theta::{CovarianceEncoding, Standardisation, ThetaCodec};
 pub use trend::{LibraryTrend, RIDGE_GRID, Timing};

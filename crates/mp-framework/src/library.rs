@@ -8,11 +8,13 @@ use rand::seq::SliceRandom;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::blend::TaskBlend;
 use crate::data::{Dataset, Demonstration, Dims, validate_dataset};
 use crate::error::{COMMUNICATION_EXPERT, FrameworkError, Result};
 use crate::experts::{Expert, Fitter, SharedHyper};
 use crate::frames::{Frame, FrameAssignment, FrameChoice};
 use crate::params::{FramePolicy, GmrRefit, LibraryParams, TaskScaling, ThetaEnd, TimePartition};
+use crate::residual::ResidualBasis;
 use crate::theta::{Standardisation, ThetaCodec};
 
 /// What training did, per expert and overall.
@@ -201,6 +203,10 @@ pub struct Library {
     pub(crate) trend: Option<crate::trend::LibraryTrend>,
     /// The duration model of [`TimeAxis::Phase`](crate::TimeAxis::Phase).
     pub(crate) timing: Option<crate::trend::Timing>,
+    /// The path residual's basis ([`LibraryParams::path_residual`]), frozen.
+    pub(crate) residual: Option<ResidualBasis>,
+    /// The task-frame offset blended over the movement ([`LibraryParams::task_blend`]), frozen.
+    pub(crate) blend: Option<TaskBlend>,
 }
 
 /// The stored form of a [`Library`]; decoding goes through [`Library::validate`], so an edited
@@ -227,6 +233,12 @@ pub(crate) struct LibraryData {
     /// Absent in a hand-written JSON library: given time.
     #[serde(default)]
     timing: Option<crate::trend::Timing>,
+    /// Absent in a hand-written JSON library: no path residual.
+    #[serde(default)]
+    residual: Option<ResidualBasis>,
+    /// Absent in a hand-written JSON library: no task blend.
+    #[serde(default)]
+    blend: Option<TaskBlend>,
 }
 
 impl TryFrom<LibraryData> for Library {
@@ -249,6 +261,8 @@ impl TryFrom<LibraryData> for Library {
             report: d.report,
             trend: d.trend,
             timing: d.timing,
+            residual: d.residual,
+            blend: d.blend,
         };
         lib.validate()?;
         Ok(lib)
@@ -274,6 +288,8 @@ impl From<Library> for LibraryData {
             report: l.report,
             trend: l.trend,
             timing: l.timing,
+            residual: l.residual,
+            blend: l.blend,
         }
     }
 }
@@ -363,6 +379,21 @@ impl Library {
             }
         };
         let datasets: &[Dataset] = phased.as_ref().map_or(datasets, |p| p.0.as_slice());
+        // The task offset blended over the movement, removed before any mixture is fitted.
+        let blend = match (&params.task_frame, params.task_blend) {
+            (Some(map), true) => TaskBlend::fit(datasets, map, n_out, time_range(datasets))?,
+            _ => None,
+        };
+        let blended: Option<Vec<Dataset>> = match (&blend, &params.task_frame) {
+            (Some(b), Some(map)) => Some(
+                datasets
+                    .iter()
+                    .map(|d| b.remove(d, map, n_out))
+                    .collect::<Result<_>>()?,
+            ),
+            _ => None,
+        };
+        let datasets: &[Dataset] = blended.as_deref().unwrap_or(datasets);
         let demos: Vec<&Demonstration> = datasets.iter().flat_map(|d| &d.demos).collect();
         check_explicit_frames(datasets, n_out)?;
         in_pool(params.n_threads, || {
@@ -394,13 +425,20 @@ impl Library {
             let task_frames = task_frames(params, &demos, n_out)?;
             let frames = assign_frames(params, datasets, &fitted, task_frames.as_deref(), n_out);
             let end = end_time(params, &frames, time_range(datasets));
+            let residual = (params.path_residual > 0)
+                .then(|| ResidualBasis::new(params.path_residual, n_out, time_range(datasets)));
             let mut thetas: Vec<Vec<Vec<f64>>> = Vec::with_capacity(datasets.len());
             let mut at = 0;
-            for f in &fitted {
+            for (f, d) in fitted.iter().zip(datasets) {
                 let mut rows = Vec::with_capacity(f.gmms.len());
-                for g in &f.gmms {
+                for (g, demo) in f.gmms.iter().zip(&d.demos) {
                     let tf = task_frames.as_ref().map(|t| &t[at]);
-                    rows.push(encode_demo(&frames, &codec, g, tf, end)?);
+                    let mut row = encode_demo(&frames, &codec, g, tf, end)?;
+                    if let Some(r) = &residual {
+                        let rf = tf.filter(|_| frames.uses_task());
+                        row.extend(r.encode(&demo.samples, g, rf)?);
+                    }
+                    rows.push(row);
                     at += 1;
                 }
                 thetas.push(rows);
@@ -484,6 +522,8 @@ impl Library {
                 communication: None,
                 trend,
                 timing,
+                residual,
+                blend,
             };
             // 4. GRBCM's communication expert.
             if let Some(cp) = &params.communication {
@@ -549,6 +589,11 @@ impl Library {
             None => None,
         };
         let dataset = phased.as_ref().unwrap_or(dataset);
+        let blended = match (&self.blend, &self.params.task_frame) {
+            (Some(b), Some(map)) => Some(b.remove(dataset, map, self.dims.n_outputs())?),
+            _ => None,
+        };
+        let dataset = blended.as_ref().unwrap_or(dataset);
         check_explicit_frames(std::slice::from_ref(dataset), self.dims.n_outputs())?;
         let mut fitted = fit_dataset(&self.params, self.params.n_components, k, dataset)?;
         finish_dataset(
@@ -563,10 +608,16 @@ impl Library {
         let thetas = fitted
             .gmms
             .iter()
+            .zip(&dataset.demos)
             .enumerate()
-            .map(|(i, g)| {
+            .map(|(i, (g, demo))| {
                 let tf = task_frames.as_ref().map(|t| &t[i]);
-                encode_demo(&self.frames, &self.codec, g, tf, self.end_time())
+                let mut row = encode_demo(&self.frames, &self.codec, g, tf, self.end_time())?;
+                if let Some(r) = &self.residual {
+                    let rf = tf.filter(|_| self.frames.uses_task());
+                    row.extend(r.encode(&demo.samples, g, rf)?);
+                }
+                Ok(row)
             })
             .collect::<Result<Vec<_>>>()?;
         let x = task_matrix(&self.task_scaler, &dataset.demos);
@@ -657,6 +708,30 @@ impl Library {
         }
         if self.codec.n_components == 0 || p == 0 {
             return bad("Θ is empty".into());
+        }
+        match &self.residual {
+            None if self.params.path_residual != 0 => {
+                return bad(format!(
+                    "path_residual = {} but no residual basis",
+                    self.params.path_residual
+                ));
+            }
+            None => {}
+            Some(r) => {
+                if r.n_basis != self.params.path_residual {
+                    return bad(format!(
+                        "residual basis of {} RBFs, path_residual = {}",
+                        r.n_basis, self.params.path_residual
+                    ));
+                }
+                r.check(self.dims.n_outputs())?;
+            }
+        }
+        if let Some(b) = &self.blend {
+            if self.params.task_frame.is_none() || !self.params.task_blend {
+                return bad("a task blend without a task frame or task_blend".into());
+            }
+            b.check()?;
         }
         self.standardisation.check(p, "Θ standardisation")?;
         self.task_scaler.check(q, "task scaling")?;
@@ -759,9 +834,27 @@ impl Library {
         Ok(())
     }
 
-    /// Length of (standardised) Θ: the codec's length times the number of frame blocks.
+    /// Length of (standardised) Θ: the codec's length times the number of frame blocks, plus
+    /// the path residual's weights ([`ResidualBasis`]).
     pub fn theta_len(&self) -> usize {
+        self.mixture_len() + self.residual.as_ref().map_or(0, ResidualBasis::len)
+    }
+
+    /// Θ entries of the mixture (the codec's length times the number of frame blocks); the
+    /// path residual's weights follow.
+    pub fn mixture_len(&self) -> usize {
         self.codec.len() * self.frames.n_blocks()
+    }
+
+    /// The path residual's basis, if Θ has one ([`LibraryParams::path_residual`]).
+    pub fn residual(&self) -> Option<&ResidualBasis> {
+        self.residual.as_ref()
+    }
+
+    /// The task offset blended over the movement, if the library has one
+    /// ([`LibraryParams::task_blend`]).
+    pub fn blend(&self) -> Option<&TaskBlend> {
+        self.blend.as_ref()
     }
 
     /// Number of experts `M` (datasets).

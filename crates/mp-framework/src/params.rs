@@ -87,8 +87,7 @@ pub enum ThetaEnd {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub enum TimePartition {
     /// Each demonstration keeps its own EM windows, which the experts then predict like every
-    /// other entry (the paper, and [`LibraryParams::new`]'s choice: better on three of the
-    /// harness's five scenarios, docs/results.md).
+    /// other entry (the paper's, and the default's before issue 20's second round).
     #[default]
     PerDemo,
     /// The windows are the mean of EM's over the library's demonstrations (component by
@@ -97,8 +96,9 @@ pub enum TimePartition {
     /// [`GmrRefit`]. Frozen at training: [`Library::add_dataset`](crate::Library::add_dataset)
     /// encodes on the same windows. Needs [`CovarianceEncoding::Regression`], in which the
     /// windows are entries of their own (so every expert predicts them exactly and the fused
-    /// mixture keeps them). Measured better on some scenarios, worse on others
-    /// (docs/results.md).
+    /// mixture keeps them). [`LibraryParams::new`]'s choice since issue 20's second round,
+    /// where with the task blend and the path residual it was better or equal on every
+    /// scenario of the harness (docs/results.md).
     Shared,
 }
 
@@ -419,13 +419,17 @@ impl CommunicationParams {
     }
 }
 
+/// [`LibraryParams::path_residual`] of [`LibraryParams::new`].
+pub const DEFAULT_PATH_RESIDUAL: usize = 10;
+
 /// Parameters of a [`Library`](crate::Library) (params first, then [`Library::train`](crate::Library::train)).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[non_exhaustive]
 pub struct LibraryParams {
     /// GMM components `K` per demonstration (default 3, the paper's Sect. 5.1).
     pub n_components: usize,
-    /// Covariance encoding of Θ (default [`CovarianceEncoding::MatrixLog`]).
+    /// Covariance encoding of Θ (default [`CovarianceEncoding::Regression`], which shared time
+    /// windows need; the paper preset's [`CovarianceEncoding::MatrixLog`]).
     pub encoding: CovarianceEncoding,
     /// EM regularisation added to every covariance (default 1e-6, as scikit-learn).
     pub gmm_reg_covar: f64,
@@ -486,19 +490,29 @@ pub struct LibraryParams {
     pub seed: u64,
     /// rayon threads for training (0 = the global pool). Results do not depend on it.
     pub n_threads: usize,
+    /// RBFs per output dimension for the path detail the mixture cannot draw, appended to Θ
+    /// ([`ResidualBasis`](crate::ResidualBasis); 0 = none, the paper's and a model file's
+    /// without the field).
+    #[serde(default)]
+    pub path_residual: usize,
+    /// Write every demonstration relative to a task-frame offset that blends linearly over the
+    /// movement ([`TaskBlend`](crate::TaskBlend); needs [`LibraryParams::task_frame`]; default
+    /// true, the paper's and a model file's without the field false).
+    #[serde(default)]
+    pub task_blend: bool,
 }
 
 impl Default for LibraryParams {
     fn default() -> Self {
         Self {
             n_components: 3,
-            encoding: CovarianceEncoding::default(),
+            encoding: CovarianceEncoding::Regression,
             gmm_reg_covar: 1e-6,
             gmm_max_iter: 100,
             gmm_tol: 1e-3,
             gmr_refit: GmrRefit::AnchorEnd,
             theta_end: ThetaEnd::EndPoint,
-            time_partition: TimePartition::PerDemo,
+            time_partition: TimePartition::Shared,
             gp: GpSettings::default(),
             hyper_mode: HyperMode::Shared,
             prior_variance: 1.0,
@@ -515,6 +529,8 @@ impl Default for LibraryParams {
             max_shared_fit_experts: 64,
             seed: 0,
             n_threads: 0,
+            path_residual: DEFAULT_PATH_RESIDUAL,
+            task_blend: true,
         }
     }
 }
@@ -541,10 +557,13 @@ impl LibraryParams {
             gmr_refit: GmrRefit::None,
             theta_end: ThetaEnd::ComponentMean,
             time_partition: TimePartition::PerDemo,
+            encoding: CovarianceEncoding::MatrixLog,
             gp_structure: GpStructure::Joint,
             mean: MeanFunction::Zero,
             trend: Trend::None,
             time_axis: TimeAxis::Given,
+            path_residual: 0,
+            task_blend: false,
             task_scaling: TaskScaling::Raw,
             hyper_mode: HyperMode::PerExpert,
             gp: GpSettings {

@@ -285,11 +285,14 @@ pub struct Prediction {
     pub theta_var: Vec<f64>,
     /// The fusion in standardised units: weights, the rule that ran, fallbacks per Θ entry.
     pub fusion: Fused,
-    /// The fused Θ decoded into a GMM.
+    /// The fused Θ's mixture entries decoded into a GMM, in the frame the demonstrations were
+    /// encoded in: without the path residual ([`ResidualBasis`](crate::ResidualBasis)) and the
+    /// blended task offset ([`TaskBlend`](crate::TaskBlend)), which the trajectory adds.
     pub gmm: Gmm,
     /// Exponents or eigenvalues clamped while decoding (see [`ThetaCodec::decode`](crate::ThetaCodec::decode)).
     pub n_decode_clamped: usize,
-    /// The GMR trajectory of the fused GMM.
+    /// The GMR trajectory of the fused GMM, plus the path residual and the blended task offset
+    /// if the library has them.
     pub trajectory: Trajectory,
     /// Per expert (for GRBCM: the augmented experts, [`ExpertKind::Augmented`]): prediction,
     /// interval, coefficient, information share.
@@ -386,7 +389,9 @@ impl Library {
             .collect();
         let mean_var = self.mean_uncertainty(&fusion.var, experts);
         let (gmm, n_decode_clamped) = self.decode_theta(&theta, &mean_var, task.as_ref())?;
-        let trajectory = retrieve(&gmm, &times)?;
+        let origin = self.blend_origin(q_star)?;
+        let trajectory =
+            self.retrieve_theta(&gmm, &theta, &times, task.as_ref(), origin.as_deref())?;
         let informative = self.informative_entries(experts);
         let gain = |o: &ExpertOut| -> f64 {
             informative
@@ -454,7 +459,7 @@ impl Library {
                 &fusion,
                 &times,
                 method,
-                task.as_ref(),
+                (task.as_ref(), origin.as_deref()),
                 &trajectory,
                 &mean_var,
             )?),
@@ -638,7 +643,9 @@ impl Library {
         let theta = self.standardisation.invert(&z);
         let mean_var = self.mean_uncertainty(&pr.var, std::slice::from_ref(expert));
         let (gmm, _) = self.decode_theta(&theta, &mean_var, task.as_ref())?;
-        let mut traj = retrieve(&gmm, &times)?;
+        let origin = self.blend_origin(q_star)?;
+        let mut traj =
+            self.retrieve_theta(&gmm, &theta, &times, task.as_ref(), origin.as_deref())?;
         traj.times = out_times;
         Ok((gmm, traj))
     }
@@ -669,6 +676,7 @@ impl Library {
         mean_var: &[f64],
         task: Option<&Frame>,
     ) -> Result<(Gmm, usize)> {
+        let theta = &theta[..self.mixture_len()];
         let fa = &self.frames;
         if fa.product.is_empty() {
             let (local, n) = self.codec.decode(theta)?;
@@ -720,6 +728,37 @@ impl Library {
         let gmm = Gmm::new(w.iter().map(|v| v / total).collect(), comps)
             .map_err(FrameworkError::Decode)?;
         Ok((gmm, n_clamped))
+    }
+
+    /// GMR of the decoded `gmm` at `times` (the library's time axis), plus the path residual
+    /// that the rest of `theta` (raw units) stores and the blended task offset (`origin`: the
+    /// query's task origin), if the library has them.
+    fn retrieve_theta(
+        &self,
+        gmm: &Gmm,
+        theta: &[f64],
+        times: &[f64],
+        task: Option<&Frame>,
+        origin: Option<&[f64]>,
+    ) -> Result<Trajectory> {
+        let mut traj = retrieve(gmm, times)?;
+        if let Some(r) = &self.residual {
+            r.add(&theta[self.mixture_len()..], &mut traj, task);
+        }
+        if let (Some(b), Some(o)) = (&self.blend, origin) {
+            b.add(&mut traj, o);
+        }
+        Ok(traj)
+    }
+
+    /// The query's task origin if the library blends it over the movement ([`TaskBlend`](crate::TaskBlend)).
+    fn blend_origin(&self, q_star: &[f64]) -> Result<Option<Vec<f64>>> {
+        crate::blend::origin(
+            self.blend.as_ref(),
+            self.params.task_frame.as_ref(),
+            q_star,
+            self.dims.n_outputs(),
+        )
     }
 
     /// Uncertainty of Θ's entries in original units for the product of frames: the (fused)
@@ -891,12 +930,13 @@ impl Library {
     }
 
     /// The band: Θ points around the fused mean (standardised), decoded, retrieved, combined.
+    /// `(task, origin)`: the query's task frame and blended task origin.
     fn band(
         &self,
         fusion: &Fused,
         times: &[f64],
         method: &BandMethod,
-        task: Option<&Frame>,
+        (task, origin): (Option<&Frame>, Option<&[f64]>),
         center: &Trajectory,
         mean_var: &[f64],
     ) -> Result<Band> {
@@ -942,10 +982,10 @@ impl Library {
         let trajs = points
             .iter()
             .map(|z| {
-                let (gmm, n) =
-                    self.decode_theta(&self.standardisation.invert(z), mean_var, task)?;
+                let theta = self.standardisation.invert(z);
+                let (gmm, n) = self.decode_theta(&theta, mean_var, task)?;
                 n_decode_clamped += n;
-                retrieve(&gmm, times)
+                self.retrieve_theta(&gmm, &theta, times, task, origin)
             })
             .collect::<Result<Vec<_>>>()?;
         // Spread of the points' GMR means around the fused trajectory (whose mean the band keeps).

@@ -586,11 +586,18 @@ fn components_in_the_task_frame_land_on_an_undemonstrated_frame() {
     let sets = frame_library(3);
     let mut p = LibraryParams::new(6);
     p.task_frame = Some(planar_map());
-    let lib = Library::train(&p, &sets).unwrap();
-    // The last component is attached to the task frame, the first to the base (fixed start).
-    let fa = lib.frames();
+    // Without the task blend, the last component is attached to the task frame, the first to
+    // the base (fixed start); with it (the default), the end offset is already removed, so
+    // every component stays in the base frame and the blend weights say where the task went.
+    let mut unblended = p.clone();
+    unblended.task_blend = false;
+    let plain = Library::train(&unblended, &sets).unwrap();
+    let fa = plain.frames();
     assert_eq!(fa.per_component[5], crate::FrameChoice::Task, "{fa:?}");
     assert_eq!(fa.per_component[0], crate::FrameChoice::Base, "{fa:?}");
+    let lib = Library::train(&p, &sets).unwrap();
+    let b = lib.blend().expect("a blend");
+    assert!(b.start < 0.1 && b.end > 0.9, "{b:?}");
     // A frame between and beyond the datasets, rotated as none was.
     let (x, y, yaw) = (1.2_f64, -1.4_f64, -1.0_f64);
     let q = [x, y, yaw.cos(), yaw.sin()];
@@ -602,6 +609,9 @@ fn components_in_the_task_frame_land_on_an_undemonstrated_frame() {
     let perr = ((px - x).powi(2) + (py - y).powi(2)).sqrt();
     assert!(err < 0.05, "default end error {err}");
     assert!(perr > 4.0 * err, "paper {perr} vs default {err}");
+    let (ux, uy) = end_of(&plain, &q);
+    let uerr = ((ux - x).powi(2) + (uy - y).powi(2)).sqrt();
+    assert!(uerr < 0.05, "per-component frames' end error {uerr}");
     // Global frames (the paper's Θ) in the default GP structure: the frames are what helps.
     let mut global = p.clone();
     global.frames = crate::FramePolicy::Global;
@@ -742,6 +752,9 @@ fn k_by_bic_takes_the_smallest_summed_bic() {
     let mut p = LibraryParams::new(3);
     p.task_frame = Some(planar_map());
     p.select_k = Some((2, 6));
+    // The mixtures are fitted to the data as Θ sees it; without the task blend that is the
+    // demonstrations themselves, which the BIC by hand below uses.
+    p.task_blend = false;
     let lib = Library::train(&p, &sets).unwrap();
     let table = &lib.report().k_selection;
     assert_eq!(
@@ -1506,4 +1519,165 @@ fn phase_time_axis_learns_the_duration_and_changes_nothing_on_unit_time() {
         .trajectory
         .times;
     assert_eq!(tg[tg.len() - 1], lg.time_range().1);
+}
+
+/// A demonstration with more bends than `K` components can draw: the path residual's weights
+/// bring its own retrieval close to it, leave the end untouched, and survive a model file.
+#[test]
+fn the_path_residual_draws_what_the_mixture_cannot() {
+    let wiggle = |q: f64, i: usize| {
+        let samples = DMatrix::from_fn(101, 3, |r, c| {
+            let s = r as f64 / 100.0;
+            match c {
+                0 => s,
+                1 => s + 0.05 * (6.0 * std::f64::consts::PI * s).sin() + 0.001 * i as f64,
+                _ => q * s * (1.0 - s),
+            }
+        });
+        Demonstration::new(samples, vec![q])
+    };
+    let sets: Vec<Dataset> = (0..2)
+        .map(|k| {
+            Dataset::new(
+                (0..4)
+                    .map(|i| wiggle(0.5 * k as f64 + 0.1 * i as f64, i))
+                    .collect(),
+            )
+        })
+        .collect();
+    let truth = |q: f64, s: f64| {
+        [
+            s + 0.05 * (6.0 * std::f64::consts::PI * s).sin(),
+            q * s * (1.0 - s),
+        ]
+    };
+    let mut with = LibraryParams::new(2);
+    with.path_residual = 15;
+    let mut without = with.clone();
+    without.path_residual = 0;
+    let (a, b) = (
+        Library::train(&with, &sets).unwrap(),
+        Library::train(&without, &sets).unwrap(),
+    );
+    assert_eq!(a.theta_len(), b.theta_len() + 15 * 2);
+    assert_eq!(a.residual().map(|r| r.n_basis), Some(15));
+    assert!(b.residual().is_none());
+    let q = 0.35;
+    let grid = TimeGrid::Uniform { n_steps: 101 };
+    let rms = |lib: &Library| {
+        let pred = lib
+            .predict(&[q], &PredictOptions::default().with_times(grid.clone()))
+            .unwrap();
+        let t = &pred.trajectory;
+        let n = t.times.len();
+        let sum: f64 = (0..n)
+            .map(|i| {
+                let x = truth(q, t.times[i]);
+                (t.mean[(i, 0)] - x[0]).powi(2) + (t.mean[(i, 1)] - x[1]).powi(2)
+            })
+            .sum();
+        ((sum / n as f64).sqrt(), pred)
+    };
+    let ((ra, pa), (rb, _)) = (rms(&a), rms(&b));
+    assert!(ra < 0.25 * rb, "with the residual {ra}, without {rb}");
+    // The residual is zero at the end (the end point stays Θ's) and not in the middle.
+    let mixture = crate::retrieve(&pa.gmm, &pa.trajectory.times).unwrap();
+    let t = &pa.trajectory;
+    let last = t.times.len() - 1;
+    for j in 0..2 {
+        let d = |i: usize| (t.mean[(i, j)] - mixture.mean[(i, j)]).abs();
+        assert!(d(last) < 1e-12, "end {j}: {}", d(last));
+        assert!(
+            (0..last).map(d).fold(0.0, f64::max) > 1e-3,
+            "residual {j} is zero"
+        );
+    }
+    let json = serde_json::to_value(&a).unwrap();
+    let back: Library = serde_json::from_value(json.clone()).unwrap();
+    assert_eq!(back, a);
+    let mut v = json.clone();
+    v["residual"]["n_basis"] = serde_json::json!(7);
+    let e = serde_json::from_value::<Library>(v)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("residual basis of 7 RBFs"), "{e}");
+    let mut v = json;
+    v["residual"] = serde_json::Value::Null;
+    let e = serde_json::from_value::<Library>(v)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no residual basis"), "{e}");
+}
+
+/// Demonstrations that start at their task's point and end at a fixed goal (as LASA's): the
+/// blend's weights are 1 at the start and 0 at the end, a prediction starts at a new task's
+/// point and still ends at the goal, and without a task frame there is no blend.
+#[test]
+fn the_task_blend_fades_the_start_offset_over_the_movement() {
+    let demo = |sx: f64, sy: f64, i: usize| {
+        let samples = DMatrix::from_fn(51, 3, |r, c| {
+            let s = r as f64 / 50.0;
+            let bump = 0.2 * (std::f64::consts::PI * s).sin() + 0.002 * i as f64 * s * (1.0 - s);
+            match c {
+                0 => s,
+                1 => (1.0 - s) * sx + bump,
+                _ => (1.0 - s) * sy - bump,
+            }
+        });
+        Demonstration::new(samples, vec![sx, sy])
+    };
+    let sets: Vec<Dataset> = (0..2)
+        .map(|k| {
+            Dataset::new(
+                (0..5)
+                    .map(|i| {
+                        demo(
+                            1.0 + 0.3 * k as f64 + 0.05 * i as f64,
+                            -1.0 + 0.04 * i as f64,
+                            i,
+                        )
+                    })
+                    .collect(),
+            )
+        })
+        .collect();
+    let mut p = LibraryParams::new(3);
+    p.task_frame = Some(crate::TaskFrameMap::new(
+        vec![0, 1],
+        crate::Orientation::None,
+    ));
+    let lib = Library::train(&p, &sets).unwrap();
+    let b = lib.blend().expect("a blend");
+    assert!((b.start - 1.0).abs() < 1e-9 && b.end.abs() < 1e-9, "{b:?}");
+    let q = [1.8, -0.6];
+    let t = lib
+        .predict(&q, &PredictOptions::default())
+        .unwrap()
+        .trajectory;
+    let last = t.times.len() - 1;
+    for (j, start) in q.iter().enumerate() {
+        assert!(
+            (t.mean[(0, j)] - start).abs() < 0.01,
+            "start {j}: {}",
+            t.mean[(0, j)]
+        );
+        assert!(
+            t.mean[(last, j)].abs() < 0.01,
+            "end {j}: {}",
+            t.mean[(last, j)]
+        );
+    }
+    let mut off = p.clone();
+    off.task_blend = false;
+    assert!(Library::train(&off, &sets).unwrap().blend().is_none());
+    let mut none = p.clone();
+    none.task_frame = None;
+    assert!(Library::train(&none, &sets).unwrap().blend().is_none());
+    // A crafted file with weights outside [0, 1] is refused.
+    let mut v = serde_json::to_value(&lib).unwrap();
+    v["blend"]["start"] = serde_json::json!(1.5);
+    let e = serde_json::from_value::<Library>(v)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("task blend"), "{e}");
 }

@@ -14,7 +14,8 @@ pub enum CovarianceEncoding {
     /// off-diagonals times √2 so that the vector's Euclidean norm is the Frobenius norm.
     /// Decodes through `exp` of a symmetric matrix (SPD for any vector); rotating a task frame
     /// by `R` maps `log Σ` to `R log Σ Rᵀ`, which keeps Θ smooth in orientation parameters. The
-    /// default.
+    /// paper preset's (the type's `Default`; [`LibraryParams::new`](crate::LibraryParams::new)
+    /// uses [`CovarianceEncoding::Regression`]).
     #[default]
     MatrixLog,
     /// Log-Cholesky (Lin 2019): `Σ = L Lᵀ`, the diagonal of `L` stored as logarithms, the strict
@@ -29,6 +30,7 @@ pub enum CovarianceEncoding {
     /// the other ones (means and slopes); with shared time windows
     /// ([`TimePartition::Shared`](crate::TimePartition::Shared)) the fused mixture keeps the
     /// windows exactly and an average of Θs retrieves the average of their paths.
+    /// [`LibraryParams::new`](crate::LibraryParams::new)'s choice.
     Regression,
 }
 

@@ -362,6 +362,29 @@ impl Gp {
         self.alpha.ncols()
     }
 
+    /// Leave-one-out residuals `y_i − μ_{−i}(x_i)` of every training sample and output (n × p,
+    /// original units), in closed form from the fitted factor (Rasmussen & Williams 2006,
+    /// Eq. (5.12)): `r_i = α_i / [C⁻¹]_ii` with `C = K + σ_ω² I` (any basis term is part of `K`,
+    /// so it is marginalised too), the hyperparameters held at their fitted values. Costs
+    /// `O(n³)` (the diagonal of `C⁻¹` from the Cholesky factor): meant for the small `n` of a
+    /// movement-primitive dataset.
+    pub fn loo_residuals(&self) -> DMatrix<f64> {
+        let n = self.n_samples();
+        let l = self.chol.as_slice();
+        let mut diag = vec![0.0; n];
+        let mut e = vec![0.0; n];
+        for (i, d) in diag.iter_mut().enumerate() {
+            // C⁻¹ = L⁻ᵀ L⁻¹, so [C⁻¹]_ii is the squared norm of column i of L⁻¹ = L⁻¹ e_i.
+            e.iter_mut().for_each(|v| *v = 0.0);
+            e[i] = 1.0;
+            lml::forward_substitute(l, n, &mut e);
+            *d = e.iter().map(|v| v * v).sum();
+        }
+        DMatrix::from_fn(n, self.n_outputs(), |i, c| {
+            self.scaling.scale[c] * self.alpha[(i, c)] / diag[i]
+        })
+    }
+
     /// Prior variance `σ_f²` of the stationary kernel part, in scaled units. Without a basis
     /// term this is `k(x, x)` at every `x` (the BCM's `σ_**²`); with one, the prior variance at a
     /// query is [`Gp::prior_variance_at`].

@@ -306,12 +306,22 @@ pub struct ModelArgs {
     /// then predict directly, or the component's mean.
     #[arg(long, value_enum)]
     pub theta_end: Option<ThetaEndArg>,
-    /// Whose time windows the components use (default `per-demo`, also the paper's): each
-    /// demonstration's own EM windows, or one set averaged over the library on which every
-    /// demonstration is re-estimated (`shared`; Θ then stores the covariances in regression
-    /// form, time variance, slopes and conditional covariance, so that the windows are kept).
+    /// Whose time windows the components use (default: the preset's; `shared` for `default`,
+    /// `per-demo` for `paper`): each demonstration's own EM windows, or one set averaged over
+    /// the library on which every demonstration is re-estimated (`shared`; Θ then stores the
+    /// covariances in regression form, time variance, slopes and conditional covariance, so
+    /// that the windows are kept).
     #[arg(long, value_enum)]
     pub time_windows: Option<TimeWindowsArg>,
+    /// RBFs per output dimension for the path detail the K components cannot draw, learned and
+    /// fused with Θ (default: the preset's; 10 for `default`, 0 = none for `paper`).
+    #[arg(long, value_name = "N")]
+    pub path_residual: Option<usize>,
+    /// Do not blend the task frame's offset over the movement (the default preset fits how
+    /// much the start and the end move with the task frame and writes every demonstration
+    /// relative to that blend; needs a task frame).
+    #[arg(long)]
+    pub no_task_blend: bool,
 }
 
 /// `-k`: a fixed number of components or `auto`.

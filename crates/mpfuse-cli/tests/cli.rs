@@ -23,7 +23,7 @@ fn train_predict_check_export() {
 
     let info = ok(&["inspect", &model, "--json"]).json();
     assert_eq!(info["kind"], "library");
-    assert_eq!(info["format_version"], 5);
+    assert_eq!(info["format_version"], 6);
     assert_eq!(info["summary"]["n_experts"], 3);
     assert_eq!(info["summary"]["task_dim"], 4);
     assert_eq!(info["summary"]["gmr_refit"], "AnchorEnd");
@@ -645,17 +645,17 @@ fn bad_model_files_are_model_errors() {
 
     let newer = p(&dir, "newer.mpf");
     let mut n = bytes.clone();
-    n[8] = 6;
+    n[8] = 7;
     std::fs::write(&newer, &n).unwrap();
     fails(
         &["predict", &newer, task[0], task[1]],
         4,
-        "format version 6 is newer",
+        "format version 7 is newer",
     );
     // Libraries of the previous formats (version 1, before task frames and per-entry experts;
     // version 2, before the GMR refit; version 3, before the time windows; version 4, before
-    // the library trend).
-    for v in [1u8, 2, 3, 4] {
+    // the library trend; version 5, before the path residual and the task blend).
+    for v in [1u8, 2, 3, 4, 5] {
         let older = p(&dir, "older.mpf");
         let mut o = bytes.clone();
         o[8] = v;
@@ -1210,9 +1210,9 @@ fn train_reports_hyperparameters_at_a_bound() {
         h["noise_at_floor"].as_u64().unwrap() as usize,
         b.n_noise_at_floor
     );
-    // The example library: 45 Θ entries × 4 task dimensions, most length scales on a bound
-    // (measured 171 of 180), and the warning says so.
-    assert_eq!(b.n_length_scales, 180);
+    // The example library: 45 mixture entries + 3 × 10 path-residual weights = 75 Θ entries
+    // × 4 task dimensions, most length scales on a bound, and the warning says so.
+    assert_eq!(b.n_length_scales, 300);
     assert_eq!(h["mostly_at_bound"], b.mostly_at_bound());
     assert!(b.mostly_at_bound());
     assert!(o.stderr.contains("sit on a bound"), "{}", o.stderr);
@@ -1370,22 +1370,14 @@ fn suggest_ranks_uncertain_task_vectors_inside_the_box() {
     );
 }
 
-/// `--time-windows shared` trains on the library's mean windows (reported by `train` and
-/// `inspect`, and stored: the model predicts), and changes the prediction.
+/// The default trains on the library's mean windows, `--time-windows per-demo` on each
+/// demonstration's own (reported by `train` and `inspect`, and stored: the model predicts),
+/// and the choice changes the prediction.
 #[test]
 fn shared_time_windows_are_a_train_choice() {
     let dir = tmp();
     let model = p(&dir, "shared.mpf");
-    let out = ok(&[
-        "train",
-        &manifest(),
-        "-o",
-        &model,
-        "--seed",
-        "7",
-        "--time-windows",
-        "shared",
-    ]);
+    let out = ok(&["train", &manifest(), "-o", &model, "--seed", "7"]);
     assert!(
         out.stdout.contains("time windows: Shared"),
         "{}",
@@ -1394,7 +1386,21 @@ fn shared_time_windows_are_a_train_choice() {
     let info = ok(&["inspect", &model, "--json"]).json();
     assert_eq!(info["summary"]["time_partition"], "Shared");
     let own = p(&dir, "own.mpf");
-    ok(&["train", &manifest(), "-o", &own, "--seed", "7"]);
+    let out = ok(&[
+        "train",
+        &manifest(),
+        "-o",
+        &own,
+        "--seed",
+        "7",
+        "--time-windows",
+        "per-demo",
+    ]);
+    assert!(
+        out.stdout.contains("time windows: PerDemo"),
+        "{}",
+        out.stdout
+    );
     let info = ok(&["inspect", &own, "--json"]).json();
     assert_eq!(info["summary"]["time_partition"], "PerDemo");
     let end = |m: &str| {

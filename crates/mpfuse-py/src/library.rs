@@ -108,6 +108,7 @@ fn kwargs(
     theta_end: Option<String>,
     time_windows: Option<String>,
     task_frame: Option<String>,
+    (path_residual, task_blend): (Option<usize>, Option<bool>),
 ) -> PyResult<TrainKwargs> {
     Ok(TrainKwargs {
         n_components,
@@ -121,6 +122,8 @@ fn kwargs(
         theta_end: theta_end.unwrap_or_else(|| "preset".into()),
         time_windows: time_windows.unwrap_or_else(|| "preset".into()),
         task_frame,
+        path_residual,
+        task_blend,
     })
 }
 
@@ -286,7 +289,7 @@ impl NativeLibrary {
     /// Trains a library on `datasets`: a list of `(name, [(samples, task, frames), ...])`,
     /// `frames` a list of `(A rows, b)`; `task_frame` is the JSON of a manifest's `task_frame`.
     #[staticmethod]
-    #[pyo3(signature = (datasets, n_components, preset, hyper, kernel, seed, n_threads, communication=None, columns=None, task_names=None, name=None, gmr_refit=None, theta_end=None, time_windows=None, task_frame=None))]
+    #[pyo3(signature = (datasets, n_components, preset, hyper, kernel, seed, n_threads, communication=None, columns=None, task_names=None, name=None, gmr_refit=None, theta_end=None, time_windows=None, task_frame=None, path_residual=None, task_blend=None))]
     #[allow(clippy::too_many_arguments)]
     fn train(
         py: Python<'_>,
@@ -305,6 +308,8 @@ impl NativeLibrary {
         theta_end: Option<String>,
         time_windows: Option<String>,
         task_frame: Option<String>,
+        path_residual: Option<usize>,
+        task_blend: Option<bool>,
     ) -> PyResult<NativeLibrary> {
         let kw = kwargs(
             n_components,
@@ -318,6 +323,7 @@ impl NativeLibrary {
             theta_end,
             time_windows,
             task_frame,
+            (path_residual, task_blend),
         )?;
         let opts = quick(Context::Input, || train_options(&kw))?;
         let sets: Vec<Dataset> = datasets_of(&datasets);
@@ -363,7 +369,7 @@ impl NativeLibrary {
 
     /// Trains a library on a manifest's demonstrations (as `mpfuse train`).
     #[staticmethod]
-    #[pyo3(signature = (path, n_components, preset, hyper, kernel, seed, n_threads, communication=None, gmr_refit=None, theta_end=None, time_windows=None, task_frame=None))]
+    #[pyo3(signature = (path, n_components, preset, hyper, kernel, seed, n_threads, communication=None, gmr_refit=None, theta_end=None, time_windows=None, task_frame=None, path_residual=None, task_blend=None))]
     #[allow(clippy::too_many_arguments)]
     fn from_manifest(
         py: Python<'_>,
@@ -379,6 +385,8 @@ impl NativeLibrary {
         theta_end: Option<String>,
         time_windows: Option<String>,
         task_frame: Option<String>,
+        path_residual: Option<usize>,
+        task_blend: Option<bool>,
     ) -> PyResult<NativeLibrary> {
         let kw = kwargs(
             n_components,
@@ -392,6 +400,7 @@ impl NativeLibrary {
             theta_end,
             time_windows,
             task_frame,
+            (path_residual, task_blend),
         )?;
         let opts = quick(Context::Input, || train_options(&kw))?;
         run(py, Context::Input, move || {

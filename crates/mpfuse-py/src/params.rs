@@ -37,6 +37,10 @@ pub(crate) struct TrainKwargs {
     /// The task frame as the JSON of a manifest's `task_frame` table (the Python layer dumps
     /// the dict), if declared.
     pub task_frame: Option<String>,
+    /// RBFs per output for the path residual (`None`: the preset's; 0 = none).
+    pub path_residual: Option<usize>,
+    /// Blend the task offset over the movement (`None`: the preset's).
+    pub task_blend: Option<bool>,
 }
 
 /// The task frame declared by the JSON of a manifest-style `task_frame` table.
@@ -120,5 +124,7 @@ pub(crate) fn train_options(kw: &TrainKwargs) -> Result<TrainOptions, MpfuseErro
         Some(Some(n)) => Communication::Demos(n),
     };
     o.task_frame = kw.task_frame.as_deref().map(task_frame_of).transpose()?;
+    o.path_residual = kw.path_residual;
+    o.task_blend = kw.task_blend;
     Ok(o)
 }

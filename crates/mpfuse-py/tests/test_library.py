@@ -147,13 +147,46 @@ def test_gmr_refit_and_theta_end_are_keyword_choices() -> None:
 
 
 def test_time_windows_are_a_keyword_choice() -> None:
-    """Shared time windows change the prediction, are reported in the summary, survive a file
-    round trip, and a bad value is an input error."""
-    own = small_library().predict([0.1], steps=10).mean
-    shared_lib = small_library(time_windows="shared")
-    shared = shared_lib.predict([0.1], steps=10).mean
-    assert np.abs(own - shared).max() > 1e-9
-    assert shared_lib.summary()["time_partition"] == "Shared"
-    np.testing.assert_array_equal(small_library(time_windows="per_demo").predict([0.1], steps=10).mean, own)
+    """The default's shared time windows and each demonstration's own give different
+    predictions, are reported in the summary, and a bad value is an input error."""
+    default_lib = small_library()
+    default = default_lib.predict([0.1], steps=10).mean
+    assert default_lib.summary()["time_partition"] == "Shared"
+    np.testing.assert_array_equal(small_library(time_windows="shared").predict([0.1], steps=10).mean, default)
+    own_lib = small_library(time_windows="per_demo")
+    assert own_lib.summary()["time_partition"] == "PerDemo"
+    assert np.abs(own_lib.predict([0.1], steps=10).mean - default).max() > 1e-9
     with pytest.raises(mpfuse.InputError, match="time_windows must be"):
         small_library(time_windows="sometimes")
+
+
+def test_path_residual_and_task_blend_are_keyword_choices() -> None:
+    """The default's path residual (10 RBFs per output) and task blend (with a declared task
+    frame) are reported, can be switched off, change the prediction, and bad values are input
+    errors."""
+    lib = small_library()
+    assert lib.summary()["path_residual"] == 10
+    assert lib.summary()["task_blend"] is None  # no task frame declared
+    plain = small_library(path_residual=0)
+    assert plain.summary()["path_residual"] is None
+    assert np.abs(plain.predict([0.1], steps=10).mean - lib.predict([0.1], steps=10).mean).max() > 1e-9
+    assert small_library(preset="paper").summary()["path_residual"] is None
+    # Demonstrations that start at x = q and end at x = 1: the offset fades from 1 to 0.
+    t = np.linspace(0.0, 1.0, 20)
+
+    def fading(q: float, i: int) -> np.ndarray:
+        return np.column_stack([t, q * (1 - t) + t, 0.2 * np.sin(np.pi * t) + 0.01 * i * t * (1 - t)])
+
+    sets = [
+        mpfuse.Dataset(f"d{k}", [(fading(0.3 * k + 0.1 * i, i), [0.3 * k + 0.1 * i]) for i in range(4)])
+        for k in range(2)
+    ]
+    framed = mpfuse.Library.train(sets, n_components=2, task_frame={"position": [0]})
+    blend = framed.summary()["task_blend"]
+    assert blend["start"] == pytest.approx(1.0, abs=1e-9) and blend["end"] == pytest.approx(0.0, abs=1e-9)
+    assert abs(framed.predict([1.5], steps=10).mean[0, 0] - 1.5) < 0.01
+    unblended = mpfuse.Library.train(sets, n_components=2, task_frame={"position": [0]}, task_blend=False)
+    assert unblended.summary()["task_blend"] is None
+    for bad in (-1, 2.5, "ten", True):
+        with pytest.raises(mpfuse.InputError, match="path_residual must be"):
+            small_library(path_residual=bad)

@@ -742,6 +742,8 @@ impl LibraryModel {
             "gmr_refit": lib.params().gmr_refit,
             "theta_end": lib.params().theta_end,
             "time_partition": lib.params().time_partition,
+            "path_residual": lib.residual().map(|r| r.n_basis),
+            "task_blend": lib.blend(),
             "end_time": lib.end_time(),
             "columns": self.meta.columns,
             "task_dim": self.meta.task_dim,

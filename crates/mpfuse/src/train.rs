@@ -98,6 +98,10 @@ pub struct TrainOptions {
     /// Whose time windows the components use (default: the preset's). `Shared` also selects
     /// [`CovarianceEncoding::Regression`], the only encoding that keeps the windows.
     pub time_partition: Option<TimePartition>,
+    /// RBFs per output for the path residual (default: the preset's; 0 = none).
+    pub path_residual: Option<usize>,
+    /// Blend the task frame's offset over the movement (default: the preset's).
+    pub task_blend: Option<bool>,
     /// GP kernel (default: the preset's, squared exponential).
     pub kernel: Option<Kernel>,
     /// GRBCM's communication expert (default [`Communication::None`]).
@@ -128,6 +132,8 @@ impl TrainOptions {
             gmr_refit: None,
             theta_end: None,
             time_partition: None,
+            path_residual: None,
+            task_blend: None,
             kernel: None,
             communication: Communication::None,
             task_frame: None,
@@ -162,6 +168,12 @@ impl TrainOptions {
             if t == TimePartition::Shared {
                 p.encoding = CovarianceEncoding::Regression;
             }
+        }
+        if let Some(r) = self.path_residual {
+            p.path_residual = r;
+        }
+        if let Some(b) = self.task_blend {
+            p.task_blend = b;
         }
         if let Some(k) = self.kernel {
             p.gp.kernel = k;

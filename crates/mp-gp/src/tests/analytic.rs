@@ -250,3 +250,28 @@ fn blocked_batch_prediction_matches_pointwise_on_both_paths() {
         }
     }
 }
+
+/// The closed-form leave-one-out residuals equal those of refitting without each sample (same
+/// hyperparameters, the same output scaling, i.e. none here).
+#[test]
+fn loo_residuals_match_refitting_without_each_sample() {
+    let (x, y) = toy(6, 2, 2);
+    for kernel in KERNELS {
+        let h = hyp(2);
+        let gp = Gp::with_hyperparameters(kernel, h.clone(), &x, &y, &OutputScaling::None).unwrap();
+        let loo = gp.loo_residuals();
+        assert_eq!(loo.shape(), (6, 2));
+        for i in 0..6 {
+            let keep: Vec<usize> = (0..6).filter(|&j| j != i).collect();
+            let xs = x.select_rows(&keep);
+            let ys = y.select_rows(&keep);
+            let without =
+                Gp::with_hyperparameters(kernel, h.clone(), &xs, &ys, &OutputScaling::None)
+                    .unwrap();
+            let pred = without.predict(&row(&x, i)).unwrap();
+            for c in 0..2 {
+                assert_close(loo[(i, c)], y[(i, c)] - pred.mean[c], 1e-10, "loo residual");
+            }
+        }
+    }
+}

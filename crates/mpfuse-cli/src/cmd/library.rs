@@ -103,6 +103,8 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
             "gmr_refit": lib.params().gmr_refit,
             "theta_end": lib.params().theta_end,
             "time_partition": lib.params().time_partition,
+            "path_residual": lib.residual().map(|r| r.n_basis),
+            "task_blend": lib.blend(),
             "end_time": lib.end_time(),
             "datasets": model.meta.datasets,
             "log_marginal_likelihood": report.log_marginal_likelihood,
@@ -156,6 +158,20 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
             match lib.end_time() {
                 Some(t) => format!("the retrieved end point at t = {t}"),
                 None => "its mean".into(),
+            }
+        );
+        outln!(
+            "  path residual: {}; task offset blended over the movement: {}",
+            match lib.residual() {
+                Some(r) => format!("{} RBFs per output", r.n_basis),
+                None => "none".into(),
+            },
+            match lib.blend() {
+                Some(b) => format!(
+                    "weight {:.2} at the start → {:.2} at the end",
+                    b.start, b.end
+                ),
+                None => "no".into(),
             }
         );
         outln!(

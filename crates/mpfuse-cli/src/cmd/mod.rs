@@ -25,7 +25,7 @@ use crate::cli::{
 use crate::out::{CliError, CliResult, print_json, write_output};
 
 /// The training options of `--preset`, `-k` (`auto`: K by BIC in `2..=10`, starting at 3),
-/// `--gmr-refit`, `--theta-end` and `--time-windows`: the facade's [`TrainOptions`], which
+/// `--gmr-refit`, `--theta-end`, `--time-windows`, `--path-residual` and `--no-task-blend`: the facade's [`TrainOptions`], which
 /// Python's `Library.train` and `Library.from_manifest` build too.
 fn train_options(m: &ModelArgs) -> TrainOptions {
     let ModelArgs {
@@ -34,6 +34,8 @@ fn train_options(m: &ModelArgs) -> TrainOptions {
         gmr_refit: refit,
         theta_end,
         time_windows,
+        path_residual,
+        no_task_blend,
     } = *m;
     let mut opts = TrainOptions::new(match components {
         Components::Fixed(k) => k,
@@ -61,6 +63,10 @@ fn train_options(m: &ModelArgs) -> TrainOptions {
         TimeWindowsArg::PerDemo => TimePartition::PerDemo,
         TimeWindowsArg::Shared => TimePartition::Shared,
     });
+    opts.path_residual = path_residual;
+    if no_task_blend {
+        opts.task_blend = Some(false);
+    }
     opts
 }
 

@@ -95,6 +95,7 @@ class NativeLibrary:
         task_names: Optional[list[str]] = None, name: Optional[str] = None,
         gmr_refit: Optional[str] = None, theta_end: Optional[str] = None,
         time_windows: Optional[str] = None, task_frame: Optional[str] = None,
+        path_residual: Optional[int] = None, task_blend: Optional[bool] = None,
     ) -> NativeLibrary: ...
     @staticmethod
     def from_manifest(
@@ -102,6 +103,7 @@ class NativeLibrary:
         n_threads: int, communication: Any = None,
         gmr_refit: Optional[str] = None, theta_end: Optional[str] = None,
         time_windows: Optional[str] = None, task_frame: Optional[str] = None,
+        path_residual: Optional[int] = None, task_blend: Optional[bool] = None,
     ) -> NativeLibrary: ...
     def predict(
         self, task: list[float], fusion: str, steps: int, band: bool,

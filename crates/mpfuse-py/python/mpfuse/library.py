@@ -158,7 +158,8 @@ class Prediction:
     #: Fused Θ and its variance (original units).
     theta: np.ndarray
     theta_var: np.ndarray
-    #: The fused GMM as (weights (K,), means (K, D), covariances (K, D, D)).
+    #: The fused GMM as (weights (K,), means (K, D), covariances (K, D, D)), without the path
+    #: residual and the blended task offset that :attr:`mean` includes.
     gmm: tuple[np.ndarray, np.ndarray, np.ndarray]
     #: The prior's (BCM, rBCM) or communication expert's (GRBCM) coefficient; negative for BCM.
     base_coefficient: float
@@ -186,6 +187,15 @@ class Prediction:
     def weights(self) -> np.ndarray:
         """Every expert's weight, (M,)."""
         return np.array([e.weight for e in self.experts])
+
+
+def _opt_int(v: Any, what: str) -> Optional[int]:
+    """``None`` or a non-negative integer (else an :class:`InputError` naming ``what``)."""
+    if v is None:
+        return None
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+        raise _native.InputError(f"{what} must be None or an integer >= 0, got {v!r}")
+    return int(v)
 
 
 def _task_frame_json(task_frame: Optional[Mapping[str, Any]]) -> Optional[str]:
@@ -244,6 +254,8 @@ class Library:
         theta_end: str = "preset",
         time_windows: str = "preset",
         task_frame: Optional[Mapping[str, Any]] = None,
+        path_residual: Optional[int] = None,
+        task_blend: Optional[bool] = None,
     ) -> "Library":
         """Trains a library: per demonstration a K-component GMM by EM, per dataset a GP expert.
 
@@ -272,9 +284,9 @@ class Library:
             slopes, the last sample retrieved exactly), ``"end_means"`` or ``"both_ends"``.
         theta_end : ``"preset"`` (``"end_point"`` for ``"default"``, ``"component_mean"`` for
             ``"paper"``): what Θ stores for the last component.
-        time_windows : ``"preset"`` (``"per_demo"`` for both presets) or ``"shared"``: each
-            demonstration's own EM time windows, or the library's mean windows with every
-            demonstration re-estimated on them.
+        time_windows : ``"preset"`` (``"shared"`` for ``"default"``, ``"per_demo"`` for
+            ``"paper"``), ``"per_demo"`` or ``"shared"``: each demonstration's own EM time
+            windows, or the library's mean windows with every demonstration re-estimated on them.
         task_frame : the task frame as a function of the task vector, as a manifest's
             ``task_frame`` table: a dict with ``position`` (indices of the origin's coordinates
             in the task), optionally ``yaw`` (``[cos_index, sin_index]``) or ``yaw_angle`` (an
@@ -283,6 +295,12 @@ class Library:
             default preset's best accuracy); without it, no task frames. A cos/sin ``yaw`` also
             gives exported RAPID targets their orientation. Unknown keys or wrong types are an
             :class:`InputError`. Demonstrations' explicit ``frames`` are used as a manifest's.
+        path_residual : RBFs per output dimension for the path detail the K components cannot
+            draw, learned and fused with Θ (None: the preset's, 10 for ``"default"``, 0 = none
+            for ``"paper"``).
+        task_blend : whether to blend the task frame's offset over the movement (None: the
+            preset's, on for ``"default"`` where a ``task_frame`` is declared, off for
+            ``"paper"``).
         """
         if isinstance(datasets, Dataset):
             datasets = [datasets]
@@ -297,6 +315,8 @@ class Library:
             theta_end=str(theta_end),
             time_windows=str(time_windows),
             task_frame=_task_frame_json(task_frame),
+            path_residual=_opt_int(path_residual, "path_residual"),
+            task_blend=None if task_blend is None else bool(task_blend),
         )
         return cls(native)
 
@@ -316,6 +336,8 @@ class Library:
         theta_end: str = "preset",
         time_windows: str = "preset",
         task_frame: Optional[Mapping[str, Any]] = None,
+        path_residual: Optional[int] = None,
+        task_blend: Optional[bool] = None,
     ) -> "Library":
         """Trains on a library manifest (TOML or JSON), exactly as ``mpfuse train`` does with
         the same settings, and as :meth:`train` does on the same arrays with the manifest's
@@ -328,6 +350,8 @@ class Library:
                 int(seed), int(n_threads), communication,
                 gmr_refit=str(gmr_refit), theta_end=str(theta_end),
                 time_windows=str(time_windows), task_frame=_task_frame_json(task_frame),
+                path_residual=_opt_int(path_residual, "path_residual"),
+                task_blend=None if task_blend is None else bool(task_blend),
             )
         )
 

@@ -33,10 +33,12 @@ pub const MAGIC: [u8; 8] = *b"MPFUSE\x00M";
 /// time windows): library parameters say whose time windows the components use
 /// (`TimePartition`) and libraries store the shared windows. Version 5 (issue 20): library
 /// parameters hold the library trend (`Trend`) and the time axis (`TimeAxis`), and libraries
-/// store the fitted trend and duration model. Files older than their kind's
+/// store the fitted trend and duration model. Version 6 (issue 20, second round): library
+/// parameters hold the path residual and the task blend, and libraries store their basis and
+/// weights. Files older than their kind's
 /// [`PayloadKind::oldest_readable_version`] are refused with [`ModelFileError::OlderVersion`]
 /// (retrain from the manifest).
-pub const FORMAT_VERSION: u16 = 5;
+pub const FORMAT_VERSION: u16 = 6;
 
 /// The oldest container format version this build reads for any payload kind (libraries need
 /// a newer one: [`PayloadKind::oldest_readable_version`]).
@@ -90,7 +92,7 @@ impl PayloadKind {
     /// others.
     pub fn oldest_readable_version(self) -> u16 {
         match self {
-            PayloadKind::Library => 5,
+            PayloadKind::Library => 6,
             PayloadKind::Gmm | PayloadKind::Gp | PayloadKind::TpGmm => OLDEST_READABLE_VERSION,
         }
     }
