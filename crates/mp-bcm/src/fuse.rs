@@ -285,15 +285,18 @@ impl Fused {
     /// [`Bcm::fuse`] does. For a result of [`Bcm::finish`], whose weights are the
     /// concatenation of every shard's [`Bcm::shard_weights`].
     ///
-    /// # Panics
-    /// If `weights.len()` is not a multiple of the number of outputs.
-    pub fn with_weights(mut self, weights: Vec<f64>) -> Self {
+    /// # Errors
+    /// [`BcmError::ShapeMismatch`] if `weights.len()` is not a positive multiple of the number
+    /// of outputs.
+    pub fn with_weights(mut self, weights: Vec<f64>) -> Result<Self, BcmError> {
         let n_outputs = self.n_outputs();
-        assert!(
-            n_outputs > 0 && weights.len().is_multiple_of(n_outputs),
-            "{} weights for {n_outputs} outputs",
-            weights.len()
-        );
+        if n_outputs == 0 || weights.is_empty() || !weights.len().is_multiple_of(n_outputs) {
+            return Err(BcmError::ShapeMismatch {
+                what: "weights (a multiple of the outputs)",
+                expected: n_outputs * (weights.len() / n_outputs.max(1)).max(1),
+                got: weights.len(),
+            });
+        }
         let n_experts = weights.len() / n_outputs;
         let totals: Vec<f64> = (0..n_outputs)
             .map(|o| (0..n_experts).map(|k| weights[k * n_outputs + o]).sum())
@@ -327,7 +330,7 @@ impl Fused {
             .collect();
         self.weights = weights;
         self.expert_weight = expert_weight;
-        self
+        Ok(self)
     }
 
     /// Number of experts (0 for a result of [`Bcm::finish`] before [`Fused::with_weights`]).
@@ -488,7 +491,7 @@ impl Bcm {
         let fused = self.finish(&stats)?;
         let experts = ExpertPredictions::new(mean, var, stats.n_experts, 1, prior.n_outputs())?;
         let weights = self.weights_impl(&stats, &fused.var, &fused.fallback, &experts, false);
-        Ok(fused.with_weights(weights))
+        fused.with_weights(weights)
     }
 
     /// Fuses the predictions at many query points (see [`ExpertPredictions`] for the layout).

@@ -112,7 +112,7 @@ fn base_name(rule: FusionRule) -> &'static str {
 /// // Per-expert weights: each machine computes its own experts', concatenated in shard order.
 /// let mut w = bcm.shard_weights(&stats, &fused, &mean[..2], &var[..2])?;
 /// w.extend(bcm.shard_weights(&stats, &fused, &mean[2..], &var[2..])?);
-/// let fused = fused.with_weights(w);
+/// let fused = fused.with_weights(w)?;
 /// assert_eq!(fused.n_experts(), 3);
 /// # Ok::<(), mp_bcm::BcmError>(())
 /// ```

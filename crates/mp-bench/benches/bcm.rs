@@ -14,7 +14,9 @@ use std::fmt;
 use chacha20::ChaCha8Rng;
 use divan::Bencher;
 use mpfuse::bcm::{Bcm, BcmParams, ExpertPredictions, FusionRule, Prior};
-use mpfuse::framework::{Dataset, Demonstration, Library, LibraryParams, PredictOptions, TimeGrid};
+use mpfuse::framework::{
+    Dataset, Demonstration, Library, LibraryParams, PredictOptions, ShardedLibrary, TimeGrid,
+};
 use mpfuse::nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
 
@@ -220,4 +222,17 @@ fn predict(bencher: Bencher, c: &Case) {
     let lib = Library::train(&LibraryParams::new(3), &library_data(c.m, c.n)).unwrap();
     let opts = PredictOptions::new(c.rule).with_times(TimeGrid::Uniform { n_steps: 100 });
     bencher.bench_local(|| lib.predict(&[1.9, 1.4], &opts).unwrap());
+}
+
+/// Shard counts of [`predict_sharded`].
+const SHARDS: [usize; 3] = [1, 4, 16];
+
+/// One BCM prediction over M = 1,000 experts (n = 4) split into `shards` shards
+/// (`ShardedLibrary`: statistics per shard, merged in order, finished; rayon over shards).
+#[divan::bench(args = SHARDS, sample_count = 20)]
+fn predict_sharded(bencher: Bencher, shards: usize) {
+    let lib = Library::train(&LibraryParams::new(3), &library_data(1000, 4)).unwrap();
+    let sharded = ShardedLibrary::new(lib.into_shards(shards).unwrap()).unwrap();
+    let opts = PredictOptions::new(FusionRule::Bcm).with_times(TimeGrid::Uniform { n_steps: 100 });
+    bencher.bench_local(|| sharded.predict(&[1.9, 1.4], &opts).unwrap());
 }

@@ -124,6 +124,26 @@ pub enum FrameworkError {
         /// The tolerance.
         tolerance: f64,
     },
+    /// A shard of a [`ShardedLibrary`](crate::ShardedLibrary) differs from the first shard in
+    /// something every shard must share (model files from different trainings).
+    #[error(
+        "shard {shard} does not match shard 0: its {what} differs (shards must come from one training)"
+    )]
+    ShardMismatch {
+        /// Index of the shard.
+        shard: usize,
+        /// What differs.
+        what: &'static str,
+    },
+    /// An error in one shard of a [`ShardedLibrary`](crate::ShardedLibrary).
+    #[error("shard {shard}: {source}")]
+    InShard {
+        /// Index of the shard.
+        shard: usize,
+        /// The shard's error.
+        #[source]
+        source: Box<FrameworkError>,
+    },
     /// A stored library is internally inconsistent (edited or crafted model file).
     #[error("inconsistent library: {reason}")]
     Inconsistent {

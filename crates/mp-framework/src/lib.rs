@@ -18,6 +18,8 @@
 //! [`Library::suggest`] ranks the task vectors where the committee is least certain. [`Library::fuse_theta_batch`] fuses Θ at many
 //! `Q*` at once (mp-bcm's flat batch API); [`Library::add_dataset`] adds an expert without
 //! retraining the others (the Θ standardisation is frozen at the first training).
+//! [`Library::into_shards`] splits a library into shards of experts that a [`ShardedLibrary`]
+//! predicts with as the whole library, through mp-bcm's mergeable fusion statistics.
 //!
 //! Errors are typed ([`FrameworkError`]): fewer than 2 demonstrations, inconsistent sample or
 //! task dimensions, NaN/inf, a `Q*` of the wrong length, an empty library (`K` is a library
@@ -56,6 +58,7 @@ mod library;
 mod params;
 mod predict;
 mod residual;
+mod shard;
 mod suggest;
 #[cfg(test)]
 mod tests;
@@ -79,6 +82,7 @@ pub use predict::{
     NearestDataset, PredictOptions, Prediction, TimeGrid, Trajectory, retrieve,
 };
 pub use residual::ResidualBasis;
+pub use shard::ShardedLibrary;
 pub use suggest::{SuggestOptions, Suggestion, TaskBox};
 pub use theta::{CovarianceEncoding, Standardisation, ThetaCodec};
 pub use trend::{LibraryTrend, RIDGE_GRID, Timing};

@@ -580,6 +580,16 @@ impl Library {
     /// # Errors
     /// As [`Library::train`] for the one dataset (dimensions must match the library's).
     pub fn add_dataset(&mut self, dataset: &Dataset) -> Result<usize> {
+        self.add_dataset_seeded(dataset, self.experts.len())
+    }
+
+    /// [`Library::add_dataset`] with the expert seeded as expert `seed_index` (`seed +
+    /// seed_index`: its index in the whole library when this one is a shard).
+    pub(crate) fn add_dataset_seeded(
+        &mut self,
+        dataset: &Dataset,
+        seed_index: usize,
+    ) -> Result<usize> {
         let k = self.experts.len();
         let mut dims = Some(self.dims);
         validate_dataset(k, dataset, &mut dims, self.params.n_components)?;
@@ -625,9 +635,9 @@ impl Library {
         if let Some(t) = &self.trend {
             t.subtract(&x, &mut y);
         }
-        let gp = self.fit_expert(k, &x, &y)?;
+        let gp = self.fit_expert(seed_index, &x, &y)?;
         let augmented = match &self.communication {
-            Some(c) => Some(self.fit_expert(k, &vstack(&x, &c.x), &vstack(&y, &c.y))?),
+            Some(c) => Some(self.fit_expert(seed_index, &vstack(&x, &c.x), &vstack(&y, &c.y))?),
             None => None,
         };
         self.report.gmm_iters.push(fitted.iters.clone());

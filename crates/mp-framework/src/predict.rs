@@ -2,11 +2,12 @@
 //! retrieves the trajectory.
 
 use chacha20::ChaCha8Rng;
-use mp_bcm::{Bcm, BcmParams, Fused, FusionRule, Prior};
+use mp_bcm::{Bcm, BcmParams, Fused, FusionRule, FusionStats, Prior};
 use mp_gmm::{Gaussian, Gmm};
 use nalgebra::{DMatrix, DVector};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::data::check_finite;
@@ -316,6 +317,15 @@ pub struct Prediction {
 /// Smallest latent variance passed to the fusion, relative to the prior variance.
 const MIN_REL_VARIANCE: f64 = 1e-12;
 
+/// One shard's expert outputs at a query, and their means and variances expert-major.
+#[derive(Default)]
+struct ShardOut {
+    outs: Vec<ExpertOut>,
+    mean: Vec<f64>,
+    var: Vec<f64>,
+    n_floored: usize,
+}
+
 impl Library {
     /// Predicts the trajectory for task parameters `q_star` (Sect. 4.2).
     ///
@@ -330,48 +340,113 @@ impl Library {
     /// [`FrameworkError::InvalidParam`] for an empty time grid or band of < 2 samples, GP/BCM
     /// errors.
     pub fn predict(&self, q_star: &[f64], opts: &PredictOptions) -> Result<Prediction> {
+        self.predict_over(std::slice::from_ref(self), q_star, opts)
+    }
+
+    /// [`Library::predict`] with the experts of `shards` (in order; `self` gives everything
+    /// library-wide and the communication expert): each shard's experts predict (in parallel
+    /// over the shards), each shard's fusion statistics ([`mp_bcm::FusionStats`]) are merged in
+    /// shard order and finished, and every shard adds its experts' weights. One shard is
+    /// [`Bcm::fuse`](mp_bcm::Bcm::fuse) exactly.
+    pub(crate) fn predict_over(
+        &self,
+        shards: &[Library],
+        q_star: &[f64],
+        opts: &PredictOptions,
+    ) -> Result<Prediction> {
         self.check_query(q_star)?;
         let task = self.task_frame_of(q_star)?;
         let q = self.task_scaler.apply(q_star);
         let (times, out_times) = self.phase_times(&q, &opts.times)?;
         let p = self.theta_len();
-        let (experts, comm) = self.committee(opts.rule)?;
-        let mut n_variance_floored = 0;
-        let mut predict_one = |k: usize, e: &Expert| -> Result<ExpertOut> {
+        let comm = self.committee(opts.rule)?.1;
+        let committees = shards
+            .iter()
+            .map(|s| s.committee(opts.rule).map(|c| c.0))
+            .collect::<Result<Vec<&[Expert]>>>()?;
+        let experts: Vec<&Expert> = committees.iter().flat_map(|c| c.iter()).collect();
+        let predict_one = |k: usize, e: &Expert| -> Result<(ExpertOut, usize)> {
             let mut out = e
                 .predict(&q, p, true)
                 .map_err(|source| FrameworkError::Gp { expert: k, source })?;
+            let mut n_floored = 0;
             for (v, pr) in out.var.iter_mut().zip(&out.prior) {
                 let floor = MIN_REL_VARIANCE * pr;
                 if *v < floor {
-                    n_variance_floored += 1;
+                    n_floored += 1;
                     *v = floor;
                 }
             }
-            Ok(out)
+            Ok((out, n_floored))
         };
-        let mut mean = Vec::with_capacity(experts.len() * p);
-        let mut var = Vec::with_capacity(experts.len() * p);
-        let mut outs = Vec::with_capacity(experts.len());
-        for (k, e) in experts.iter().enumerate() {
-            let out = predict_one(k, e)?;
-            mean.extend_from_slice(&out.mean);
-            var.extend_from_slice(&out.var);
-            outs.push(out);
-        }
+        // Per shard: its experts' outputs and their flat means and variances.
+        let offsets: Vec<usize> = committees
+            .iter()
+            .scan(0, |at, c| {
+                let o = *at;
+                *at += c.len();
+                Some(o)
+            })
+            .collect();
+        let run_shard = |(c, &offset): (&&[Expert], &usize)| -> Result<ShardOut> {
+            let mut sh = ShardOut::default();
+            for (j, e) in c.iter().enumerate() {
+                let (out, n) = predict_one(offset + j, e)?;
+                sh.n_floored += n;
+                sh.mean.extend_from_slice(&out.mean);
+                sh.var.extend_from_slice(&out.var);
+                sh.outs.push(out);
+            }
+            Ok(sh)
+        };
+        let per_shard: Vec<ShardOut> = if shards.len() > 1 {
+            committees
+                .par_iter()
+                .zip(&offsets)
+                .map(run_shard)
+                .collect::<Result<_>>()?
+        } else {
+            committees
+                .iter()
+                .zip(&offsets)
+                .map(run_shard)
+                .collect::<Result<_>>()?
+        };
         let comm_pred = comm
             .map(|e| predict_one(COMMUNICATION_EXPERT, e))
             .transpose()?;
-        let prior_var = outs[0].prior.clone();
+        let mut n_variance_floored = per_shard.iter().map(|s| s.n_floored).sum::<usize>();
+        let comm_pred = comm_pred.map(|(o, n)| {
+            n_variance_floored += n;
+            o
+        });
+        let prior_var = per_shard[0].outs[0].prior.clone();
         let bcm = Bcm::new(BcmParams::new(opts.rule).parallel(false))?;
-        let mut fusion = bcm.fuse(
-            &mean,
-            &var,
-            &Prior::zero_mean(&prior_var),
-            comm_pred
-                .as_ref()
-                .map(|o| (o.mean.as_slice(), o.var.as_slice())),
-        )?;
+        let prior = Prior::zero_mean(&prior_var);
+        let comm_mv = comm_pred
+            .as_ref()
+            .map(|o| (o.mean.as_slice(), o.var.as_slice()));
+        let mut fusion = match per_shard.as_slice() {
+            [one] => bcm.fuse(&one.mean, &one.var, &prior, comm_mv)?,
+            many => {
+                let mut stats: Option<FusionStats> = None;
+                for sh in many {
+                    let st = bcm.stats(&sh.mean, &sh.var, &prior, comm_mv)?;
+                    match stats.as_mut() {
+                        None => stats = Some(st),
+                        Some(total) => total.merge(&st)?,
+                    }
+                }
+                let stats = stats.ok_or(FrameworkError::EmptyLibrary)?;
+                let fused = bcm.finish(&stats)?;
+                let mut weights = Vec::with_capacity(experts.len() * p);
+                for sh in many {
+                    weights.extend(bcm.shard_weights(&stats, &fused, &sh.mean, &sh.var)?);
+                }
+                fused.with_weights(weights)?
+            }
+        };
+        let outs: Vec<ExpertOut> = per_shard.into_iter().flat_map(|s| s.outs).collect();
         let trend = self.trend_at(&q);
         add_trend(trend.as_deref(), &mut fusion.mean);
         let with_trend = |z: &[f64]| -> Vec<f64> {
@@ -387,12 +462,12 @@ impl Library {
             .zip(&s.scale)
             .map(|(v, sc)| v * sc * sc)
             .collect();
-        let mean_var = self.mean_uncertainty(&fusion.var, experts);
+        let mean_var = self.mean_uncertainty(&fusion.var, &experts);
         let (gmm, n_decode_clamped) = self.decode_theta(&theta, &mean_var, task.as_ref())?;
         let origin = self.blend_origin(q_star)?;
         let trajectory =
             self.retrieve_theta(&gmm, &theta, &times, task.as_ref(), origin.as_deref())?;
-        let informative = self.informative_entries(experts);
+        let informative = self.informative_entries(experts.first().copied());
         let gain = |o: &ExpertOut| -> f64 {
             informative
                 .iter()
@@ -452,7 +527,7 @@ impl Library {
                 base_coefficient,
             )
         });
-        let competence = self.competence(q_star, &experts_out, communication.as_ref());
+        let competence = self.competence(q_star, &experts, &experts_out, communication.as_ref());
         let band = match &opts.band {
             None => None,
             Some(method) => Some(self.band(
@@ -494,6 +569,7 @@ impl Library {
     fn competence(
         &self,
         q_star: &[f64],
+        gps: &[&Expert],
         experts: &[ExpertPrediction],
         communication: Option<&ExpertPrediction>,
     ) -> Competence {
@@ -514,16 +590,21 @@ impl Library {
             best_local_reduction,
             best_expert: best.1,
             threshold: COMPETENCE_THRESHOLD,
-            nearest: self.nearest_datasets(q_star),
+            nearest: self.nearest_among(gps, q_star),
         }
     }
 
     /// Every dataset with its demonstration nearest to `q_star` (scaled task space), nearest
     /// first (ties by index).
     pub fn nearest_datasets(&self, q_star: &[f64]) -> Vec<NearestDataset> {
+        let experts: Vec<&Expert> = self.experts.iter().collect();
+        self.nearest_among(&experts, q_star)
+    }
+
+    /// [`Library::nearest_datasets`] among `experts` (the datasets' own, in order).
+    fn nearest_among(&self, experts: &[&Expert], q_star: &[f64]) -> Vec<NearestDataset> {
         let q = self.task_scaler.apply(q_star);
-        let mut out: Vec<NearestDataset> = self
-            .experts
+        let mut out: Vec<NearestDataset> = experts
             .iter()
             .enumerate()
             .filter_map(|(k, e)| {
@@ -571,7 +652,6 @@ impl Library {
         queries: &DMatrix<f64>,
         rule: FusionRule,
     ) -> Result<mp_bcm::FusedBatch> {
-        use rayon::prelude::*;
         let nq = queries.nrows();
         let p = self.theta_len();
         let rows: Vec<Vec<f64>> = (0..nq)
@@ -641,7 +721,7 @@ impl Library {
         let mut z = pr.mean.clone();
         add_trend(self.trend_at(&q).as_deref(), &mut z);
         let theta = self.standardisation.invert(&z);
-        let mean_var = self.mean_uncertainty(&pr.var, std::slice::from_ref(expert));
+        let mean_var = self.mean_uncertainty(&pr.var, &[expert]);
         let (gmm, _) = self.decode_theta(&theta, &mean_var, task.as_ref())?;
         let origin = self.blend_origin(q_star)?;
         let mut traj =
@@ -763,7 +843,7 @@ impl Library {
 
     /// Uncertainty of Θ's entries in original units for the product of frames: the (fused)
     /// latent variance plus the experts' mean noise variance per entry, times scale².
-    fn mean_uncertainty(&self, latent: &[f64], experts: &[Expert]) -> Vec<f64> {
+    fn mean_uncertainty(&self, latent: &[f64], experts: &[&Expert]) -> Vec<f64> {
         if self.frames.product.is_empty() {
             return vec![0.0; latent.len()];
         }
@@ -798,7 +878,7 @@ impl Library {
         rule: FusionRule,
     ) -> Result<(&[Expert], Option<&Expert>, Vec<usize>)> {
         let (experts, comm) = self.committee(rule)?;
-        Ok((experts, comm, self.informative_entries(experts)))
+        Ok((experts, comm, self.informative_entries(experts.first())))
     }
 
     /// Expert `k`'s prediction at the scaled query `q`, latent variances floored as in
@@ -814,9 +894,9 @@ impl Library {
     }
 
     /// Θ entries that vary with `Q`: signal variance ≥ noise variance (all if none).
-    fn informative_entries(&self, experts: &[Expert]) -> Vec<usize> {
+    fn informative_entries(&self, first: Option<&Expert>) -> Vec<usize> {
         let p = self.theta_len();
-        let idx: Vec<usize> = match experts.first() {
+        let idx: Vec<usize> = match first {
             Some(Expert::PerEntry(gs)) => gs
                 .iter()
                 .enumerate()

@@ -1681,3 +1681,130 @@ fn the_task_blend_fades_the_start_offset_over_the_movement() {
         .to_string();
     assert!(e.contains("task blend"), "{e}");
 }
+
+fn close(a: f64, b: f64, tol: f64) -> bool {
+    (a - b).abs() <= tol * (1.0 + a.abs().max(b.abs()))
+}
+
+/// A library with a communication expert (so GRBCM runs) and a task frame (so the blend does).
+fn shardable(seed: u64) -> Library {
+    let mut p = LibraryParams::new(2);
+    p.task_frame = Some(crate::TaskFrameMap::new(
+        vec![0, 1],
+        crate::Orientation::None,
+    ));
+    p.communication = Some(crate::CommunicationParams::new(6, 3));
+    p.seed = seed;
+    Library::train(&p, &toy_datasets(5, 4, 11)).unwrap()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: cases().min(12), ..ProptestConfig::default() })]
+
+    /// Any split into shards predicts what the whole library predicts, for every rule: the
+    /// fused Θ and its variance to 1e-12 relative (the additions run in another order), the
+    /// trajectory to 1e-9, the weights of every expert; one shard bit for bit.
+    #[test]
+    fn any_split_into_shards_predicts_as_the_whole_library(
+        n_shards in 1usize..=5,
+        a in -0.3..1.8f64,
+        b in -0.6..0.6f64,
+    ) {
+        let lib = shardable(1);
+        let sharded = crate::ShardedLibrary::new(lib.clone().into_shards(n_shards).unwrap()).unwrap();
+        prop_assert_eq!(sharded.n_experts(), lib.n_experts());
+        prop_assert_eq!(sharded.shards().len(), n_shards);
+        let q = [a, b];
+        for rule in FusionRule::ALL {
+            let opts = PredictOptions::new(rule);
+            let (one, many) = (lib.predict(&q, &opts).unwrap(), sharded.predict(&q, &opts).unwrap());
+            if n_shards == 1 {
+                prop_assert_eq!(format!("{one:?}"), format!("{many:?}"));
+                continue;
+            }
+            for (x, y) in one.fusion.mean.iter().chain(&one.fusion.var)
+                .zip(many.fusion.mean.iter().chain(&many.fusion.var)) {
+                prop_assert!(close(*x, *y, 1e-12), "{:?}: {} vs {}", rule, x, y);
+            }
+            for (x, y) in one.fusion.weights.iter().zip(&many.fusion.weights) {
+                prop_assert!(close(*x, *y, 1e-12), "{:?} weights: {} vs {}", rule, x, y);
+            }
+            prop_assert_eq!(one.experts.len(), many.experts.len());
+            for (x, y) in one.trajectory.mean.iter().zip(many.trajectory.mean.iter()) {
+                prop_assert!(close(*x, *y, 1e-9), "{:?} trajectory: {} vs {}", rule, x, y);
+            }
+            prop_assert_eq!(one.fusion.n_fallback(), many.fusion.n_fallback());
+        }
+    }
+}
+
+#[test]
+fn shards_join_back_and_refuse_another_training() {
+    let lib = shardable(1);
+    let shards = lib.clone().into_shards(3).unwrap();
+    assert_eq!(
+        shards.iter().map(Library::n_experts).collect::<Vec<_>>(),
+        vec![2, 2, 1]
+    );
+    // Every shard is a complete, valid model on its own (it survives a model file).
+    for s in &shards {
+        let back: Library = serde_json::from_value(serde_json::to_value(s).unwrap()).unwrap();
+        assert_eq!(&back, s);
+    }
+    let sharded = crate::ShardedLibrary::new(shards).unwrap();
+    assert_eq!(sharded.clone().into_library(), lib);
+    assert!(matches!(
+        lib.clone().into_shards(0),
+        Err(FrameworkError::InvalidParam {
+            name: "n_shards",
+            ..
+        })
+    ));
+    assert!(lib.clone().into_shards(6).is_err());
+    assert!(matches!(
+        crate::ShardedLibrary::new(Vec::new()),
+        Err(FrameworkError::EmptyLibrary)
+    ));
+    // A shard of another training (another seed: other hyperparameters) is refused by name.
+    let mut mixed = lib.clone().into_shards(2).unwrap();
+    mixed[1] = shardable(2).into_shards(2).unwrap().remove(1);
+    let e = crate::ShardedLibrary::new(mixed).unwrap_err();
+    assert!(
+        matches!(e, FrameworkError::ShardMismatch { shard: 1, .. }),
+        "{e}"
+    );
+    assert!(e.to_string().contains("shard 1"), "{e}");
+}
+
+/// A dataset added to any shard is the expert a single library would get (seeded as the
+/// library's next expert; per-expert hyperparameters, so the seed matters), and the sharded
+/// prediction follows; a bad dataset is an error naming the shard.
+#[test]
+fn a_dataset_added_to_a_shard_is_the_single_librarys_expert() {
+    let mut p = fast_params();
+    p.gp.n_restarts = 2;
+    let sets = toy_datasets(4, 4, 5);
+    let new = toy_datasets(5, 4, 5).remove(4);
+    let mut one = Library::train(&p, &sets).unwrap();
+    let mut sharded = crate::ShardedLibrary::new(one.clone().into_shards(2).unwrap()).unwrap();
+    one.add_dataset(&new).unwrap();
+    assert_eq!(sharded.add_dataset(0, &new).unwrap(), 2);
+    assert_eq!(sharded.n_experts(), 5);
+    assert_eq!(sharded.shards()[0].experts()[2], one.experts()[4]);
+    let q = [1.1, 0.2];
+    let opts = PredictOptions::default();
+    let (a, b) = (
+        one.predict(&q, &opts).unwrap(),
+        sharded.predict(&q, &opts).unwrap(),
+    );
+    for (x, y) in a.trajectory.mean.iter().zip(b.trajectory.mean.iter()) {
+        assert!(close(*x, *y, 1e-9), "{x} vs {y}");
+    }
+    let bad = Dataset::new(vec![toy_datasets(1, 1, 9)[0].demos[0].clone()]);
+    let e = sharded.add_dataset(1, &bad).unwrap_err();
+    assert!(
+        matches!(&e, FrameworkError::InShard { shard: 1, source } if matches!(**source, FrameworkError::TooFewDemos { .. })),
+        "{e}"
+    );
+    assert!(sharded.add_dataset(7, &new).is_err());
+}

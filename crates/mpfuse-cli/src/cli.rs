@@ -282,6 +282,11 @@ pub struct TrainArgs {
     /// least 4 demonstrations).
     #[arg(long)]
     pub grbcm: bool,
+    /// Also write the library as this many shard files of contiguous datasets,
+    /// `<output stem>-<i>.<ext>` (each a complete library file; `predict MODEL --shard …`
+    /// fuses them as the whole library through the committee's mergeable statistics).
+    #[arg(long, value_name = "N")]
+    pub shards: Option<usize>,
 }
 
 /// The modelling choices of `mpfuse train` and `mpfuse evaluate`.
@@ -404,8 +409,12 @@ pub enum FusionArg {
 
 #[derive(Args, Debug)]
 pub struct PredictArgs {
-    /// Trained library (from `mpfuse train`).
+    /// Trained library (from `mpfuse train`), or its first shard (`train --shards`).
     pub model: PathBuf,
+    /// Further shards of the same library (repeat the flag), fused with MODEL's experts by
+    /// merging each shard's statistics: the prediction of the whole library.
+    #[arg(long = "shard", value_name = "MODEL")]
+    pub shards: Vec<PathBuf>,
     /// Task parameters Q*, comma-separated (as many as in the manifest's `task`).
     #[arg(long, value_parser = parse_list, allow_hyphen_values = true)]
     pub task: List,

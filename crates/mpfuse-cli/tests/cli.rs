@@ -1414,3 +1414,52 @@ fn shared_time_windows_are_a_train_choice() {
         "invalid value 'some'",
     );
 }
+
+/// `train --shards 2` writes two shard files beside the model; `predict` over them (the first
+/// as MODEL, the other with `--shard`) gives the whole library's prediction, and a corrupt
+/// shard is a model-file error (exit 4) naming it.
+#[test]
+fn shard_files_predict_as_the_whole_library() {
+    let dir = tmp();
+    let model = p(&dir, "lib.mpf");
+    ok(&["train", &manifest(), "-o", &model, "--shards", "2"]);
+    let (s0, s1) = (p(&dir, "lib-0.mpf"), p(&dir, "lib-1.mpf"));
+    let info = ok(&["inspect", &s1, "--json"]).json();
+    assert_eq!(info["summary"]["n_experts"], 1, "{info}");
+    let task = "0.38,-0.24,1,0";
+    let whole = ok(&["predict", &model, "--task", task, "--json"]).json();
+    let parts = ok(&["predict", &s0, "--shard", &s1, "--task", task, "--json"]).json();
+    let means = |v: &serde_json::Value| -> Vec<f64> {
+        v["trajectory"]["mean"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .flat_map(|r| r.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()))
+            .collect()
+    };
+    let (a, b) = (means(&whole), means(&parts));
+    assert_eq!(a.len(), b.len());
+    assert!(!a.is_empty());
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x - y).abs() <= 1e-9 * (1.0 + x.abs()), "{x} vs {y}");
+    }
+    let names = |v: &serde_json::Value| -> Vec<String> {
+        v["experts"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| e["dataset"].as_str().unwrap().to_string())
+            .collect()
+    };
+    assert_eq!(names(&whole), ["near", "far", "inner"]);
+    assert_eq!(names(&parts), names(&whole));
+    let mut bytes = std::fs::read(&s1).unwrap();
+    let n = bytes.len();
+    bytes[n / 2] ^= 0xff;
+    std::fs::write(&s1, &bytes).unwrap();
+    fails(
+        &["predict", &s0, "--shard", &s1, "--task", task],
+        4,
+        "lib-1.mpf",
+    );
+}

@@ -48,6 +48,7 @@ pub mod io;
 pub mod models;
 #[cfg(feature = "plot")]
 pub mod plot;
+pub mod shards;
 pub mod train;
 
 pub use mp_bcm as bcm;

@@ -615,6 +615,14 @@ impl LibraryModel {
         task: &[f64],
         opts: &mp_framework::PredictOptions,
     ) -> Result<(mp_framework::Prediction, crate::io::Trajectory)> {
+        self.check_task(task)?;
+        let pred = self.library.predict(task, opts)?;
+        let traj = self.trajectory_of(task, &pred)?;
+        Ok((pred, traj))
+    }
+
+    /// [`MpfuseError::Invalid`] unless `task` has the library's task length.
+    pub(crate) fn check_task(&self, task: &[f64]) -> Result<()> {
         if task.len() != self.meta.task_dim {
             return Err(MpfuseError::Invalid {
                 message: format!(
@@ -629,7 +637,20 @@ impl LibraryModel {
                 ),
             });
         }
-        let pred = self.library.predict(task, opts)?;
+        Ok(())
+    }
+
+    /// The trajectory `mpfuse predict` writes for the prediction `pred` at `task` (the band's
+    /// when requested, else the fused one), named after the model's columns, with the task
+    /// frame's tool orientation when `task_yaw` is declared.
+    ///
+    /// # Errors
+    /// A trajectory error if the prediction's dimensions do not match the columns.
+    pub fn trajectory_of(
+        &self,
+        task: &[f64],
+        pred: &mp_framework::Prediction,
+    ) -> Result<crate::io::Trajectory> {
         let names = &self.meta.columns[1..];
         let mut traj = match &pred.band {
             Some(band) => io_trajectory(
@@ -643,7 +664,7 @@ impl LibraryModel {
             None => io_trajectory(&pred.trajectory, names)?,
         };
         traj.orientation = self.yaw_of(task).map(crate::io::quat_from_yaw);
-        Ok((pred, traj))
+        Ok(traj)
     }
 
     /// Loads the manifest's demonstrations and trains a library on them (one expert per dataset).

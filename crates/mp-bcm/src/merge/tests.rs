@@ -123,7 +123,7 @@ fn sharded(
         w.extend(b.shard_weights(&merged, &fused, m, v).unwrap());
         order.extend_from_slice(idx);
     }
-    (fused.with_weights(w), order)
+    (fused.with_weights(w).unwrap(), order)
 }
 
 fn fuse_all(b: &Bcm, experts: &[Expert]) -> Fused {

@@ -76,6 +76,11 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
     }
     let model = model?;
     save_model(&a.output, &model)?;
+    if let Some(n) = a.shards {
+        for (i, shard) in model.clone().into_shards(n)?.iter().enumerate() {
+            save_model(&shard_path(&a.output, i), shard)?;
+        }
+    }
     let report = model.library.report();
     let lib = &model.library;
     let k_chosen = lib.params().n_components;
@@ -207,8 +212,31 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// `lib.mpf` → `lib-<i>.mpf` (the shard files of `train --shards`).
+fn shard_path(output: &std::path::Path, i: usize) -> std::path::PathBuf {
+    let stem = output
+        .file_stem()
+        .map_or_else(|| "library".into(), |s| s.to_string_lossy().into_owned());
+    let name = match output.extension() {
+        Some(ext) => format!("{stem}-{i}.{}", ext.to_string_lossy()),
+        None => format!("{stem}-{i}"),
+    };
+    output.with_file_name(name)
+}
+
 pub fn predict(a: &PredictArgs, json: bool) -> CliResult<ExitCode> {
-    let model: LibraryModel = mpfuse::io::load_model(&a.model)?;
+    // With shards: the prediction runs over them; the joined model names the experts.
+    let sharded = if a.shards.is_empty() {
+        None
+    } else {
+        let mut paths = vec![a.model.clone()];
+        paths.extend(a.shards.iter().cloned());
+        Some(mpfuse::shards::ShardedModel::load(&paths)?)
+    };
+    let model: LibraryModel = match &sharded {
+        Some(s) => s.clone().into_model()?,
+        None => mpfuse::io::load_model(&a.model)?,
+    };
     let task = &a.task.0;
     if task.len() != model.meta.task_dim {
         return Err(mpfuse::MpfuseError::Invalid {
@@ -245,7 +273,10 @@ pub fn predict(a: &PredictArgs, json: bool) -> CliResult<ExitCode> {
     let mut opts = PredictOptions::new(rule);
     opts.times = TimeGrid::Uniform { n_steps: a.steps };
     opts.band = (!a.no_band).then_some(BandMethod::SigmaPoints);
-    let (pred, mut traj) = model.predict_trajectory(task, &opts)?;
+    let (pred, mut traj) = match &sharded {
+        Some(s) => s.predict_trajectory(task, &opts)?,
+        None => model.predict_trajectory(task, &opts)?,
+    };
     let yaw = model.yaw_of(task);
     let rapid = rapid_options(
         &a.rapid,
