@@ -29,17 +29,15 @@ fn paper_cfg(k: usize) -> Configuration {
 }
 
 /// The issue's first target ("the default beats TP-GMM trained on every demonstration on mean RMS
-/// and mean end error") on reduced scenarios of four characters, as far as it holds and no
-/// further. Measured at this reduced size with the library trend of issue 20 (RMS / end; §5.1
-/// in its units, others mm): rivets default 4.15 / 0.10 vs TP-GMM 4.46 / 2.68, nutplates 6.10 /
-/// 0.13 vs 9.72 / 3.33, clustered 8.16 / 0.11 vs 11.31 / 3.84 (both beaten: asserted); §5.1
-/// 1.72 / 0.000 vs 1.23 / 0.28 (end beaten more than 10×, RMS 40 % behind — 23 % before the
-/// trend: asserted as the end below 0.2× TP-GMM's and the RMS within 1.5×; at full size the
-/// default beats TP-GMM's RMS there, 0.349 vs 0.729, docs/results.md). Before issue 20, without
-/// the length-scale floor at the demonstrations' spacing it fails on the rivets (RMS 4.87) and
-/// the clustered library (11.96); without either half of the end-point fix on the nutplates
-/// (EM's mixture: end 1.4× TP-GMM's; the last component's mean in Θ: 0.45×). The default also
-/// beats the paper preset on both metrics by a wide margin everywhere.
+/// and mean end error") on reduced scenarios of four characters. Measured at this reduced size
+/// with issue 20's second round (path residual, task blend, shared windows; RMS / end, §5.1 in
+/// its units, others m): rivets default 0.0024 / 0.0001 vs TP-GMM 0.0045 / 0.0027, nutplates
+/// 0.0074 / 0.0001 vs 0.0097 / 0.0033, clustered 0.0054 / 0.0001 vs 0.0113 / 0.0038, §5.1 0.460
+/// / 0.000 vs 1.229 / 0.281 — every RMS and end beaten (asserted; before the second round §5.1's
+/// RMS was 40 % behind TP-GMM's at this size and the check only asked for 1.5×). Before issue
+/// 20, without the length-scale floor at the demonstrations' spacing it failed on the rivets and
+/// the clustered library; without either half of the end-point fix on the nutplates. The
+/// default also beats the paper preset on both metrics by a wide margin everywhere.
 #[test]
 fn default_beats_tpgmm_where_measured_and_the_paper_preset_everywhere() {
     for name in [
@@ -65,11 +63,7 @@ fn default_beats_tpgmm_where_measured_and_the_paper_preset_everywhere() {
         );
         assert!(f.rms < 0.8 * p.rms && f.end < 0.5 * p.end, "{msg}");
         assert!(f.end < 0.2 * t.end, "{msg}");
-        if name == CaseName::Sec51 {
-            assert!(f.rms < 1.5 * t.rms, "{msg}");
-        } else {
-            assert!(f.rms < t.rms, "{msg}");
-        }
+        assert!(f.rms < t.rms, "{msg}");
     }
 }
 

@@ -420,7 +420,7 @@ impl CommunicationParams {
 }
 
 /// [`LibraryParams::path_residual`] of [`LibraryParams::new`].
-pub const DEFAULT_PATH_RESIDUAL: usize = 10;
+pub const DEFAULT_PATH_RESIDUAL: usize = 20;
 
 /// Parameters of a [`Library`](crate::Library) (params first, then [`Library::train`](crate::Library::train)).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

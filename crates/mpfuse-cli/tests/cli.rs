@@ -1210,9 +1210,9 @@ fn train_reports_hyperparameters_at_a_bound() {
         h["noise_at_floor"].as_u64().unwrap() as usize,
         b.n_noise_at_floor
     );
-    // The example library: 45 mixture entries + 3 × 10 path-residual weights = 75 Θ entries
+    // The example library: 45 mixture entries + 3 × 20 path-residual weights = 105 Θ entries
     // × 4 task dimensions, most length scales on a bound, and the warning says so.
-    assert_eq!(b.n_length_scales, 300);
+    assert_eq!(b.n_length_scales, 420);
     assert_eq!(h["mostly_at_bound"], b.mostly_at_bound());
     assert!(b.mostly_at_bound());
     assert!(o.stderr.contains("sit on a bound"), "{}", o.stderr);
