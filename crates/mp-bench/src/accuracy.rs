@@ -1035,7 +1035,7 @@ pub fn eval_baselines(case: &Case, loo: bool) -> Result<Vec<MethodEval>, BenchEr
         .iter()
         .map(|d| task_vector(s, &d.start, &d.target, case.units))
         .collect();
-    let mut params = mpfuse::promp::ProMpParams::default();
+    let mut params = mpfuse::promp::ProMpParams::new(mpfuse::evaluate::PROMP_WEIGHTS_PER_DIM);
     params.learn_duration = true;
     let dim = s.dim;
     let to_traj = |t: &[f64], m: &nalgebra::DMatrix<f64>| Trajectory {

@@ -102,10 +102,16 @@ pub struct EvaluateOptions {
     pub baselines: bool,
     /// Score the contextual ProMP baseline [`PROMP`] (default `true`; see [`promp_predict`]).
     pub promp: bool,
-    /// Its parameters (default: mp-promp's, i.e. movement_primitives' 10 weights per
-    /// dimension, with the duration learned from the task).
+    /// Its parameters (default: [`PROMP_WEIGHTS_PER_DIM`] weights per dimension, with the
+    /// duration learned from the task; otherwise movement_primitives' defaults).
     pub promp_params: mp_promp::ProMpParams,
 }
+
+/// RBF weights per dimension of the contextual ProMP baseline: 20, twice movement_primitives'
+/// default of 10 and as many as the framework's path residual
+/// ([`mp_framework::DEFAULT_PATH_RESIDUAL`]); the stronger of the two on every scenario of the
+/// accuracy harness (docs/results.md), so the baseline is not weakened by its default.
+pub const PROMP_WEIGHTS_PER_DIM: usize = 20;
 
 impl Default for EvaluateOptions {
     fn default() -> Self {
@@ -131,7 +137,7 @@ impl EvaluateOptions {
             baselines: true,
             promp: true,
             promp_params: {
-                let mut p = mp_promp::ProMpParams::default();
+                let mut p = mp_promp::ProMpParams::new(PROMP_WEIGHTS_PER_DIM);
                 p.learn_duration = true;
                 p
             },
