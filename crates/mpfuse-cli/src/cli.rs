@@ -296,9 +296,11 @@ pub struct ModelArgs {
     /// demonstrations, K in 2..=10; the choice is printed).
     #[arg(short = 'k', long, default_value = "3", value_parser = parse_components)]
     pub components: Components,
-    /// Modelling preset: `default` (Θ in task frames, one GP per Θ entry with library-shared
-    /// hyperparameters, linear basis, standardised task space) or `paper` (the paper's
-    /// framework as written: raw Θ, one GP per expert, per-expert hyperparameters).
+    /// Modelling preset: `default` (demonstrations on their phase relative to a task offset
+    /// blended over the movement, shared time windows, Θ in task frames with the path residual,
+    /// a library-wide trend of Θ in the task, one zero-mean GP per Θ entry with library-shared
+    /// hyperparameters, standardised task space) or `paper` (the paper's framework as written:
+    /// raw Θ, one GP per expert, per-expert hyperparameters).
     #[arg(long, value_enum, default_value = "default")]
     pub preset: PresetArg,
     /// How each demonstration's GMM is refitted to its path after EM (default: the preset's;

@@ -266,9 +266,10 @@ class Library:
         ----------
         datasets : list of :class:`Dataset` (each with ≥ 2 demonstrations).
         n_components : GMM components K per demonstration (default 3, the paper's).
-        preset : ``"default"`` (Θ in task frames where declared, one GP per Θ entry with
-            library-shared hyperparameters, linear basis, standardised task space) or
-            ``"paper"`` (the paper's framework as written).
+        preset : ``"default"`` (as ``mpfuse train``: phase, the task blend and Θ in task frames
+            where declared, shared time windows, the path residual, a library-wide trend, one
+            zero-mean GP per Θ entry with library-shared hyperparameters, standardised task
+            space) or ``"paper"`` (the paper's framework as written).
         hyper : ``"preset"`` (the preset's: shared for ``"default"``, per expert for
             ``"paper"``), ``"per_expert"`` (each expert maximises its own evidence, Eq. (12)) or
             ``"shared"`` (one set for all, Eq. (14)).
