@@ -44,6 +44,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<gmm::NativeGmm>()?;
     m.add_class::<gp::NativeGp>()?;
     m.add_class::<library::NativeLibrary>()?;
+    m.add_class::<library::NativeShardedLibrary>()?;
     m.add_class::<tpgmm::NativeTpGmm>()?;
     m.add_class::<yumi::NativeYumi>()?;
     m.add_function(wrap_pyfunction!(gmm::gmm_fit, m)?)?;

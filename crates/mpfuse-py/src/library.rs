@@ -10,6 +10,7 @@ use mpfuse::framework::{
 use mpfuse::io::{FrameSpec, Manifest};
 use mpfuse::models::{LibraryMeta, LibraryModel, framework_datasets_of};
 use mpfuse::nalgebra::DMatrix;
+use mpfuse::shards::ShardedModel;
 use numpy::{PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyList};
@@ -459,6 +460,17 @@ impl NativeLibrary {
         Ok(out)
     }
 
+    /// Splits the library into `n` shard libraries of contiguous datasets, each a complete
+    /// library (issue 22).
+    fn into_shards(&self, py: Python<'_>, n: usize) -> PyResult<Vec<NativeLibrary>> {
+        let model = self.model.clone();
+        let shards = run(py, Context::Input, move || model.into_shards(n))?;
+        Ok(shards
+            .into_iter()
+            .map(|model| NativeLibrary { model })
+            .collect())
+    }
+
     /// Adds a dataset as a new expert (the others are not retrained); returns its index.
     fn add_dataset(&mut self, py: Python<'_>, name: String, demos: PyDemos<'_>) -> PyResult<usize> {
         let set = datasets_of(&[(name.clone(), demos)]).remove(0);
@@ -590,6 +602,110 @@ impl NativeLibrary {
         run(py, Context::ModelFile, move || {
             Ok(NativeLibrary {
                 model: mpfuse::io::decode(&b)?,
+            })
+        })
+    }
+}
+
+/// Shards of one library that predict as the whole library (`mpfuse::shards::ShardedModel`).
+#[pyclass(module = "mpfuse._native", name = "NativeShardedLibrary")]
+pub(crate) struct NativeShardedLibrary {
+    model: ShardedModel,
+}
+
+#[pymethods]
+impl NativeShardedLibrary {
+    /// Shards of one training, in order.
+    #[new]
+    fn new(py: Python<'_>, shards: Vec<PyRef<'_, NativeLibrary>>) -> PyResult<Self> {
+        let models: Vec<LibraryModel> = shards.iter().map(|s| s.model.clone()).collect();
+        run(py, Context::Input, move || {
+            Ok(NativeShardedLibrary {
+                model: ShardedModel::new(models)?,
+            })
+        })
+    }
+
+    /// Reads shard files (`mpfuse train --shards`, `Library.save` of a shard).
+    #[staticmethod]
+    fn load(py: Python<'_>, paths: Vec<PathBuf>) -> PyResult<Self> {
+        run(py, Context::ModelFile, move || {
+            Ok(NativeShardedLibrary {
+                model: ShardedModel::load(&paths)?,
+            })
+        })
+    }
+
+    /// The fused prediction at `task` over every shard.
+    #[pyo3(signature = (task, fusion, steps, band, times=None))]
+    fn predict<'py>(
+        &self,
+        py: Python<'py>,
+        task: Vec<f64>,
+        fusion: &str,
+        steps: usize,
+        band: bool,
+        times: Option<Vec<f64>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let p = run(py, Context::Input, || {
+            let opts = NativeLibrary::options(fusion, steps, times, band)?;
+            Ok(self.model.predict_trajectory(&task, &opts)?.0)
+        })?;
+        prediction_dict(py, &p, self.model.meta())
+    }
+
+    /// Predictions for every row of `tasks` (one GIL release for all of them).
+    #[pyo3(signature = (tasks, fusion, steps, band, times=None))]
+    fn predict_batch<'py>(
+        &self,
+        py: Python<'py>,
+        tasks: PyReadonlyArray2<'_, f64>,
+        fusion: &str,
+        steps: usize,
+        band: bool,
+        times: Option<Vec<f64>>,
+    ) -> PyResult<Bound<'py, PyList>> {
+        let tasks = matrix(&tasks);
+        let preds = run(py, Context::Input, || {
+            let opts = NativeLibrary::options(fusion, steps, times, band)?;
+            (0..tasks.nrows())
+                .map(|i| {
+                    let q: Vec<f64> = tasks.row(i).iter().copied().collect();
+                    Ok(self.model.predict_trajectory(&q, &opts)?.0)
+                })
+                .collect::<Result<Vec<_>, mpfuse::MpfuseError>>()
+        })?;
+        let out = PyList::empty(py);
+        for p in &preds {
+            out.append(prediction_dict(py, p, self.model.meta())?)?;
+        }
+        Ok(out)
+    }
+
+    /// Number of experts over all shards.
+    #[getter]
+    fn n_experts(&self) -> usize {
+        self.model.library().n_experts()
+    }
+
+    /// Number of shards.
+    #[getter]
+    fn n_shards(&self) -> usize {
+        self.model.library().shards().len()
+    }
+
+    /// Dataset names, in shard order.
+    #[getter]
+    fn dataset_names(&self) -> Vec<String> {
+        self.model.meta().datasets.clone()
+    }
+
+    /// The shards joined into one library.
+    fn to_library(&self, py: Python<'_>) -> PyResult<NativeLibrary> {
+        let model = self.model.clone();
+        run(py, Context::Input, move || {
+            Ok(NativeLibrary {
+                model: model.into_model()?,
             })
         })
     }

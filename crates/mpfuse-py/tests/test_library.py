@@ -190,3 +190,35 @@ def test_path_residual_and_task_blend_are_keyword_choices() -> None:
     for bad in (-1, 2.5, "ten", True):
         with pytest.raises(mpfuse.InputError, match="path_residual must be"):
             small_library(path_residual=bad)
+
+
+def test_shards_predict_as_the_whole_library(tmp_path) -> None:
+    """A library split into shards (in memory or as files) predicts what the whole library
+    predicts; shards of another training are refused naming the shard."""
+    sets = [
+        mpfuse.Dataset(f"d{k}", [(quadratic_demo(0.4 * k + 0.1 * i), [0.4 * k + 0.1 * i]) for i in range(4)])
+        for k in range(3)
+    ]
+    lib = mpfuse.Library.train(sets, n_components=2)
+    shards = lib.into_shards(2)
+    assert [s.n_experts for s in shards] == [2, 1]
+    sharded = mpfuse.ShardedLibrary(shards)
+    assert (sharded.n_experts, sharded.n_shards) == (3, 2)
+    assert sharded.dataset_names == ["d0", "d1", "d2"]
+    for rule in ("bcm", "rbcm", "gpoe"):
+        a, b = lib.predict([0.5], fusion=rule, steps=20), sharded.predict([0.5], fusion=rule, steps=20)
+        np.testing.assert_allclose(b.mean, a.mean, rtol=1e-9, atol=1e-12)
+        assert [e.name for e in b.experts] == [e.name for e in a.experts]
+    batch = sharded.predict_batch(np.array([[0.1], [0.9]]), steps=5)
+    np.testing.assert_allclose(batch[1].mean, lib.predict([0.9], steps=5).mean, rtol=1e-9, atol=1e-12)
+    paths = [tmp_path / f"s{i}.mpf" for i in range(2)]
+    for s, p in zip(shards, paths):
+        s.save(p)
+    loaded = mpfuse.ShardedLibrary.load(paths)
+    np.testing.assert_allclose(loaded.predict([0.5]).mean, lib.predict([0.5]).mean, rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(loaded.to_library().predict([0.5]).mean, lib.predict([0.5]).mean)
+    other = mpfuse.Library.train(sets, n_components=2, seed=3).into_shards(2)[1]
+    with pytest.raises(mpfuse.MpfuseError, match="shard 1"):
+        mpfuse.ShardedLibrary([shards[0], other])
+    with pytest.raises(mpfuse.MpfuseError):
+        lib.into_shards(4)

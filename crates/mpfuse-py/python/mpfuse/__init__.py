@@ -5,7 +5,7 @@ the TP-GMM baseline; ABB YuMi kinematics and feasibility checks. The numerics ru
 ``mpfuse`` crate) with the GIL released; arrays go in and out as numpy arrays.
 
 Classes: :class:`GaussianMixture`, :class:`GaussianProcess`, :class:`Library` (with
-:class:`Dataset`, :class:`Demonstration`, :class:`Prediction`), :class:`TpGmm` (with
+:class:`Dataset`, :class:`Demonstration`, :class:`Prediction`, :class:`ShardedLibrary`), :class:`TpGmm` (with
 :class:`Frame`), :class:`Yumi`. Errors: :class:`MpfuseError` (a ``ValueError``) and its
 subclasses :class:`InputError`, :class:`ModelFileError`, :class:`NotConvergedError`,
 :class:`NumericalError`, :class:`InternalError`.
@@ -32,6 +32,7 @@ from .library import (
     Library,
     NearestDataset,
     Prediction,
+    ShardedLibrary,
 )
 from .mixture import ConvergenceWarning, GaussianMixture, NotFittedError
 from .tpgmm import Reproduction, TpGmm
@@ -61,6 +62,7 @@ __all__ = [
     "NumericalError",
     "Prediction",
     "Reproduction",
+    "ShardedLibrary",
     "TpGmm",
     "Yumi",
     "__version__",

@@ -401,6 +401,15 @@ class Library:
         ds = self._lib.predict_batch(as_2d(tasks, "tasks"), str(fusion), int(steps), bool(band), t)
         return [Prediction._from_native(d) for d in ds]
 
+    def into_shards(self, n: int) -> list["Library"]:
+        """Splits the library into ``n`` shard libraries of contiguous datasets (issue 22).
+
+        Each shard is a complete library (it saves, loads and predicts with its own experts)
+        that keeps everything library-wide of this training; :class:`ShardedLibrary` fuses
+        them as this library does.
+        """
+        return [Library(s) for s in self._lib.into_shards(int(n))]
+
     def add_dataset(self, dataset: Dataset) -> int:
         """Adds a dataset as a new expert without retraining the others; returns its index."""
         name, demos = _as_dataset(dataset)._native()
@@ -495,3 +504,72 @@ def _as_dataset(d: Any) -> Dataset:
     if not isinstance(d, Dataset):
         raise _native.InputError(f"datasets must be mpfuse.Dataset objects, got {type(d).__name__}")
     return d
+
+
+class ShardedLibrary:
+    """Shards of one library (:meth:`Library.into_shards`, ``mpfuse train --shards``) that
+    predict as the whole library: every shard's experts predict, each shard's fusion statistics
+    are merged in shard order and finished (the committee's map-reduce; equal to the whole
+    library's prediction up to the order of the additions). Shards of another training, or with
+    other metadata, are an :class:`MpfuseError` naming the shard (and its file).
+    """
+
+    def __init__(self, shards: Sequence[Library]) -> None:
+        self._lib = _native.NativeShardedLibrary([s._lib for s in shards])
+
+    @classmethod
+    def load(cls, paths: Sequence[Any]) -> "ShardedLibrary":
+        """Reads shard files, in order (a corrupt file is a :class:`ModelFileError` naming it)."""
+        obj = cls.__new__(cls)
+        obj._lib = _native.NativeShardedLibrary.load([str(p) for p in paths])
+        return obj
+
+    def predict(
+        self,
+        task: Any,
+        fusion: str = "bcm",
+        steps: int = 100,
+        band: bool = False,
+        *,
+        times: Optional[Any] = None,
+    ) -> Prediction:
+        """As :meth:`Library.predict`, over every shard (experts listed in shard order)."""
+        t = None if times is None else as_1d(times, "times")
+        d = self._lib.predict(as_1d(task, "task"), str(fusion), int(steps), bool(band), t)
+        return Prediction._from_native(d)
+
+    def predict_batch(
+        self,
+        tasks: Any,
+        fusion: str = "bcm",
+        steps: int = 100,
+        band: bool = False,
+        *,
+        times: Optional[Any] = None,
+    ) -> list[Prediction]:
+        """As :meth:`Library.predict_batch`, over every shard."""
+        t = None if times is None else as_1d(times, "times")
+        ds = self._lib.predict_batch(as_2d(tasks, "tasks"), str(fusion), int(steps), bool(band), t)
+        return [Prediction._from_native(d) for d in ds]
+
+    @property
+    def n_experts(self) -> int:
+        """Number of experts over all shards."""
+        return self._lib.n_experts
+
+    @property
+    def n_shards(self) -> int:
+        """Number of shards."""
+        return self._lib.n_shards
+
+    @property
+    def dataset_names(self) -> list[str]:
+        """Dataset names, in shard order."""
+        return self._lib.dataset_names
+
+    def to_library(self) -> Library:
+        """The shards joined into one library."""
+        return Library(self._lib.to_library())
+
+    def __repr__(self) -> str:
+        return f"ShardedLibrary({self.n_shards} shards, {self.n_experts} experts {self.dataset_names})"
