@@ -1808,3 +1808,63 @@ fn a_dataset_added_to_a_shard_is_the_single_librarys_expert() {
     );
     assert!(sharded.add_dataset(7, &new).is_err());
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: cases(), ..ProptestConfig::default() })]
+
+    /// Removing the blended task offset from a demonstration and adding it back to the same
+    /// times is the identity, for any weights and origin; the weight is `b₀` at the start and
+    /// `b₁` at the end.
+    #[test]
+    fn the_task_blend_round_trips(
+        b0 in 0.0..=1.0f64,
+        b1 in 0.0..=1.0f64,
+        ox in -5.0..5.0f64,
+        oy in -5.0..5.0f64,
+    ) {
+        let blend = crate::TaskBlend { start: b0, end: b1, time_range: (0.0, 2.0) };
+        prop_assert!(blend.check().is_ok());
+        prop_assert!((blend.weight(0.0) - b0).abs() < 1e-15 && (blend.weight(2.0) - b1).abs() < 1e-15);
+        let map = crate::TaskFrameMap::new(vec![0, 1], crate::Orientation::None);
+        let samples = DMatrix::from_fn(21, 3, |i, c| match c {
+            0 => 0.1 * i as f64,
+            1 => (0.3 * i as f64).sin(),
+            _ => 0.05 * i as f64,
+        });
+        let set = Dataset::new(vec![Demonstration::new(samples.clone(), vec![ox, oy])]);
+        let removed = blend.remove(&set, &map, 2).unwrap();
+        let s = &removed.demos[0].samples;
+        let mut traj = crate::Trajectory {
+            times: s.column(0).iter().copied().collect(),
+            mean: s.columns(1, 2).into_owned(),
+            cov: vec![DMatrix::zeros(2, 2); s.nrows()],
+        };
+        blend.add(&mut traj, &[ox, oy]);
+        for i in 0..21 {
+            for j in 0..2 {
+                prop_assert!((traj.mean[(i, j)] - samples[(i, j + 1)]).abs() < 1e-12);
+            }
+        }
+    }
+
+    /// A demonstration that its own mixture retrieves exactly has no residual, and any
+    /// residual weights leave the end point where the mixture puts it.
+    #[test]
+    fn the_path_residual_is_zero_on_the_mixture_and_at_the_end(
+        w in prop::collection::vec(-1.0..1.0f64, 2 * 8),
+    ) {
+        let gmm = example_gmm();
+        let r = crate::ResidualBasis::new(8, 2, (0.0, 1.0));
+        let times: Vec<f64> = (0..41).map(|i| i as f64 / 40.0).collect();
+        let on_path = crate::retrieve(&gmm, &times).unwrap();
+        let samples = DMatrix::from_fn(41, 3, |i, c| if c == 0 { times[i] } else { on_path.mean[(i, c - 1)] });
+        let zero = r.encode(&samples, &gmm, None).unwrap();
+        prop_assert!(zero.iter().all(|v| v.abs() < 1e-9), "{:?}", zero);
+        let mut t = on_path.clone();
+        r.add(&w, &mut t, None);
+        for j in 0..2 {
+            prop_assert!((t.mean[(40, j)] - on_path.mean[(40, j)]).abs() < 1e-12);
+        }
+        prop_assert!(t.mean != on_path.mean || w.iter().all(|v| *v == 0.0));
+    }
+}
