@@ -433,12 +433,8 @@ impl Library {
                 let mut rows = Vec::with_capacity(f.gmms.len());
                 for (g, demo) in f.gmms.iter().zip(&d.demos) {
                     let tf = task_frames.as_ref().map(|t| &t[at]);
-                    let mut row = encode_demo(&frames, &codec, g, tf, end)?;
-                    if let Some(r) = &residual {
-                        let rf = tf.filter(|_| frames.uses_task());
-                        row.extend(r.encode(&demo.samples, g, rf)?);
-                    }
-                    rows.push(row);
+                    let path = residual.as_ref().map(|r| (r, &demo.samples));
+                    rows.push(encode_demo(&frames, &codec, g, tf, end, path)?);
                     at += 1;
                 }
                 thetas.push(rows);
@@ -622,12 +618,8 @@ impl Library {
             .enumerate()
             .map(|(i, (g, demo))| {
                 let tf = task_frames.as_ref().map(|t| &t[i]);
-                let mut row = encode_demo(&self.frames, &self.codec, g, tf, self.end_time())?;
-                if let Some(r) = &self.residual {
-                    let rf = tf.filter(|_| self.frames.uses_task());
-                    row.extend(r.encode(&demo.samples, g, rf)?);
-                }
-                Ok(row)
+                let path = self.residual.as_ref().map(|r| (r, &demo.samples));
+                encode_demo(&self.frames, &self.codec, g, tf, self.end_time(), path)
             })
             .collect::<Result<Vec<_>>>()?;
         let x = task_matrix(&self.task_scaler, &dataset.demos);
@@ -1257,8 +1249,25 @@ fn assign_frames(
 
 /// Θ of one demonstration: its GMM in each block's frame(s), encoded and concatenated; with
 /// `end` ([`ThetaEnd::EndPoint`]), the last component's output mean replaced by the
-/// retrieved end point at time `end`.
+/// retrieved end point at time `end`; with `path` (the residual basis and the demonstration's
+/// samples), the path residual's weights appended, in the task frame's axes where Θ uses it.
 fn encode_demo(
+    fa: &FrameAssignment,
+    codec: &ThetaCodec,
+    gmm: &Gmm,
+    task: Option<&Frame>,
+    end: Option<f64>,
+    path: Option<(&ResidualBasis, &DMatrix<f64>)>,
+) -> Result<Vec<f64>> {
+    let mut theta = encode_mixture(fa, codec, gmm, task, end)?;
+    if let Some((r, samples)) = path {
+        theta.extend(r.encode(samples, gmm, task.filter(|_| fa.uses_task()))?);
+    }
+    Ok(theta)
+}
+
+/// The mixture part of [`encode_demo`].
+fn encode_mixture(
     fa: &FrameAssignment,
     codec: &ThetaCodec,
     gmm: &Gmm,
