@@ -223,7 +223,59 @@ def _task_frame_json(task_frame: Optional[Mapping[str, Any]]) -> Optional[str]:
         raise _native.InputError(f"task_frame: {e}") from None
 
 
-class Library:
+class _Committee:
+    """What a library and a sharded library share: fused predictions and their experts."""
+
+    _lib: Any
+
+    def predict(
+        self,
+        task: Any,
+        fusion: str = "bcm",
+        steps: int = 100,
+        band: bool = False,
+        *,
+        times: Optional[Any] = None,
+    ) -> Prediction:
+        """The fused trajectory for task parameters ``task`` (Sect. 4.2).
+
+        Every expert predicts Θ with its variance, the committee fuses them (``fusion``:
+        ``"bcm"``, ``"rbcm"``, ``"gpoe"``, ``"poe"``, ``"grbcm"``), the fused Θ is decoded into
+        a GMM and GMR gives the trajectory at ``steps`` uniform times over the training time
+        range (or at ``times``). ``band=True`` also propagates the committee's uncertainty
+        about Θ (sigma points) into :attr:`Prediction.band`.
+        """
+        t = None if times is None else as_1d(times, "times")
+        d = self._lib.predict(as_1d(task, "task"), str(fusion), int(steps), bool(band), t)
+        return Prediction._from_native(d)
+
+    def predict_batch(
+        self,
+        tasks: Any,
+        fusion: str = "bcm",
+        steps: int = 100,
+        band: bool = False,
+        *,
+        times: Optional[Any] = None,
+    ) -> list[Prediction]:
+        """:meth:`predict` for every row of ``tasks`` (M × task_dim), with the GIL released
+        once for the whole batch."""
+        t = None if times is None else as_1d(times, "times")
+        ds = self._lib.predict_batch(as_2d(tasks, "tasks"), str(fusion), int(steps), bool(band), t)
+        return [Prediction._from_native(d) for d in ds]
+
+    @property
+    def n_experts(self) -> int:
+        """Number of GP experts (datasets)."""
+        return self._lib.n_experts
+
+    @property
+    def dataset_names(self) -> list[str]:
+        """Dataset names, in expert order (shard order for a :class:`ShardedLibrary`)."""
+        return self._lib.dataset_names
+
+
+class Library(_Committee):
     """A trained library of movement primitives: one GP expert per dataset mapping task
     parameters Q to GMM parameters Θ, fused by a committee (BCM by default).
 
@@ -365,42 +417,6 @@ class Library:
         """Writes the library model file (atomically; read by ``mpfuse predict``)."""
         self._lib.save(str(path))
 
-    def predict(
-        self,
-        task: Any,
-        fusion: str = "bcm",
-        steps: int = 100,
-        band: bool = False,
-        *,
-        times: Optional[Any] = None,
-    ) -> Prediction:
-        """The fused trajectory for task parameters ``task`` (Sect. 4.2).
-
-        Every expert predicts Θ with its variance, the committee fuses them (``fusion``:
-        ``"bcm"``, ``"rbcm"``, ``"gpoe"``, ``"poe"``, ``"grbcm"``), the fused Θ is decoded into
-        a GMM and GMR gives the trajectory at ``steps`` uniform times over the training time
-        range (or at ``times``). ``band=True`` also propagates the committee's uncertainty
-        about Θ (sigma points) into :attr:`Prediction.band`.
-        """
-        t = None if times is None else as_1d(times, "times")
-        d = self._lib.predict(as_1d(task, "task"), str(fusion), int(steps), bool(band), t)
-        return Prediction._from_native(d)
-
-    def predict_batch(
-        self,
-        tasks: Any,
-        fusion: str = "bcm",
-        steps: int = 100,
-        band: bool = False,
-        *,
-        times: Optional[Any] = None,
-    ) -> list[Prediction]:
-        """:meth:`predict` for every row of ``tasks`` (M × task_dim), with the GIL released
-        once for the whole batch."""
-        t = None if times is None else as_1d(times, "times")
-        ds = self._lib.predict_batch(as_2d(tasks, "tasks"), str(fusion), int(steps), bool(band), t)
-        return [Prediction._from_native(d) for d in ds]
-
     def into_shards(self, n: int) -> list["Library"]:
         """Splits the library into ``n`` shard libraries of contiguous datasets (issue 22).
 
@@ -417,19 +433,9 @@ class Library:
 
     # -- properties ------------------------------------------------------------------------
     @property
-    def n_experts(self) -> int:
-        """Number of GP experts (datasets)."""
-        return self._lib.n_experts
-
-    @property
     def n_components(self) -> int:
         """GMM components per demonstration."""
         return self._lib.n_components
-
-    @property
-    def dataset_names(self) -> list[str]:
-        """Dataset names, in expert order."""
-        return self._lib.dataset_names
 
     @property
     def n_demos(self) -> list[int]:
@@ -506,7 +512,7 @@ def _as_dataset(d: Any) -> Dataset:
     return d
 
 
-class ShardedLibrary:
+class ShardedLibrary(_Committee):
     """Shards of one library (:meth:`Library.into_shards`, ``mpfuse train --shards``) that
     predict as the whole library: every shard's experts predict, each shard's fusion statistics
     are merged in shard order and finished (the committee's map-reduce; equal to the whole
@@ -524,48 +530,10 @@ class ShardedLibrary:
         obj._lib = _native.NativeShardedLibrary.load([str(p) for p in paths])
         return obj
 
-    def predict(
-        self,
-        task: Any,
-        fusion: str = "bcm",
-        steps: int = 100,
-        band: bool = False,
-        *,
-        times: Optional[Any] = None,
-    ) -> Prediction:
-        """As :meth:`Library.predict`, over every shard (experts listed in shard order)."""
-        t = None if times is None else as_1d(times, "times")
-        d = self._lib.predict(as_1d(task, "task"), str(fusion), int(steps), bool(band), t)
-        return Prediction._from_native(d)
-
-    def predict_batch(
-        self,
-        tasks: Any,
-        fusion: str = "bcm",
-        steps: int = 100,
-        band: bool = False,
-        *,
-        times: Optional[Any] = None,
-    ) -> list[Prediction]:
-        """As :meth:`Library.predict_batch`, over every shard."""
-        t = None if times is None else as_1d(times, "times")
-        ds = self._lib.predict_batch(as_2d(tasks, "tasks"), str(fusion), int(steps), bool(band), t)
-        return [Prediction._from_native(d) for d in ds]
-
-    @property
-    def n_experts(self) -> int:
-        """Number of experts over all shards."""
-        return self._lib.n_experts
-
     @property
     def n_shards(self) -> int:
         """Number of shards."""
         return self._lib.n_shards
-
-    @property
-    def dataset_names(self) -> list[str]:
-        """Dataset names, in shard order."""
-        return self._lib.dataset_names
 
     def to_library(self) -> Library:
         """The shards joined into one library."""
