@@ -128,6 +128,25 @@ fn kwargs(
     })
 }
 
+/// `predict` at every row of `tasks` with one GIL release, as prediction dicts.
+fn batch_dicts<'py>(
+    py: Python<'py>,
+    tasks: &DMatrix<f64>,
+    meta: &LibraryMeta,
+    predict: &(dyn Fn(&[f64]) -> Result<Prediction, mpfuse::MpfuseError> + Sync),
+) -> PyResult<Bound<'py, PyList>> {
+    let preds = run(py, Context::Input, || {
+        (0..tasks.nrows())
+            .map(|i| predict(&tasks.row(i).iter().copied().collect::<Vec<f64>>()))
+            .collect::<Result<Vec<_>, mpfuse::MpfuseError>>()
+    })?;
+    let out = PyList::empty(py);
+    for p in &preds {
+        out.append(prediction_dict(py, p, meta)?)?;
+    }
+    Ok(out)
+}
+
 fn expert_dict<'py>(
     py: Python<'py>,
     name: Option<&str>,
@@ -442,22 +461,11 @@ impl NativeLibrary {
         band: bool,
         times: Option<Vec<f64>>,
     ) -> PyResult<Bound<'py, PyList>> {
-        let tasks = matrix(&tasks);
-        let preds = run(py, Context::Input, || {
-            let opts = Self::options(fusion, steps, times, band)?;
-            (0..tasks.nrows())
-                .map(|i| {
-                    let q: Vec<f64> = tasks.row(i).iter().copied().collect();
-                    self.check_task(&q)?;
-                    Ok(self.library().predict(&q, &opts)?)
-                })
-                .collect::<Result<Vec<_>, mpfuse::MpfuseError>>()
-        })?;
-        let out = PyList::empty(py);
-        for p in &preds {
-            out.append(prediction_dict(py, p, &self.model.meta)?)?;
-        }
-        Ok(out)
+        let opts = quick(Context::Input, || Self::options(fusion, steps, times, band))?;
+        batch_dicts(py, &matrix(&tasks), &self.model.meta, &|q| {
+            self.check_task(q)?;
+            Ok(self.library().predict(q, &opts)?)
+        })
     }
 
     /// Splits the library into `n` shard libraries of contiguous datasets, each a complete
@@ -649,7 +657,7 @@ impl NativeShardedLibrary {
     ) -> PyResult<Bound<'py, PyDict>> {
         let p = run(py, Context::Input, || {
             let opts = NativeLibrary::options(fusion, steps, times, band)?;
-            Ok(self.model.predict_trajectory(&task, &opts)?.0)
+            self.model.predict(&task, &opts)
         })?;
         prediction_dict(py, &p, self.model.meta())
     }
@@ -665,21 +673,12 @@ impl NativeShardedLibrary {
         band: bool,
         times: Option<Vec<f64>>,
     ) -> PyResult<Bound<'py, PyList>> {
-        let tasks = matrix(&tasks);
-        let preds = run(py, Context::Input, || {
-            let opts = NativeLibrary::options(fusion, steps, times, band)?;
-            (0..tasks.nrows())
-                .map(|i| {
-                    let q: Vec<f64> = tasks.row(i).iter().copied().collect();
-                    Ok(self.model.predict_trajectory(&q, &opts)?.0)
-                })
-                .collect::<Result<Vec<_>, mpfuse::MpfuseError>>()
+        let opts = quick(Context::Input, || {
+            NativeLibrary::options(fusion, steps, times, band)
         })?;
-        let out = PyList::empty(py);
-        for p in &preds {
-            out.append(prediction_dict(py, p, self.model.meta())?)?;
-        }
-        Ok(out)
+        batch_dicts(py, &matrix(&tasks), self.model.meta(), &|q| {
+            self.model.predict(q, &opts)
+        })
     }
 
     /// Number of experts over all shards.

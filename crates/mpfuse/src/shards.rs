@@ -140,6 +140,15 @@ impl ShardedModel {
         &self.library
     }
 
+    /// The fused prediction at `task` over the shards (experts listed in shard order).
+    ///
+    /// # Errors
+    /// [`MpfuseError::Invalid`] for a task of the wrong length; the framework's errors.
+    pub fn predict(&self, task: &[f64], opts: &PredictOptions) -> Result<Prediction> {
+        self.first.check_task(task)?;
+        Ok(self.library.predict(task, opts)?)
+    }
+
     /// [`LibraryModel::predict_trajectory`] over the shards: the experts listed in shard order.
     ///
     /// # Errors
@@ -149,8 +158,7 @@ impl ShardedModel {
         task: &[f64],
         opts: &PredictOptions,
     ) -> Result<(Prediction, crate::io::Trajectory)> {
-        self.first.check_task(task)?;
-        let pred = self.library.predict(task, opts)?;
+        let pred = self.predict(task, opts)?;
         let traj = self.first.trajectory_of(task, &pred)?;
         Ok((pred, traj))
     }
