@@ -74,8 +74,8 @@ pub use library::{BOUND_TOLERANCE, BoundCounts, Library, TrainProgress, TrainRep
 pub use mp_bcm::{Fused, FusionRule};
 pub use params::{
     CommunicationParams, DEFAULT_PATH_RESIDUAL, FramePolicy, GmrRefit, GpSettings, GpStructure,
-    HyperMode, LengthScaleBounds, LibraryParams, MeanFunction, TaskScaling, ThetaEnd, TimeAxis,
-    TimePartition, Trend,
+    HyperMode, LengthScaleBounds, LibraryParams, MAX_PATH_RESIDUAL, MeanFunction, TaskScaling,
+    ThetaEnd, TimeAxis, TimePartition, Trend,
 };
 pub use predict::{
     Band, BandMethod, COMPETENCE_THRESHOLD, Competence, Diagnostics, ExpertKind, ExpertPrediction,

@@ -421,6 +421,9 @@ impl CommunicationParams {
 
 /// [`LibraryParams::path_residual`] of [`LibraryParams::new`].
 pub const DEFAULT_PATH_RESIDUAL: usize = 20;
+/// The largest [`LibraryParams::path_residual`] accepted: every RBF weight is a Θ entry with a
+/// GP of its own, so a larger count is a typo, not a model (and would exhaust memory).
+pub const MAX_PATH_RESIDUAL: usize = 200;
 
 /// Parameters of a [`Library`](crate::Library) (params first, then [`Library::train`](crate::Library::train)).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -616,6 +619,13 @@ impl LibraryParams {
         }
         if self.max_shared_fit_experts == 0 {
             return bad("max_shared_fit_experts", 0.0, "must be at least 1");
+        }
+        if self.path_residual > MAX_PATH_RESIDUAL {
+            return bad(
+                "path_residual",
+                self.path_residual as f64,
+                "at most 200 RBFs per output (each is a Θ entry with a GP of its own)",
+            );
         }
         if self.time_partition == TimePartition::Shared
             && self.encoding != CovarianceEncoding::Regression

@@ -145,6 +145,15 @@ fn fast_params() -> LibraryParams {
 #[test]
 fn typed_errors_for_bad_input() {
     let p = fast_params();
+    let mut huge = LibraryParams::new(2);
+    huge.path_residual = 1_000_000;
+    assert!(matches!(
+        Library::train(&huge, &toy_datasets(2, 3, 1)),
+        Err(FrameworkError::InvalidParam {
+            name: "path_residual",
+            ..
+        })
+    ));
     assert!(matches!(
         Library::train(&p, &[]),
         Err(FrameworkError::EmptyLibrary)
