@@ -18,7 +18,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::data::Dataset;
+use crate::data::{Dataset, Demonstration};
 use crate::error::{FrameworkError, Result};
 use crate::frames::TaskFrameMap;
 use crate::predict::Trajectory;
@@ -46,38 +46,44 @@ impl TaskBlend {
         n_out: usize,
         time_range: (f64, f64),
     ) -> Result<Option<Self>> {
-        let mut origins = Vec::new();
-        let mut starts = Vec::new();
-        let mut ends = Vec::new();
+        let mut points = Vec::new();
         for demo in datasets.iter().flat_map(|d| &d.demos) {
-            origins.push(map.frame(&demo.task, n_out)?.origin);
-            let t = demo.samples.column(0);
-            let (first, last) = (t.imin(), t.imax());
-            let row = |r: usize| (0..n_out).map(|j| demo.samples[(r, j + 1)]).collect();
-            starts.push(row(first));
-            ends.push(row(last));
+            points.push(BlendPoints::of(demo, map, n_out)?);
         }
-        let coefficient = |points: &[Vec<f64>]| -> Option<f64> {
+        Ok(Self::fit_points(&points, n_out, time_range))
+    }
+
+    /// [`TaskBlend::fit`] from every demonstration's [`BlendPoints`], in library order (what a
+    /// distributed training gathers instead of the demonstrations).
+    pub fn fit_points(
+        points: &[BlendPoints],
+        n_out: usize,
+        time_range: (f64, f64),
+    ) -> Option<Self> {
+        let coefficient = |point: &dyn Fn(&BlendPoints) -> &[f64]| -> Option<f64> {
             let m = points.len() as f64;
-            let mean = |v: &[Vec<f64>], j: usize| v.iter().map(|r| r[j]).sum::<f64>() / m;
+            let mean = |v: &dyn Fn(&BlendPoints) -> &[f64], j: usize| {
+                points.iter().map(|p| v(p)[j]).sum::<f64>() / m
+            };
             let (mut num, mut den) = (0.0, 0.0);
             for j in 0..n_out {
-                let (mo, mp) = (mean(&origins, j), mean(points, j));
-                for (o, p) in origins.iter().zip(points) {
-                    num += (o[j] - mo) * (p[j] - mp);
-                    den += (o[j] - mo).powi(2);
+                let (mo, mp) = (mean(&|p| &p.origin, j), mean(point, j));
+                for p in points {
+                    num += (p.origin[j] - mo) * (point(p)[j] - mp);
+                    den += (p.origin[j] - mo).powi(2);
                 }
             }
             (den > 0.0 && den.is_finite()).then(|| (num / den).clamp(0.0, 1.0))
         };
-        let (Some(start), Some(end)) = (coefficient(&starts), coefficient(&ends)) else {
-            return Ok(None);
+        let (Some(start), Some(end)) = (coefficient(&|p| &p.start), coefficient(&|p| &p.end))
+        else {
+            return None;
         };
-        Ok((start > 0.0 || end > 0.0).then_some(Self {
+        (start > 0.0 || end > 0.0).then_some(Self {
             start,
             end,
             time_range,
-        }))
+        })
     }
 
     /// Checks the weights and the time range.
@@ -128,6 +134,35 @@ impl TaskBlend {
                 traj.mean[(i, j)] += b * oj;
             }
         }
+    }
+}
+
+/// What [`TaskBlend::fit`] needs of one demonstration: its task origin and its first and last
+/// points (by time).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BlendPoints {
+    /// The task frame's origin.
+    pub origin: Vec<f64>,
+    /// The output at the earliest sample.
+    pub start: Vec<f64>,
+    /// The output at the latest sample.
+    pub end: Vec<f64>,
+}
+
+impl BlendPoints {
+    /// The points of `demo` under the task-frame map `map`.
+    ///
+    /// # Errors
+    /// As [`TaskFrameMap::frame`].
+    pub fn of(demo: &Demonstration, map: &TaskFrameMap, n_out: usize) -> Result<Self> {
+        let t = demo.samples.column(0);
+        let (first, last) = (t.imin(), t.imax());
+        let row = |r: usize| (0..n_out).map(|j| demo.samples[(r, j + 1)]).collect();
+        Ok(Self {
+            origin: map.frame(&demo.task, n_out)?.origin,
+            start: row(first),
+            end: row(last),
+        })
     }
 }
 

@@ -144,6 +144,14 @@ pub enum FrameworkError {
         #[source]
         source: Box<FrameworkError>,
     },
+    /// A staged (distributed) training was given its parts out of step: a summary or directive
+    /// of another stage, shards out of order, a template of another library
+    /// ([`TrainPlan`](crate::TrainPlan), [`ShardTraining`](crate::ShardTraining)).
+    #[error("staged training out of step: {reason}")]
+    Staging {
+        /// What did not fit.
+        reason: String,
+    },
     /// A stored library is internally inconsistent (edited or crafted model file).
     #[error("inconsistent library: {reason}")]
     Inconsistent {

@@ -23,7 +23,7 @@ pub enum Expert {
 }
 
 /// One expert's prediction at a query, per Θ entry, standardised units.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub(crate) struct ExpertOut {
     pub mean: Vec<f64>,
     /// Latent variance (Eq. (11)).
@@ -196,71 +196,48 @@ impl Fitter<'_> {
         GpParams::fixed(self.params.gp.kernel, hyp).output_scaling(OutputScaling::None)
     }
 
-    /// Fits every expert (`xs[k]`, `ys[k]`: scaled tasks and standardised Θ of dataset `k`).
-    /// Returns the experts and, in shared mode, the shared hyperparameters.
-    pub fn fit_all(
+    /// The library-shared hyperparameters ([`HyperMode::Shared`], fitted on the seeded subset
+    /// of [`LibraryParams::max_shared_fit_experts`] datasets), or `None` in per-expert mode.
+    pub fn fit_shared(
         &self,
         xs: &[DMatrix<f64>],
         ys: &[DMatrix<f64>],
-        tick: &(dyn Fn() + Sync),
-    ) -> Result<(Vec<Expert>, Option<SharedHyper>)> {
-        let m = xs.len();
+    ) -> Result<Option<SharedHyper>> {
         let p = ys.first().map_or(0, DMatrix::ncols);
         let seed = self.params.seed;
-        match (self.params.hyper_mode, self.params.gp_structure) {
-            (HyperMode::PerExpert, _) => {
-                let experts = (0..m)
-                    .into_par_iter()
-                    .map(|k| {
-                        let e = self.fit_one(None, k, &xs[k], &ys[k]);
-                        tick();
-                        e
-                    })
-                    .collect::<Result<Vec<_>>>()?;
-                Ok((experts, None))
-            }
-            (HyperMode::Shared, structure) => {
-                let subset = self.shared_subset(m);
-                let shared = match structure {
-                    GpStructure::Joint => {
-                        let pairs: Vec<_> = subset.iter().map(|&k| (&xs[k], &ys[k])).collect();
-                        let gps = self
-                            .optimising(seed)
-                            .fit_shared(&pairs)
-                            .map_err(|source| FrameworkError::Gp { expert: 0, source })?;
-                        SharedHyper::Joint(gps[0].hyperparameters().clone())
-                    }
-                    GpStructure::PerEntry => {
-                        let hyps = (0..p)
-                            .into_par_iter()
-                            .map(|e| {
-                                let cols: Vec<DMatrix<f64>> =
-                                    subset.iter().map(|&k| column(&ys[k], e)).collect();
-                                let pairs: Vec<_> = subset
-                                    .iter()
-                                    .zip(&cols)
-                                    .map(|(&k, c)| (&xs[k], c))
-                                    .collect();
-                                self.optimising(seed.wrapping_add(e as u64))
-                                    .fit_shared(&pairs)
-                                    .map(|g| g[0].hyperparameters().clone())
-                                    .map_err(|source| FrameworkError::Gp { expert: 0, source })
-                            })
-                            .collect::<Result<Vec<_>>>()?;
-                        SharedHyper::PerEntry(hyps)
-                    }
-                };
-                let experts = (0..m)
-                    .into_par_iter()
-                    .map(|k| {
-                        let e = self.fit_one(Some(&shared), k, &xs[k], &ys[k]);
-                        tick();
-                        e
-                    })
-                    .collect::<Result<Vec<_>>>()?;
-                Ok((experts, Some(shared)))
-            }
+        if self.params.hyper_mode == HyperMode::PerExpert {
+            return Ok(None);
         }
+        let subset = self.shared_subset(xs.len());
+        Ok(Some(match self.params.gp_structure {
+            GpStructure::Joint => {
+                let pairs: Vec<_> = subset.iter().map(|&k| (&xs[k], &ys[k])).collect();
+                let gps = self
+                    .optimising(seed)
+                    .fit_shared(&pairs)
+                    .map_err(|source| FrameworkError::Gp { expert: 0, source })?;
+                SharedHyper::Joint(gps[0].hyperparameters().clone())
+            }
+            GpStructure::PerEntry => {
+                let hyps = (0..p)
+                    .into_par_iter()
+                    .map(|e| {
+                        let cols: Vec<DMatrix<f64>> =
+                            subset.iter().map(|&k| column(&ys[k], e)).collect();
+                        let pairs: Vec<_> = subset
+                            .iter()
+                            .zip(&cols)
+                            .map(|(&k, c)| (&xs[k], c))
+                            .collect();
+                        self.optimising(seed.wrapping_add(e as u64))
+                            .fit_shared(&pairs)
+                            .map(|g| g[0].hyperparameters().clone())
+                            .map_err(|source| FrameworkError::Gp { expert: 0, source })
+                    })
+                    .collect::<Result<Vec<_>>>()?;
+                SharedHyper::PerEntry(hyps)
+            }
+        }))
     }
 
     /// Fits one expert: with the shared hyperparameters (no optimisation) or its own.

@@ -59,13 +59,14 @@ mod params;
 mod predict;
 mod residual;
 mod shard;
+mod staged;
 mod suggest;
 #[cfg(test)]
 mod tests;
 mod theta;
 pub(crate) mod trend;
 
-pub use blend::TaskBlend;
+pub use blend::{BlendPoints, TaskBlend};
 pub use data::{Dataset, Demonstration, Dims};
 pub use error::{COMMUNICATION_EXPERT, FrameworkError, Result};
 pub use experts::Expert;
@@ -79,10 +80,11 @@ pub use params::{
 };
 pub use predict::{
     Band, BandMethod, COMPETENCE_THRESHOLD, Competence, Diagnostics, ExpertKind, ExpertPrediction,
-    NearestDataset, PredictOptions, Prediction, TimeGrid, Trajectory, retrieve,
+    NearestDataset, PredictOptions, Prediction, ShardOutputs, TimeGrid, Trajectory, retrieve,
 };
 pub use residual::ResidualBasis;
 pub use shard::ShardedLibrary;
+pub use staged::{Directive, PlanStep, ShardSummary, ShardTraining, TrainPlan, TrainTemplate};
 pub use suggest::{SuggestOptions, Suggestion, TaskBox};
 pub use theta::{CovarianceEncoding, Standardisation, ThetaCodec};
 pub use trend::{LibraryTrend, RIDGE_GRID, Timing};

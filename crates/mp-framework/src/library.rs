@@ -1,20 +1,18 @@
 //! Training: demonstrations → GMMs → frames → Θ → standardisation → GP experts.
 
-use chacha20::ChaCha8Rng;
 use mp_gmm::{Gaussian, Gmm, GmmParams, Init, RefitTerms};
 use nalgebra::{DMatrix, DVector};
-use rand::SeedableRng;
-use rand::seq::SliceRandom;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::blend::TaskBlend;
-use crate::data::{Dataset, Demonstration, Dims, validate_dataset};
-use crate::error::{COMMUNICATION_EXPERT, FrameworkError, Result};
+use crate::data::{Dataset, Dims, validate_dataset};
+use crate::error::{FrameworkError, Result};
 use crate::experts::{Expert, Fitter, SharedHyper};
 use crate::frames::{Frame, FrameAssignment, FrameChoice};
-use crate::params::{FramePolicy, GmrRefit, LibraryParams, TaskScaling, ThetaEnd, TimePartition};
+use crate::params::{FramePolicy, GmrRefit, LibraryParams, ThetaEnd, TimePartition};
 use crate::residual::ResidualBasis;
+use crate::staged::{PlanStep, ShardTraining, TrainPlan};
 use crate::theta::{Standardisation, ThetaCodec};
 
 /// What training did, per expert and overall.
@@ -180,7 +178,7 @@ pub struct Library {
     pub(crate) dims: Dims,
     pub(crate) codec: ThetaCodec,
     pub(crate) standardisation: Standardisation,
-    /// Scaling of the task parameters ([`TaskScaling`]; identity for `Raw`), frozen.
+    /// Scaling of the task parameters ([`TaskScaling`](crate::TaskScaling); identity for `Raw`), frozen.
     pub(crate) task_scaler: Standardisation,
     /// Where each component is written into Θ.
     pub(crate) frames: FrameAssignment,
@@ -295,10 +293,11 @@ impl From<Library> for LibraryData {
 }
 
 /// GMMs of one dataset's demonstrations (base frame, components sorted by time).
-struct Fitted {
-    gmms: Vec<Gmm>,
-    iters: Vec<usize>,
-    converged: Vec<bool>,
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub(crate) struct Fitted {
+    pub gmms: Vec<Gmm>,
+    pub iters: Vec<usize>,
+    pub converged: Vec<bool>,
 }
 
 impl Library {
@@ -315,7 +314,7 @@ impl Library {
     /// 2. Each component is expressed in its frame ([`FramePolicy`], [`FrameAssignment`]), the
     ///    GMM encoded as Θ ([`ThetaCodec`]); Θ is standardised with one mean and scale over
     ///    all demonstrations ([`Standardisation`], frozen afterwards); the task parameters are
-    ///    scaled ([`TaskScaling`], frozen).
+    ///    scaled ([`TaskScaling`](crate::TaskScaling), frozen).
     /// 3. One expert per dataset maps `Q → Θ` ([`GpStructure`](crate::GpStructure),
     ///    [`HyperMode`](crate::HyperMode), [`MeanFunction`](crate::MeanFunction)); experts are
     ///    fitted in parallel with rayon and are identical for any thread count (each fit is
@@ -352,214 +351,37 @@ impl Library {
         if datasets.is_empty() {
             return Err(FrameworkError::EmptyLibrary);
         }
-        let k_min = params.select_k.map_or(params.n_components, |(lo, _)| lo);
-        let mut dims = None;
-        for (i, d) in datasets.iter().enumerate() {
-            validate_dataset(i, d, &mut dims, k_min)?;
-        }
-        let dims = dims.ok_or(FrameworkError::EmptyLibrary)?;
-        let n_out = dims.n_outputs();
-        if let Some(map) = &params.task_frame {
-            map.validate(dims.task_dim, n_out)?;
-        }
-        // Phase: every demonstration on [0, 1], its duration kept for the timing model.
-        let phased: Option<Phased> = match params.time_axis {
-            crate::params::TimeAxis::Given => None,
-            crate::params::TimeAxis::Phase => {
-                let mut sets = Vec::with_capacity(datasets.len());
-                let mut durations = Vec::with_capacity(datasets.len());
-                let mut starts = Vec::new();
-                for d in datasets {
-                    let (set, dur, st) = phase_dataset(d)?;
-                    sets.push(set);
-                    durations.push(dur);
-                    starts.extend(st);
-                }
-                Some((sets, durations, starts))
-            }
-        };
-        let datasets: &[Dataset] = phased.as_ref().map_or(datasets, |p| p.0.as_slice());
-        // The task offset blended over the movement, removed before any mixture is fitted.
-        let blend = match (&params.task_frame, params.task_blend) {
-            (Some(map), true) => TaskBlend::fit(datasets, map, n_out, time_range(datasets))?,
-            _ => None,
-        };
-        let blended: Option<Vec<Dataset>> = match (&blend, &params.task_frame) {
-            (Some(b), Some(map)) => Some(
-                datasets
-                    .iter()
-                    .map(|d| b.remove(d, map, n_out))
-                    .collect::<Result<_>>()?,
-            ),
-            _ => None,
-        };
-        let datasets: &[Dataset] = blended.as_deref().unwrap_or(datasets);
-        let demos: Vec<&Demonstration> = datasets.iter().flat_map(|d| &d.demos).collect();
-        check_explicit_frames(datasets, n_out)?;
-        in_pool(params.n_threads, || {
-            // 1. GMMs (and K).
+        crate::staged::in_pool(params.n_threads, || {
+            // The stages of a distributed training (crate::staged), with one shard.
+            let mut shard = ShardTraining::load(params, datasets.to_vec(), 0, None)?;
+            let mut plan = TrainPlan::with_prior(params, false);
             let n_k = params
                 .select_k
                 .map_or(1, |(lo, hi)| hi.saturating_sub(lo) + 1);
             let gmm_ticks = Ticker::new(progress, TrainStage::Gmm, n_k * datasets.len());
-            let tick = || gmm_ticks.tick();
-            let (k, mut fitted, k_selection) = match params.select_k {
-                None => (
-                    params.n_components,
-                    fit_gmms(params, params.n_components, datasets, &tick)?,
-                    Vec::new(),
-                ),
-                Some((lo, hi)) => select_k(params, lo, hi, datasets, &tick)?,
-            };
-            let partition = shared_partition(params, &fitted)?;
-            fitted
-                .par_iter_mut()
-                .zip(datasets)
-                .enumerate()
-                .try_for_each(|(i, (f, d))| finish_dataset(params, partition.as_ref(), i, d, f))?;
-            let mut params = params.clone();
-            params.n_components = k;
-            let params = &params;
-            let codec = ThetaCodec::new(k, dims.dim, params.encoding);
-            // 2. Frames, Θ, standardisation, task scaling.
-            let task_frames = task_frames(params, &demos, n_out)?;
-            let frames = assign_frames(params, datasets, &fitted, task_frames.as_deref(), n_out);
-            let end = end_time(params, &frames, time_range(datasets));
-            let residual = (params.path_residual > 0)
-                .then(|| ResidualBasis::new(params.path_residual, n_out, time_range(datasets)));
-            let mut thetas: Vec<Vec<Vec<f64>>> = Vec::with_capacity(datasets.len());
-            let mut at = 0;
-            for (f, d) in fitted.iter().zip(datasets) {
-                let mut rows = Vec::with_capacity(f.gmms.len());
-                for (g, demo) in f.gmms.iter().zip(&d.demos) {
-                    let tf = task_frames.as_ref().map(|t| &t[at]);
-                    let path = residual.as_ref().map(|r| (r, &demo.samples));
-                    rows.push(encode_demo(&frames, &codec, g, tf, end, path)?);
-                    at += 1;
-                }
-                thetas.push(rows);
-            }
-            let all: Vec<Vec<f64>> = thetas.iter().flatten().cloned().collect();
-            let standardisation = Standardisation::fit_theta(&all);
-            let task_rows: Vec<Vec<f64>> = demos.iter().map(|d| d.task.clone()).collect();
-            let task_scaler = match params.task_scaling {
-                TaskScaling::Raw => Standardisation::identity(dims.task_dim),
-                TaskScaling::Standardise => Standardisation::fit(&task_rows),
-            };
-            let xs: Vec<DMatrix<f64>> = datasets
-                .iter()
-                .map(|d| task_matrix(&task_scaler, &d.demos))
-                .collect();
-            let mut ys: Vec<DMatrix<f64>> = thetas
-                .iter()
-                .map(|t| theta_matrix(&standardisation, t))
-                .collect();
-            let trend = match params.trend {
-                crate::params::Trend::None => None,
-                crate::params::Trend::LibraryLinear => crate::trend::LibraryTrend::fit(&xs, &ys),
-            };
-            if let Some(t) = &trend {
-                for (x, y) in xs.iter().zip(ys.iter_mut()) {
-                    t.subtract(x, y);
+            loop {
+                match plan.step(&[shard.summary()?])? {
+                    PlanStep::Apply(d) => shard = shard.advance(&d, &|| gmm_ticks.tick())?,
+                    PlanStep::Finish(template) => {
+                        let expert_ticks =
+                            Ticker::new(progress, TrainStage::Experts, datasets.len());
+                        let comm_ticks = template.has_communication().then(|| {
+                            let t = Ticker::new(
+                                progress,
+                                TrainStage::Communication,
+                                datasets.len() + 1,
+                            );
+                            t.tick();
+                            t
+                        });
+                        return shard.fit_experts(&template, &|| expert_ticks.tick(), &|| {
+                            if let Some(t) = &comm_ticks {
+                                t.tick();
+                            }
+                        });
+                    }
                 }
             }
-            let timing = phased
-                .as_ref()
-                .map(|(_, durations, starts)| crate::trend::Timing::fit(&xs, durations, starts));
-            let scaled: Vec<Vec<f64>> = task_rows.iter().map(|q| task_scaler.apply(q)).collect();
-            let mut grouped: Vec<Vec<&[f64]>> = Vec::with_capacity(datasets.len());
-            let mut next = scaled.iter();
-            for d in datasets {
-                grouped.push(
-                    next.by_ref()
-                        .take(d.demos.len())
-                        .map(Vec::as_slice)
-                        .collect(),
-                );
-            }
-            let bounds = params.gp.length_scale_policy.resolve(
-                params.gp.length_scale_bounds,
-                dims.task_dim,
-                &grouped,
-            )?;
-            // 3. Experts.
-            let fitter = Fitter {
-                params,
-                bounds: &bounds,
-            };
-            let expert_ticks = Ticker::new(progress, TrainStage::Experts, datasets.len());
-            let (experts, shared) = fitter.fit_all(&xs, &ys, &|| expert_ticks.tick())?;
-            let prior_variance = mean_signal(&experts[0]);
-            let mut lib = Library {
-                params: params.clone(),
-                dims,
-                codec,
-                standardisation,
-                task_scaler,
-                frames,
-                time_range: time_range(datasets),
-                partition,
-                report: TrainReport {
-                    gmm_iters: fitted.iter().map(|f| f.iters.clone()).collect(),
-                    gmm_not_converged: not_converged(&fitted),
-                    log_marginal_likelihood: experts
-                        .iter()
-                        .map(Expert::log_marginal_likelihood)
-                        .collect(),
-                    gp_jitter: experts.iter().map(Expert::jitter).collect(),
-                    communication_demos: Vec::new(),
-                    k_selection,
-                    at_bound: BoundCounts::default(),
-                },
-                experts,
-                length_scale_bounds: bounds,
-                prior_variance,
-                shared,
-                communication: None,
-                trend,
-                timing,
-                residual,
-                blend,
-            };
-            // 4. GRBCM's communication expert.
-            if let Some(cp) = &params.communication {
-                let mut members: Vec<(usize, usize)> = xs
-                    .iter()
-                    .enumerate()
-                    .flat_map(|(i, x)| (0..x.nrows()).map(move |j| (i, j)))
-                    .collect();
-                members.shuffle(&mut ChaCha8Rng::seed_from_u64(cp.seed));
-                members.truncate(cp.n_demos.min(members.len()));
-                members.sort_unstable();
-                let cx = DMatrix::from_fn(members.len(), dims.task_dim, |r, c| {
-                    xs[members[r].0][(members[r].1, c)]
-                });
-                let cy = DMatrix::from_fn(members.len(), ys[0].ncols(), |r, c| {
-                    ys[members[r].0][(members[r].1, c)]
-                });
-                let comm_ticks = Ticker::new(progress, TrainStage::Communication, xs.len() + 1);
-                let gp = lib.fit_expert(COMMUNICATION_EXPERT, &cx, &cy)?;
-                comm_ticks.tick();
-                let augmented = (0..xs.len())
-                    .into_par_iter()
-                    .map(|k| {
-                        let (x, y) = augment(&xs[k], &ys[k], &cx, &cy, k, &members);
-                        let e = lib.fit_expert(k, &x, &y);
-                        comm_ticks.tick();
-                        e
-                    })
-                    .collect::<Result<Vec<_>>>()?;
-                lib.report.communication_demos = members.clone();
-                lib.communication = Some(Communication {
-                    gp,
-                    augmented,
-                    members,
-                    x: cx,
-                    y: cy,
-                });
-            }
-            lib.report.at_bound = lib.bound_counts();
-            Ok(lib)
         })
     }
 
@@ -609,8 +431,8 @@ impl Library {
             dataset,
             &mut fitted,
         )?;
-        let demos: Vec<&Demonstration> = dataset.demos.iter().collect();
-        let task_frames = task_frames(&self.params, &demos, self.dims.n_outputs())?;
+        let tasks: Vec<&[f64]> = dataset.demos.iter().map(|d| d.task.as_slice()).collect();
+        let task_frames = task_frames(&self.params, &tasks, self.dims.n_outputs())?;
         let thetas = fitted
             .gmms
             .iter()
@@ -622,7 +444,10 @@ impl Library {
                 encode_demo(&self.frames, &self.codec, g, tf, self.end_time(), path)
             })
             .collect::<Result<Vec<_>>>()?;
-        let x = task_matrix(&self.task_scaler, &dataset.demos);
+        let x = task_matrix(
+            &self.task_scaler,
+            dataset.demos.iter().map(|d| d.task.as_slice()),
+        );
         let mut y = theta_matrix(&self.standardisation, &thetas);
         if let Some(t) = &self.trend {
             t.subtract(&x, &mut y);
@@ -911,7 +736,7 @@ impl Library {
         &self.frames
     }
 
-    /// The frozen scaling of the task parameters (identity for [`TaskScaling::Raw`]).
+    /// The frozen scaling of the task parameters (identity for [`TaskScaling::Raw`](crate::TaskScaling::Raw)).
     pub fn task_scaling(&self) -> &Standardisation {
         &self.task_scaler
     }
@@ -957,23 +782,10 @@ impl Library {
 }
 
 /// Runs `f` in a pool of `n_threads` (0: the current/global pool).
-fn in_pool<T: Send>(n_threads: usize, f: impl FnOnce() -> Result<T> + Send) -> Result<T> {
-    if n_threads == 0 {
-        return f();
-    }
-    match rayon::ThreadPoolBuilder::new()
-        .num_threads(n_threads)
-        .build()
-    {
-        Ok(pool) => pool.install(f),
-        Err(_) => f(),
-    }
-}
-
 /// EM for every demonstration of dataset `index` with `k` components (time-bin
 /// initialisation), components sorted by time mean: EM's maximum-likelihood mixtures, before
 /// [`finish_dataset`].
-fn fit_dataset(
+pub(crate) fn fit_dataset(
     params: &LibraryParams,
     k: usize,
     index: usize,
@@ -1007,12 +819,11 @@ fn fit_dataset(
 
 /// The library's shared time windows ([`TimePartition::Shared`]): the mean of EM's time
 /// marginals over all demonstrations, component by component.
-fn shared_partition(params: &LibraryParams, fitted: &[Fitted]) -> Result<Option<Gmm>> {
+pub(crate) fn shared_partition(params: &LibraryParams, all: &[&Gmm]) -> Result<Option<Gmm>> {
     if params.time_partition == TimePartition::PerDemo {
         return Ok(None);
     }
-    let all: Vec<&Gmm> = fitted.iter().flat_map(|f| &f.gmms).collect();
-    Gmm::mean_marginal(&all, &[0])
+    Gmm::mean_marginal(all, &[0])
         .map(Some)
         .map_err(|source| FrameworkError::Gmm {
             dataset: 0,
@@ -1023,7 +834,7 @@ fn shared_partition(params: &LibraryParams, fitted: &[Fitted]) -> Result<Option<
 
 /// Turns EM's mixtures of dataset `index` into the ones Θ encodes: re-estimated on the shared
 /// time windows, if any ([`Gmm::on_partition`]), then refitted ([`GmrRefit`]).
-fn finish_dataset(
+pub(crate) fn finish_dataset(
     params: &LibraryParams,
     partition: Option<&Gmm>,
     index: usize,
@@ -1059,9 +870,11 @@ fn refit(how: GmrRefit, gmm: Gmm, samples: &DMatrix<f64>) -> mp_gmm::Result<Gmm>
     gmm.gmr(&[0])?.refit(samples, anchors, terms)
 }
 
-fn fit_gmms(
+/// EM for every dataset (`first`: the index in the library of the first), in parallel.
+pub(crate) fn fit_gmms(
     params: &LibraryParams,
     k: usize,
+    first: usize,
     datasets: &[Dataset],
     tick: &(dyn Fn() + Sync),
 ) -> Result<Vec<Fitted>> {
@@ -1069,81 +882,21 @@ fn fit_gmms(
         .par_iter()
         .enumerate()
         .map(|(i, d)| {
-            let f = fit_dataset(params, k, i, d);
+            let f = fit_dataset(params, k, first + i, d);
             tick();
             f
         })
         .collect()
 }
 
-/// `K`, the GMMs fitted with it, and the `(K, BIC)` table.
-type KChoice = (usize, Vec<Fitted>, Vec<(usize, f64)>);
-
-/// `K` in `[lo, hi]` with the smallest BIC summed over all demonstrations.
-fn select_k(
-    params: &LibraryParams,
-    lo: usize,
-    hi: usize,
-    datasets: &[Dataset],
-    tick: &(dyn Fn() + Sync),
-) -> Result<KChoice> {
-    let mut best: Option<(usize, Vec<Fitted>, f64)> = None;
-    let mut table = Vec::new();
-    let max_k = datasets
-        .iter()
-        .flat_map(|d| &d.demos)
-        .map(|d| d.samples.nrows())
-        .min()
-        .unwrap_or(0);
-    // BIC is a statement about maximum-likelihood fits: the candidates are EM's mixtures, and
-    // only the chosen K is finished (shared windows, refit) afterwards.
-    for k in lo..=hi.min(max_k) {
-        let fitted = fit_gmms(params, k, datasets, tick)?;
-        let mut bic = 0.0;
-        for (i, (f, d)) in fitted.iter().zip(datasets).enumerate() {
-            for (j, (g, demo)) in f.gmms.iter().zip(&d.demos).enumerate() {
-                bic += g.bic(&demo.samples).map_err(|source| FrameworkError::Gmm {
-                    dataset: i,
-                    demo: j,
-                    source,
-                })?;
-            }
-        }
-        table.push((k, bic));
-        if best.as_ref().is_none_or(|b| bic < b.2) {
-            best = Some((k, fitted, bic));
-        }
-    }
-    let (k, fitted, _) = best.ok_or(FrameworkError::InvalidParam {
-        name: "select_k",
-        value: lo as f64,
-        reason: "no candidate K fits the shortest demonstration",
-    })?;
-    Ok((k, fitted, table))
-}
-
-fn not_converged(fitted: &[Fitted]) -> Vec<(usize, usize)> {
-    fitted
-        .iter()
-        .enumerate()
-        .flat_map(|(i, f)| {
-            f.converged
-                .iter()
-                .enumerate()
-                .filter(|(_, c)| !**c)
-                .map(move |(j, _)| (i, j))
-        })
-        .collect()
-}
-
 /// Mean σ_f² over an expert's GPs.
-fn mean_signal(e: &Expert) -> f64 {
+pub(crate) fn mean_signal(e: &Expert) -> f64 {
     let h = e.hyperparameters();
     h.iter().map(|h| h.signal_variance).sum::<f64>() / h.len().max(1) as f64
 }
 
 /// Explicit frames: same count in every demonstration, valid rigid frames.
-fn check_explicit_frames(datasets: &[Dataset], n_out: usize) -> Result<()> {
+pub(crate) fn check_explicit_frames(datasets: &[Dataset], n_out: usize) -> Result<()> {
     let n = datasets
         .first()
         .and_then(|d| d.demos.first())
@@ -1165,15 +918,15 @@ fn check_explicit_frames(datasets: &[Dataset], n_out: usize) -> Result<()> {
 }
 
 /// The task frame of every demonstration (in `demos` order), if the library uses frames.
-fn task_frames(
+pub(crate) fn task_frames(
     params: &LibraryParams,
-    demos: &[&Demonstration],
+    tasks: &[&[f64]],
     n_out: usize,
 ) -> Result<Option<Vec<Frame>>> {
     match (&params.task_frame, params.frames) {
-        (Some(map), FramePolicy::PerComponent | FramePolicy::Product) => demos
+        (Some(map), FramePolicy::PerComponent | FramePolicy::Product) => tasks
             .iter()
-            .map(|d| map.frame(&d.task, n_out))
+            .map(|q| map.frame(q, n_out))
             .collect::<Result<Vec<_>>>()
             .map(Some),
         _ => Ok(None),
@@ -1181,31 +934,28 @@ fn task_frames(
 }
 
 /// Chooses each component's frame: the candidate in which its local mean varies least.
-fn assign_frames(
+/// Chooses each component's frame from every demonstration's mixture (`gmms`, `K`
+/// components) and explicit frames, in library order.
+pub(crate) fn assign_frames(
     params: &LibraryParams,
-    datasets: &[Dataset],
-    fitted: &[Fitted],
+    k: usize,
+    gmms: &[&Gmm],
+    explicit: &[&[Frame]],
     task: Option<&[Frame]>,
     n_out: usize,
 ) -> FrameAssignment {
-    let k = fitted
-        .first()
-        .and_then(|f| f.gmms.first())
-        .map_or(0, Gmm::n_components);
     if params.frames == FramePolicy::Global {
         return FrameAssignment::base(k);
     }
-    let demos: Vec<&Demonstration> = datasets.iter().flat_map(|d| &d.demos).collect();
-    let gmms: Vec<&Gmm> = fitted.iter().flat_map(|f| &f.gmms).collect();
     // Constant explicit frames.
-    let n_explicit = demos.first().map_or(0, |d| d.frames.len());
+    let n_explicit = explicit.first().map_or(0, |f| f.len());
     let constant_frames: Vec<Frame> = (0..n_explicit)
         .filter(|&j| {
-            demos
+            explicit
                 .iter()
-                .all(|d| d.frames[j].approx_eq(&demos[0].frames[j], 1e-9))
+                .all(|f| f[j].approx_eq(&explicit[0][j], 1e-9))
         })
-        .map(|j| demos[0].frames[j].clone())
+        .map(|j| explicit[0][j].clone())
         .collect();
     let mut fa = FrameAssignment {
         constant_frames,
@@ -1251,7 +1001,7 @@ fn assign_frames(
 /// `end` ([`ThetaEnd::EndPoint`]), the last component's output mean replaced by the
 /// retrieved end point at time `end`; with `path` (the residual basis and the demonstration's
 /// samples), the path residual's weights appended, in the task frame's axes where Θ uses it.
-fn encode_demo(
+pub(crate) fn encode_demo(
     fa: &FrameAssignment,
     codec: &ThetaCodec,
     gmm: &Gmm,
@@ -1402,24 +1152,24 @@ fn move_components(
 }
 
 /// Scaled task parameters of `demos` as rows.
-fn task_matrix(scaler: &Standardisation, demos: &[Demonstration]) -> DMatrix<f64> {
-    let rows: Vec<Vec<f64>> = demos.iter().map(|d| scaler.apply(&d.task)).collect();
+pub(crate) fn task_matrix<'a>(
+    scaler: &Standardisation,
+    tasks: impl Iterator<Item = &'a [f64]>,
+) -> DMatrix<f64> {
+    let rows: Vec<Vec<f64>> = tasks.map(|q| scaler.apply(q)).collect();
     DMatrix::from_fn(rows.len(), scaler.mean.len(), |r, c| rows[r][c])
 }
 
 /// Standardised Θ rows as an `n × P` matrix.
-fn theta_matrix(s: &Standardisation, thetas: &[Vec<f64>]) -> DMatrix<f64> {
+pub(crate) fn theta_matrix(s: &Standardisation, thetas: &[Vec<f64>]) -> DMatrix<f64> {
     let p = s.mean.len();
     let z: Vec<Vec<f64>> = thetas.iter().map(|t| s.apply(t)).collect();
     DMatrix::from_fn(thetas.len(), p, |r, c| z[r][c])
 }
 
-/// Datasets on phase, their demonstrations' durations (per dataset) and start times.
-type Phased = (Vec<Dataset>, Vec<Vec<f64>>, Vec<f64>);
-
 /// `d` with every demonstration's time mapped to its phase `(t − t₀) / (t_end − t₀)`, and the
 /// demonstrations' durations and start times.
-fn phase_dataset(d: &Dataset) -> Result<(Dataset, Vec<f64>, Vec<f64>)> {
+pub(crate) fn phase_dataset(d: &Dataset) -> Result<(Dataset, Vec<f64>, Vec<f64>)> {
     let mut demos = Vec::with_capacity(d.demos.len());
     let (mut durations, mut starts) = (Vec::new(), Vec::new());
     for demo in &d.demos {
@@ -1446,7 +1196,7 @@ fn phase_dataset(d: &Dataset) -> Result<(Dataset, Vec<f64>, Vec<f64>)> {
     Ok((Dataset::new(demos), durations, starts))
 }
 
-fn time_range(datasets: &[Dataset]) -> (f64, f64) {
+pub(crate) fn time_range(datasets: &[Dataset]) -> (f64, f64) {
     let mut lo = f64::INFINITY;
     let mut hi = f64::NEG_INFINITY;
     for d in datasets.iter().flat_map(|d| &d.demos) {
@@ -1459,7 +1209,7 @@ fn time_range(datasets: &[Dataset]) -> (f64, f64) {
 }
 
 /// `D_k ∪ D_c` without the demonstrations of dataset `k` that are already in `D_c`.
-fn augment(
+pub(crate) fn augment(
     x: &DMatrix<f64>,
     y: &DMatrix<f64>,
     cx: &DMatrix<f64>,
@@ -1473,6 +1223,14 @@ fn augment(
     let xs = x.select_rows(&keep);
     let ys = y.select_rows(&keep);
     (vstack(&xs, cx), vstack(&ys, cy))
+}
+
+/// The rows `members` (dataset, row) of the matrices `ms`, stacked in that order.
+pub(crate) fn vstack_rows(ms: &[DMatrix<f64>], members: &[(usize, usize)]) -> DMatrix<f64> {
+    let cols = ms.first().map_or(0, DMatrix::ncols);
+    DMatrix::from_fn(members.len(), cols, |r, c| {
+        ms[members[r].0][(members[r].1, c)]
+    })
 }
 
 fn vstack(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {

@@ -319,11 +319,65 @@ const MIN_REL_VARIANCE: f64 = 1e-12;
 
 /// One shard's expert outputs at a query, and their means and variances expert-major.
 #[derive(Default)]
-struct ShardOut {
+/// One shard's part of a prediction ([`Library::shard_outputs`]), fused by
+/// [`Library::predict_from`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ShardOutputs {
+    /// Index of the shard's first expert in the library.
+    offset: usize,
+    /// Every expert's output, latent variances floored.
     outs: Vec<ExpertOut>,
-    mean: Vec<f64>,
-    var: Vec<f64>,
     n_floored: usize,
+    /// The shard's datasets, nearest first (indices in the library).
+    nearest: Vec<NearestDataset>,
+    /// Per expert, its noise variance per Θ entry (with a product of frames only).
+    noise: Vec<Vec<f64>>,
+    /// Θ entries that vary with the task (from the shard's first expert).
+    informative: Vec<usize>,
+}
+
+impl ShardOutputs {
+    /// Number of experts in the part.
+    pub fn n_experts(&self) -> usize {
+        self.outs.len()
+    }
+}
+
+/// Expert `k`'s output at the scaled query `q`, latent variances floored at
+/// [`MIN_REL_VARIANCE`] of the prior; with the number floored.
+fn predict_floored(k: usize, e: &Expert, q: &[f64], p: usize) -> Result<(ExpertOut, usize)> {
+    let mut out = e
+        .predict(q, p, true)
+        .map_err(|source| FrameworkError::Gp { expert: k, source })?;
+    let mut n_floored = 0;
+    for (v, pr) in out.var.iter_mut().zip(&out.prior) {
+        let floor = MIN_REL_VARIANCE * pr;
+        if *v < floor {
+            n_floored += 1;
+            *v = floor;
+        }
+    }
+    Ok((out, n_floored))
+}
+
+/// An expert's noise variance per Θ entry.
+fn noise_of(e: &Expert, p: usize) -> Vec<f64> {
+    match e {
+        Expert::Joint(g) => vec![g.hyperparameters().noise_variance; p],
+        Expert::PerEntry(gs) => gs
+            .iter()
+            .map(|g| g.hyperparameters().noise_variance)
+            .collect(),
+    }
+}
+
+/// Nearest first, ties by dataset index.
+fn sort_nearest(v: &mut [NearestDataset]) {
+    v.sort_by(|a, b| {
+        a.distance
+            .total_cmp(&b.distance)
+            .then(a.dataset.cmp(&b.dataset))
+    });
 }
 
 impl Library {
@@ -355,83 +409,148 @@ impl Library {
         opts: &PredictOptions,
     ) -> Result<Prediction> {
         self.check_query(q_star)?;
+        let offsets: Vec<usize> = shards
+            .iter()
+            .scan(0, |at, s| {
+                let o = *at;
+                *at += s.n_experts();
+                Some(o)
+            })
+            .collect();
+        let run = |(s, &offset): (&Library, &usize)| s.shard_outputs(offset, q_star, opts);
+        let parts: Vec<ShardOutputs> = if shards.len() > 1 {
+            shards
+                .par_iter()
+                .zip(&offsets)
+                .map(run)
+                .collect::<Result<_>>()?
+        } else {
+            shards
+                .iter()
+                .zip(&offsets)
+                .map(run)
+                .collect::<Result<_>>()?
+        };
+        self.predict_from(&parts, q_star, opts)
+    }
+
+    /// This shard's part of a prediction at `q_star` ([`Library::predict_from`]): its experts'
+    /// outputs (latent variances floored as in [`Library::predict`]), its datasets' nearest
+    /// demonstrations; `offset` is the index of its first expert in the whole library. What a
+    /// worker holding the shard returns to the machine that fuses.
+    ///
+    /// # Errors
+    /// As [`Library::predict`].
+    pub fn shard_outputs(
+        &self,
+        offset: usize,
+        q_star: &[f64],
+        opts: &PredictOptions,
+    ) -> Result<ShardOutputs> {
+        self.check_query(q_star)?;
+        let q = self.task_scaler.apply(q_star);
+        let p = self.theta_len();
+        let (experts, _) = self.committee(opts.rule)?;
+        let mut sh = ShardOutputs {
+            offset,
+            outs: Vec::with_capacity(experts.len()),
+            n_floored: 0,
+            nearest: Vec::new(),
+            noise: Vec::new(),
+            informative: self.informative_entries(experts.first()),
+        };
+        for (j, e) in experts.iter().enumerate() {
+            let (out, n) = predict_floored(offset + j, e, &q, p)?;
+            sh.n_floored += n;
+            sh.outs.push(out);
+        }
+        if !self.frames.product.is_empty() {
+            sh.noise = experts.iter().map(|e| noise_of(e, p)).collect();
+        }
+        let refs: Vec<&Expert> = experts.iter().collect();
+        sh.nearest = self.nearest_among(&refs, q_star);
+        for n in &mut sh.nearest {
+            n.dataset += offset;
+        }
+        Ok(sh)
+    }
+
+    /// The fused prediction from every shard's [`Library::shard_outputs`] at `q_star`, in shard
+    /// order (`self`: any shard of the library, for everything library-wide and GRBCM's
+    /// communication expert): each part's fusion statistics ([`mp_bcm::FusionStats`]) merged in
+    /// order and finished, every part's weights added, the fused Θ decoded and retrieved. One
+    /// part is [`Bcm::fuse`](mp_bcm::Bcm::fuse) exactly; [`Library::predict`] is this with its
+    /// own outputs.
+    ///
+    /// # Errors
+    /// As [`Library::predict`]; [`FrameworkError::Staging`] for no parts or parts whose
+    /// experts are not contiguous from 0.
+    pub fn predict_from(
+        &self,
+        parts: &[ShardOutputs],
+        q_star: &[f64],
+        opts: &PredictOptions,
+    ) -> Result<Prediction> {
+        self.check_query(q_star)?;
         let task = self.task_frame_of(q_star)?;
         let q = self.task_scaler.apply(q_star);
         let (times, out_times) = self.phase_times(&q, &opts.times)?;
         let p = self.theta_len();
         let comm = self.committee(opts.rule)?.1;
-        let committees = shards
-            .iter()
-            .map(|s| s.committee(opts.rule).map(|c| c.0))
-            .collect::<Result<Vec<&[Expert]>>>()?;
-        let experts: Vec<&Expert> = committees.iter().flat_map(|c| c.iter()).collect();
-        let predict_one = |k: usize, e: &Expert| -> Result<(ExpertOut, usize)> {
-            let mut out = e
-                .predict(&q, p, true)
-                .map_err(|source| FrameworkError::Gp { expert: k, source })?;
-            let mut n_floored = 0;
-            for (v, pr) in out.var.iter_mut().zip(&out.prior) {
-                let floor = MIN_REL_VARIANCE * pr;
-                if *v < floor {
-                    n_floored += 1;
-                    *v = floor;
-                }
+        let mut at = 0;
+        for (i, part) in parts.iter().enumerate() {
+            if part.offset != at
+                || part.outs.is_empty()
+                || part
+                    .outs
+                    .iter()
+                    .any(|o| o.mean.len() != p || o.var.len() != p)
+            {
+                return Err(FrameworkError::Staging {
+                    reason: format!(
+                        "prediction part {i} holds experts from {} ({} of them), expected them from {at} with {p} Θ entries",
+                        part.offset,
+                        part.outs.len()
+                    ),
+                });
             }
-            Ok((out, n_floored))
+            at += part.outs.len();
+        }
+        let Some(first) = parts.first() else {
+            return Err(FrameworkError::Staging {
+                reason: "a prediction from no shards".into(),
+            });
         };
-        // Per shard: its experts' outputs and their flat means and variances.
-        let offsets: Vec<usize> = committees
-            .iter()
-            .scan(0, |at, c| {
-                let o = *at;
-                *at += c.len();
-                Some(o)
-            })
-            .collect();
-        let run_shard = |(c, &offset): (&&[Expert], &usize)| -> Result<ShardOut> {
-            let mut sh = ShardOut::default();
-            for (j, e) in c.iter().enumerate() {
-                let (out, n) = predict_one(offset + j, e)?;
-                sh.n_floored += n;
-                sh.mean.extend_from_slice(&out.mean);
-                sh.var.extend_from_slice(&out.var);
-                sh.outs.push(out);
+        let flat = |part: &ShardOutputs| -> (Vec<f64>, Vec<f64>) {
+            let mut mean = Vec::with_capacity(part.outs.len() * p);
+            let mut var = Vec::with_capacity(part.outs.len() * p);
+            for o in &part.outs {
+                mean.extend_from_slice(&o.mean);
+                var.extend_from_slice(&o.var);
             }
-            Ok(sh)
+            (mean, var)
         };
-        let per_shard: Vec<ShardOut> = if shards.len() > 1 {
-            committees
-                .par_iter()
-                .zip(&offsets)
-                .map(run_shard)
-                .collect::<Result<_>>()?
-        } else {
-            committees
-                .iter()
-                .zip(&offsets)
-                .map(run_shard)
-                .collect::<Result<_>>()?
-        };
+        let flats: Vec<(Vec<f64>, Vec<f64>)> = parts.iter().map(flat).collect();
         let comm_pred = comm
-            .map(|e| predict_one(COMMUNICATION_EXPERT, e))
+            .map(|e| predict_floored(COMMUNICATION_EXPERT, e, &q, p))
             .transpose()?;
-        let mut n_variance_floored = per_shard.iter().map(|s| s.n_floored).sum::<usize>();
+        let mut n_variance_floored = parts.iter().map(|s| s.n_floored).sum::<usize>();
         let comm_pred = comm_pred.map(|(o, n)| {
             n_variance_floored += n;
             o
         });
-        let prior_var = per_shard[0].outs[0].prior.clone();
+        let prior_var = first.outs[0].prior.clone();
         let bcm = Bcm::new(BcmParams::new(opts.rule).parallel(false))?;
         let prior = Prior::zero_mean(&prior_var);
         let comm_mv = comm_pred
             .as_ref()
             .map(|o| (o.mean.as_slice(), o.var.as_slice()));
-        let mut fusion = match per_shard.as_slice() {
-            [one] => bcm.fuse(&one.mean, &one.var, &prior, comm_mv)?,
+        let mut fusion = match flats.as_slice() {
+            [(mean, var)] => bcm.fuse(mean, var, &prior, comm_mv)?,
             many => {
                 let mut stats: Option<FusionStats> = None;
-                for sh in many {
-                    let st = bcm.stats(&sh.mean, &sh.var, &prior, comm_mv)?;
+                for (mean, var) in many {
+                    let st = bcm.stats(mean, var, &prior, comm_mv)?;
                     match stats.as_mut() {
                         None => stats = Some(st),
                         Some(total) => total.merge(&st)?,
@@ -439,14 +558,14 @@ impl Library {
                 }
                 let stats = stats.ok_or(FrameworkError::EmptyLibrary)?;
                 let fused = bcm.finish(&stats)?;
-                let mut weights = Vec::with_capacity(experts.len() * p);
-                for sh in many {
-                    weights.extend(bcm.shard_weights(&stats, &fused, &sh.mean, &sh.var)?);
+                let mut weights = Vec::with_capacity(at * p);
+                for (mean, var) in many {
+                    weights.extend(bcm.shard_weights(&stats, &fused, mean, var)?);
                 }
                 fused.with_weights(weights)?
             }
         };
-        let outs: Vec<ExpertOut> = per_shard.into_iter().flat_map(|s| s.outs).collect();
+        let outs: Vec<&ExpertOut> = parts.iter().flat_map(|s| &s.outs).collect();
         let trend = self.trend_at(&q);
         add_trend(trend.as_deref(), &mut fusion.mean);
         let with_trend = |z: &[f64]| -> Vec<f64> {
@@ -462,12 +581,12 @@ impl Library {
             .zip(&s.scale)
             .map(|(v, sc)| v * sc * sc)
             .collect();
-        let mean_var = self.mean_uncertainty(&fusion.var, &experts);
+        let mean_var = self.mean_uncertainty(&fusion.var, parts.iter().flat_map(|s| &s.noise), at);
         let (gmm, n_decode_clamped) = self.decode_theta(&theta, &mean_var, task.as_ref())?;
         let origin = self.blend_origin(q_star)?;
         let trajectory =
             self.retrieve_theta(&gmm, &theta, &times, task.as_ref(), origin.as_deref())?;
-        let informative = self.informative_entries(experts.first().copied());
+        let informative = &first.informative;
         let gain = |o: &ExpertOut| -> f64 {
             informative
                 .iter()
@@ -475,7 +594,7 @@ impl Library {
                 .sum()
         };
         let total_gain: f64 =
-            outs.iter().map(gain).sum::<f64>() + comm_pred.as_ref().map_or(0.0, gain);
+            outs.iter().map(|o| gain(o)).sum::<f64>() + comm_pred.as_ref().map_or(0.0, gain);
         let mean_over = |v: &mut dyn Iterator<Item = f64>| {
             let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
             s / n.max(1) as f64
@@ -512,7 +631,7 @@ impl Library {
         let experts_out: Vec<ExpertPrediction> = outs
             .iter()
             .enumerate()
-            .map(|(k, o)| {
+            .map(|(k, &o)| {
                 let c = fusion.weights[k * p..(k + 1) * p].iter().sum::<f64>() / p as f64;
                 describe(o, kind, c, fusion.expert_weight[k])
             })
@@ -527,7 +646,12 @@ impl Library {
                 base_coefficient,
             )
         });
-        let competence = self.competence(q_star, &experts, &experts_out, communication.as_ref());
+        let mut nearest: Vec<NearestDataset> = parts
+            .iter()
+            .flat_map(|s| s.nearest.iter().cloned())
+            .collect();
+        sort_nearest(&mut nearest);
+        let competence = competence(nearest, &experts_out, communication.as_ref());
         let band = match &opts.band {
             None => None,
             Some(method) => Some(self.band(
@@ -562,36 +686,6 @@ impl Library {
             diagnostics,
             competence,
         })
-    }
-
-    /// [`Competence`] at `q_star` from the experts' local reductions and the datasets'
-    /// demonstrations (their task vectors are the experts' training inputs).
-    fn competence(
-        &self,
-        q_star: &[f64],
-        gps: &[&Expert],
-        experts: &[ExpertPrediction],
-        communication: Option<&ExpertPrediction>,
-    ) -> Competence {
-        let mut best = (f64::NEG_INFINITY, None);
-        for (k, e) in experts.iter().enumerate() {
-            if e.local_reduction > best.0 {
-                best = (e.local_reduction, Some(k));
-            }
-        }
-        if let Some(c) = communication
-            && c.local_reduction > best.0
-        {
-            best = (c.local_reduction, None);
-        }
-        let best_local_reduction = best.0.max(0.0);
-        Competence {
-            informed: best_local_reduction >= COMPETENCE_THRESHOLD,
-            best_local_reduction,
-            best_expert: best.1,
-            threshold: COMPETENCE_THRESHOLD,
-            nearest: self.nearest_among(gps, q_star),
-        }
     }
 
     /// Every dataset with its demonstration nearest to `q_star` (scaled task space), nearest
@@ -631,11 +725,7 @@ impl Library {
                 })
             })
             .collect();
-        out.sort_by(|a, b| {
-            a.distance
-                .total_cmp(&b.distance)
-                .then(a.dataset.cmp(&b.dataset))
-        });
+        sort_nearest(&mut out);
         out
     }
 
@@ -721,7 +811,8 @@ impl Library {
         let mut z = pr.mean.clone();
         add_trend(self.trend_at(&q).as_deref(), &mut z);
         let theta = self.standardisation.invert(&z);
-        let mean_var = self.mean_uncertainty(&pr.var, &[expert]);
+        let noise = [noise_of(expert, pr.var.len())];
+        let mean_var = self.mean_uncertainty(&pr.var, noise.iter(), 1);
         let (gmm, _) = self.decode_theta(&theta, &mean_var, task.as_ref())?;
         let origin = self.blend_origin(q_star)?;
         let mut traj =
@@ -843,26 +934,23 @@ impl Library {
 
     /// Uncertainty of Θ's entries in original units for the product of frames: the (fused)
     /// latent variance plus the experts' mean noise variance per entry, times scale².
-    fn mean_uncertainty(&self, latent: &[f64], experts: &[&Expert]) -> Vec<f64> {
+    fn mean_uncertainty<'a>(
+        &self,
+        latent: &[f64],
+        noises: impl Iterator<Item = &'a Vec<f64>>,
+        m: usize,
+    ) -> Vec<f64> {
         if self.frames.product.is_empty() {
             return vec![0.0; latent.len()];
         }
         let p = latent.len();
         let mut noise = vec![0.0; p];
-        for e in experts {
-            match e {
-                Expert::Joint(g) => {
-                    let v = g.hyperparameters().noise_variance;
-                    noise.iter_mut().for_each(|n| *n += v);
-                }
-                Expert::PerEntry(gs) => {
-                    for (n, g) in noise.iter_mut().zip(gs) {
-                        *n += g.hyperparameters().noise_variance;
-                    }
-                }
+        for e in noises {
+            for (n, v) in noise.iter_mut().zip(e) {
+                *n += v;
             }
         }
-        let m = experts.len().max(1) as f64;
+        let m = m.max(1) as f64;
         latent
             .iter()
             .zip(&noise)
@@ -1128,4 +1216,31 @@ pub fn retrieve(gmm: &Gmm, times: &[f64]) -> Result<Trajectory> {
         mean: batch.means_matrix(),
         cov,
     })
+}
+
+/// [`Competence`] from the experts' local reductions and the datasets' nearest demonstrations.
+fn competence(
+    nearest: Vec<NearestDataset>,
+    experts: &[ExpertPrediction],
+    communication: Option<&ExpertPrediction>,
+) -> Competence {
+    let mut best = (f64::NEG_INFINITY, None);
+    for (k, e) in experts.iter().enumerate() {
+        if e.local_reduction > best.0 {
+            best = (e.local_reduction, Some(k));
+        }
+    }
+    if let Some(c) = communication
+        && c.local_reduction > best.0
+    {
+        best = (c.local_reduction, None);
+    }
+    let best_local_reduction = best.0.max(0.0);
+    Competence {
+        informed: best_local_reduction >= COMPETENCE_THRESHOLD,
+        best_local_reduction,
+        best_expert: best.1,
+        threshold: COMPETENCE_THRESHOLD,
+        nearest,
+    }
 }

@@ -175,6 +175,7 @@ impl ShardedLibrary {
                     .map(|(d, j)| (d + off, j)),
             );
         }
+        lib.report.at_bound = lib.bound_counts();
         lib
     }
 }

@@ -42,6 +42,7 @@
 //! # Ok::<(), MpfuseError>(())
 //! ```
 
+pub mod distributed;
 pub mod error;
 pub mod evaluate;
 pub mod io;

@@ -384,27 +384,53 @@ pub fn linspace(lo: f64, hi: f64, n: usize) -> Vec<f64> {
     }
 }
 
+/// `params` with the manifest's task frame, unless they give one.
+///
+/// # Errors
+/// [`mp_framework::FrameworkError::InvalidFrame`] for an invalid manifest task frame.
+pub fn with_manifest_frame(
+    params: &mp_framework::LibraryParams,
+    manifest: &crate::io::Manifest,
+) -> Result<mp_framework::LibraryParams> {
+    let mut params = params.clone();
+    if params.task_frame.is_none()
+        && let Some(tf) = &manifest.task_frame
+    {
+        params.task_frame =
+            Some(
+                tf.map()
+                    .map_err(|reason| mp_framework::FrameworkError::InvalidFrame {
+                        reason: format!("manifest task_frame: {reason}"),
+                    })?,
+            );
+    }
+    Ok(params)
+}
+
+/// The loaded demonstrations as arrays ([`DemoArrays`]), per dataset.
+pub fn manifest_arrays(loaded: &[crate::io::ManifestDataset]) -> Vec<Vec<DemoArrays>> {
+    loaded
+        .iter()
+        .map(|ds| {
+            ds.demos
+                .iter()
+                .map(|d| {
+                    (
+                        table_matrix(&d.table),
+                        d.spec.task.clone(),
+                        d.spec.frames.clone(),
+                    )
+                })
+                .collect()
+        })
+        .collect()
+}
+
 /// The manifest's demonstrations as the framework's datasets, with their explicit frames where
 /// they are rigid (a frame given as a general matrix serves TP-GMM only; if any demonstration's
 /// frame `j` is not rigid, frame `j` is left out for all of them).
 pub fn framework_datasets(loaded: &[crate::io::ManifestDataset]) -> Vec<mp_framework::Dataset> {
-    framework_datasets_of(
-        loaded
-            .iter()
-            .map(|ds| {
-                ds.demos
-                    .iter()
-                    .map(|d| {
-                        (
-                            table_matrix(&d.table),
-                            d.spec.task.clone(),
-                            d.spec.frames.clone(),
-                        )
-                    })
-                    .collect()
-            })
-            .collect(),
-    )
+    framework_datasets_of(manifest_arrays(loaded))
 }
 
 /// One demonstration as arrays: samples `[t, x…]`, task parameters Q and its frames as a
@@ -415,34 +441,56 @@ pub type DemoArrays = (DMatrix<f64>, Vec<f64>, Vec<FrameSpec>);
 /// kept as [`framework_datasets`] keeps a manifest's (the rigid ones), so that arrays and a
 /// manifest with the same numbers train the same library.
 pub fn framework_datasets_of(datasets: Vec<Vec<DemoArrays>>) -> Vec<mp_framework::Dataset> {
-    let frame_of = |f: &FrameSpec| -> Option<mp_framework::Frame> {
-        let (a, b) = f.affine().ok()?;
-        let n = b.len();
-        let r = nalgebra::DMatrix::from_fn(n, n, |i, j| a[i][j]);
-        let fr = mp_framework::Frame::new(r, b);
-        fr.validate(n).ok().map(|_| fr)
-    };
-    let n_frames = datasets
-        .first()
-        .and_then(|d| d.first())
-        .map_or(0, |d| d.2.len());
-    let rigid: Vec<bool> = (0..n_frames)
-        .map(|j| {
-            datasets
-                .iter()
-                .flatten()
-                .all(|d| d.2.get(j).and_then(frame_of).is_some())
-        })
-        .collect();
+    let rigid = rigid_frames(
+        datasets
+            .iter()
+            .map(|ds| ds.iter().map(|d| d.2.as_slice()).collect::<Vec<_>>()),
+    );
+    framework_datasets_masked(datasets, &rigid)
+}
+
+/// A manifest frame as the framework's rigid frame, if it is one.
+fn rigid_frame(f: &FrameSpec) -> Option<mp_framework::Frame> {
+    let (a, b) = f.affine().ok()?;
+    let n = b.len();
+    let r = nalgebra::DMatrix::from_fn(n, n, |i, j| a[i][j]);
+    let fr = mp_framework::Frame::new(r, b);
+    fr.validate(n).ok().map(|_| fr)
+}
+
+/// Which explicit frames a library keeps: frame `j` if it is rigid in every demonstration
+/// (given per dataset, per demonstration; the first demonstration's count of frames).
+pub fn rigid_frames<'a, D>(datasets: impl IntoIterator<Item = D>) -> Vec<bool>
+where
+    D: AsRef<[&'a [FrameSpec]]>,
+{
+    let mut rigid: Option<Vec<bool>> = None;
+    for ds in datasets {
+        for frames in ds.as_ref() {
+            let r = rigid.get_or_insert_with(|| vec![true; frames.len()]);
+            for (j, keep) in r.iter_mut().enumerate() {
+                *keep = *keep && frames.get(j).and_then(rigid_frame).is_some();
+            }
+        }
+    }
+    rigid.unwrap_or_default()
+}
+
+/// [`framework_datasets_of`] keeping the frames `rigid` says ([`rigid_frames`] over the whole
+/// library: a shard of it keeps the library's frames).
+pub fn framework_datasets_masked(
+    datasets: Vec<Vec<DemoArrays>>,
+    rigid: &[bool],
+) -> Vec<mp_framework::Dataset> {
     datasets
         .into_iter()
         .map(|ds| {
             mp_framework::Dataset::new(
                 ds.into_iter()
                     .map(|(samples, task, specs)| {
-                        let frames = (0..n_frames)
+                        let frames = (0..rigid.len())
                             .filter(|&j| rigid[j])
-                            .filter_map(|j| specs.get(j).and_then(frame_of))
+                            .filter_map(|j| specs.get(j).and_then(rigid_frame))
                             .collect();
                         mp_framework::Demonstration::with_frames(samples, task, frames)
                     })
@@ -690,18 +738,7 @@ impl LibraryModel {
     ) -> Result<Self> {
         let loaded = manifest.load_demos()?;
         let datasets = framework_datasets(&loaded);
-        let mut params = params.clone();
-        if params.task_frame.is_none()
-            && let Some(tf) = &manifest.task_frame
-        {
-            params.task_frame =
-                Some(
-                    tf.map()
-                        .map_err(|reason| mp_framework::FrameworkError::InvalidFrame {
-                            reason: format!("manifest task_frame: {reason}"),
-                        })?,
-                );
-        }
+        let params = with_manifest_frame(params, manifest)?;
         let library = mp_framework::Library::train_with_progress(&params, &datasets, progress)?;
         Ok(LibraryModel {
             meta: LibraryMeta {

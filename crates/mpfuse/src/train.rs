@@ -217,14 +217,40 @@ impl TrainOptions {
         let n_demos = manifest.datasets.iter().map(|d| d.demos.len()).sum();
         let mut model =
             LibraryModel::train_with_progress(manifest, &self.library_params(n_demos)?, progress)?;
-        if model.meta.task_yaw.is_none() {
-            model.meta.task_yaw = self
-                .task_frame
-                .as_ref()
-                .or(manifest.task_frame.as_ref())
-                .and_then(|tf| tf.yaw);
-        }
+        model.meta.task_yaw = self.manifest_meta(manifest).task_yaw;
         Ok(model)
+    }
+
+    /// The [`LibraryParams`] [`TrainOptions::train_manifest`] trains `manifest` with: these
+    /// options', with the manifest's task frame unless the options give one.
+    ///
+    /// # Errors
+    /// As [`TrainOptions::library_params`]; [`MpfuseError::Framework`] for an invalid
+    /// manifest task frame.
+    pub fn manifest_params(&self, manifest: &Manifest) -> Result<LibraryParams> {
+        let n_demos = manifest.datasets.iter().map(|d| d.demos.len()).sum();
+        crate::models::with_manifest_frame(&self.library_params(n_demos)?, manifest)
+    }
+
+    /// The metadata [`TrainOptions::train_manifest`] gives a library of `manifest` (dataset
+    /// names and counts included; columns left empty: they come from the files). Without a
+    /// `task_yaw` in the manifest, the task frame's cos/sin yaw (if it has one) gives the
+    /// RAPID orientation.
+    pub fn manifest_meta(&self, manifest: &Manifest) -> LibraryMeta {
+        LibraryMeta {
+            name: manifest.name.clone(),
+            datasets: manifest.datasets.iter().map(|d| d.name.clone()).collect(),
+            n_demos: manifest.datasets.iter().map(|d| d.demos.len()).collect(),
+            task_names: manifest.task_names.clone(),
+            task_dim: manifest.task_len(),
+            task_yaw: manifest.task_yaw.or_else(|| {
+                self.task_frame
+                    .as_ref()
+                    .or(manifest.task_frame.as_ref())
+                    .and_then(|tf| tf.yaw)
+            }),
+            columns: Vec::new(),
+        }
     }
 
     /// Trains on datasets given as arrays (Python `Library.train`), with the metadata `meta`

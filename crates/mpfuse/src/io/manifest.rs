@@ -379,8 +379,25 @@ impl Manifest {
     /// As [`read_table`], plus [`MpfuseError::Columns`] if the columns are missing, time does not
     /// increase, or demonstrations of the library differ in dimension.
     pub fn load_demos(&self) -> Result<Vec<ManifestDataset>> {
+        self.load_datasets(0..self.datasets.len())
+    }
+
+    /// [`Manifest::load_demos`] for the datasets `range` only (a shard's, read where it
+    /// trains).
+    ///
+    /// # Errors
+    /// As [`Manifest::load_demos`]; [`MpfuseError::Invalid`] for a range outside the manifest.
+    pub fn load_datasets(&self, range: std::ops::Range<usize>) -> Result<Vec<ManifestDataset>> {
+        let Some(specs) = self.datasets.get(range.clone()) else {
+            return Err(MpfuseError::Invalid {
+                message: format!(
+                    "datasets {range:?} of a manifest of {}",
+                    self.datasets.len()
+                ),
+            });
+        };
         let mut dim = None;
-        self.datasets
+        specs
             .iter()
             .map(|ds| {
                 let demos = ds
