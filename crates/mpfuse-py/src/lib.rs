@@ -18,6 +18,7 @@
 //! ARCHITECTURE.md.
 
 mod convert;
+mod distributed;
 mod errors;
 mod gmm;
 mod gp;
@@ -45,6 +46,13 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<gp::NativeGp>()?;
     m.add_class::<library::NativeLibrary>()?;
     m.add_class::<library::NativeShardedLibrary>()?;
+    m.add_class::<distributed::NativeShardTrainer>()?;
+    m.add_class::<distributed::NativeTrainPlan>()?;
+    m.add_class::<distributed::NativeShardedHead>()?;
+    m.add_function(wrap_pyfunction!(distributed::plan_manifest, m)?)?;
+    m.add_function(wrap_pyfunction!(distributed::plan_arrays, m)?)?;
+    m.add_function(wrap_pyfunction!(distributed::rigid_mask, m)?)?;
+    m.add_function(wrap_pyfunction!(distributed::outputs, m)?)?;
     m.add_class::<tpgmm::NativeTpGmm>()?;
     m.add_class::<yumi::NativeYumi>()?;
     m.add_function(wrap_pyfunction!(gmm::gmm_fit, m)?)?;

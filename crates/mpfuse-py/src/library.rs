@@ -20,10 +20,10 @@ use crate::errors::{Context, input, quick, run};
 use crate::params::{TrainKwargs, train_options};
 
 /// A frame as Python passes it: the rows of `A` and the origin `b`.
-type PyFrame = (Vec<Vec<f64>>, Vec<f64>);
+pub(crate) type PyFrame = (Vec<Vec<f64>>, Vec<f64>);
 
 /// Demonstrations of one dataset as Python passes them: `(samples, task, frames)`.
-type PyDemos<'py> = Vec<(PyReadonlyArray2<'py, f64>, Vec<f64>, Vec<PyFrame>)>;
+pub(crate) type PyDemos<'py> = Vec<(PyReadonlyArray2<'py, f64>, Vec<f64>, Vec<PyFrame>)>;
 
 /// A trained library with the metadata of a CLI library file.
 #[pyclass(module = "mpfuse._native", name = "NativeLibrary")]
@@ -32,7 +32,7 @@ pub(crate) struct NativeLibrary {
 }
 
 /// Default column names for `[t, x…]` samples of `dim` columns.
-fn default_columns(dim: usize) -> Vec<String> {
+pub(crate) fn default_columns(dim: usize) -> Vec<String> {
     let mut c = vec!["t".to_owned()];
     match dim {
         2..=4 => c.extend(["x", "y", "z"][..dim - 1].iter().map(|s| (*s).to_owned())),
@@ -97,7 +97,7 @@ fn communication_of(v: Option<&Bound<'_, PyAny>>) -> PyResult<Option<Option<usiz
 }
 
 #[allow(clippy::too_many_arguments)]
-fn kwargs(
+pub(crate) fn kwargs(
     n_components: usize,
     preset: String,
     hyper: String,
@@ -128,16 +128,20 @@ fn kwargs(
     })
 }
 
+/// A prediction of query `i` (row `q` of the batch).
+pub(crate) type BatchPredict<'a> =
+    dyn Fn(usize, &[f64]) -> Result<Prediction, mpfuse::MpfuseError> + Sync + 'a;
+
 /// `predict` at every row of `tasks` with one GIL release, as prediction dicts.
-fn batch_dicts<'py>(
+pub(crate) fn batch_dicts<'py>(
     py: Python<'py>,
     tasks: &DMatrix<f64>,
     meta: &LibraryMeta,
-    predict: &(dyn Fn(&[f64]) -> Result<Prediction, mpfuse::MpfuseError> + Sync),
+    predict: &BatchPredict<'_>,
 ) -> PyResult<Bound<'py, PyList>> {
     let preds = run(py, Context::Input, || {
         (0..tasks.nrows())
-            .map(|i| predict(&tasks.row(i).iter().copied().collect::<Vec<f64>>()))
+            .map(|i| predict(i, &tasks.row(i).iter().copied().collect::<Vec<f64>>()))
             .collect::<Result<Vec<_>, mpfuse::MpfuseError>>()
     })?;
     let out = PyList::empty(py);
@@ -205,7 +209,7 @@ fn trajectory_arrays<'py>(
 }
 
 /// A prediction as a dict of numpy arrays and numbers (the Python layer makes it a dataclass).
-fn prediction_dict<'py>(
+pub(crate) fn prediction_dict<'py>(
     py: Python<'py>,
     p: &Prediction,
     meta: &LibraryMeta,
@@ -269,6 +273,16 @@ impl NativeLibrary {
         &self.model.library
     }
 
+    /// The library with its metadata.
+    pub(crate) fn model(&self) -> &LibraryModel {
+        &self.model
+    }
+
+    /// A Python library of `model`.
+    pub(crate) fn from_model(model: LibraryModel) -> Self {
+        Self { model }
+    }
+
     fn check_task(&self, task: &[f64]) -> Result<(), mpfuse::MpfuseError> {
         let m = &self.model.meta;
         if task.len() != m.task_dim {
@@ -286,7 +300,7 @@ impl NativeLibrary {
         Ok(())
     }
 
-    fn options(
+    pub(crate) fn options(
         fusion: &str,
         steps: usize,
         times: Option<Vec<f64>>,
@@ -462,7 +476,7 @@ impl NativeLibrary {
         times: Option<Vec<f64>>,
     ) -> PyResult<Bound<'py, PyList>> {
         let opts = quick(Context::Input, || Self::options(fusion, steps, times, band))?;
-        batch_dicts(py, &matrix(&tasks), &self.model.meta, &|q| {
+        batch_dicts(py, &matrix(&tasks), &self.model.meta, &|_, q| {
             self.check_task(q)?;
             Ok(self.library().predict(q, &opts)?)
         })
@@ -470,7 +484,8 @@ impl NativeLibrary {
 
     /// Splits the library into `n` shard libraries of contiguous datasets, each a complete
     /// library (issue 22).
-    fn into_shards(&self, py: Python<'_>, n: usize) -> PyResult<Vec<NativeLibrary>> {
+    #[pyo3(name = "into_shards")]
+    fn shards(&self, py: Python<'_>, n: usize) -> PyResult<Vec<NativeLibrary>> {
         let model = self.model.clone();
         let shards = run(py, Context::Input, move || model.into_shards(n))?;
         Ok(shards
@@ -676,7 +691,7 @@ impl NativeShardedLibrary {
         let opts = quick(Context::Input, || {
             NativeLibrary::options(fusion, steps, times, band)
         })?;
-        batch_dicts(py, &matrix(&tasks), self.model.meta(), &|q| {
+        batch_dicts(py, &matrix(&tasks), self.model.meta(), &|_, q| {
             self.model.predict(q, &opts)
         })
     }
