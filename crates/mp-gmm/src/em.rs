@@ -678,7 +678,7 @@ impl EmState {
 
 /// Cholesky of `cov` (row-major), adding the smallest jitter `tr(Σ)/D · 10^(−10+j)` that makes
 /// it SPD and recording it.
-fn factor_with_jitter(
+pub(crate) fn factor_with_jitter(
     cov: &[f64],
     d: usize,
     component: usize,
@@ -740,7 +740,7 @@ fn column_variances(rows: &[f64], d: usize) -> Vec<f64> {
 }
 
 /// Equal-width bins of column `t` over its range.
-fn time_bin_labels(rows: &[f64], d: usize, k: usize, t: usize) -> Result<Vec<usize>> {
+pub(crate) fn time_bin_labels(rows: &[f64], d: usize, k: usize, t: usize) -> Result<Vec<usize>> {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for x in rows.chunks_exact(d) {
         lo = lo.min(x[t]);

@@ -124,6 +124,42 @@ pub enum GmmError {
         /// Its constant value.
         value: f64,
     },
+    /// A quaternion whose norm is too far from one (or zero) to be taken as a rotation.
+    #[error("quaternion {index} has norm {norm}, not within {tol:e} of one")]
+    NotUnitQuaternion {
+        /// Row or sample index of the quaternion (0 for a single one).
+        index: usize,
+        /// Its Euclidean norm.
+        norm: f64,
+        /// The accepted deviation `|‖q‖ − 1|`.
+        tol: f64,
+    },
+    /// An iteration (a Gauss–Newton mean on the manifold, a GMR output estimate) reached its
+    /// iteration cap without meeting its tolerance.
+    #[error(
+        "{what} did not converge (component {component:?}): {n_iter} iterations, last step {last_change:e}"
+    )]
+    NotConverged {
+        /// Which iteration.
+        what: &'static str,
+        /// Mixture component, if the iteration belongs to one.
+        component: Option<usize>,
+        /// Iterations performed.
+        n_iter: usize,
+        /// Norm of the last step (the quantity compared with the tolerance).
+        last_change: f64,
+    },
+    /// A component of a manifold mixture explains less than one sample (or an initial time bin
+    /// holds none): its mean is undefined. The manifold EM does not re-seed; fit fewer components.
+    #[error("component {component} collapsed at EM iteration {iteration}: mass {mass}")]
+    CollapsedComponent {
+        /// Component index.
+        component: usize,
+        /// EM iteration (0 = initialisation).
+        iteration: usize,
+        /// Its responsibility mass `N_k` (samples).
+        mass: f64,
+    },
 }
 
 /// Result alias of this crate.

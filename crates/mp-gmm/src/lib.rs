@@ -15,6 +15,11 @@
 //! - [`Gmr`]: the conditional mixture (Eqs. (1)–(2)) and its moment-matched Gaussian, by the
 //!   exact law of total covariance (default) or the paper's Eq. (3) ([`GmrCovariance`]).
 //!
+//! - [`manifold`]: Gaussians on R^d × S³ (time, position, one unit quaternion): quaternion
+//!   log/exp maps and parallel transport, Gauss–Newton means, EM and GMR with the output mean
+//!   found on the manifold (Zeestraten et al. 2017; Calinon 2020), checked against scipy and
+//!   pbdlib-matlab in Octave.
+//!
 //! Not here: diagonal/tied covariances, variational or Bayesian GMMs, model selection loops
 //! (BIC/AIC are given, the search over `K` is the caller's), file IO.
 //!
@@ -39,6 +44,7 @@ mod gmm;
 mod gmr;
 mod kernel;
 mod linalg;
+pub mod manifold;
 pub mod serde_matrix;
 
 pub use em::{FitReport, FittedGmm, GmmParams, Init, JitterEvent, MIN_COMPONENT_MASS, ReseedEvent};
