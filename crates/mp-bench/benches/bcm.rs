@@ -11,14 +11,11 @@ mod sizes;
 
 use std::fmt;
 
-use chacha20::ChaCha8Rng;
 use divan::Bencher;
 use mpfuse::bcm::{Bcm, BcmParams, ExpertPredictions, FusionRule, Prior};
 use mpfuse::framework::{
-    Dataset, Demonstration, Library, LibraryParams, PredictOptions, ShardedLibrary, TimeGrid,
+    Dataset, Library, LibraryParams, PredictOptions, ShardedLibrary, TimeGrid,
 };
-use mpfuse::nalgebra::DMatrix;
-use rand::{RngExt, SeedableRng};
 
 fn main() {
     divan::main();
@@ -160,33 +157,7 @@ fn fuse_batch(bencher: Bencher, c: &Case) {
 /// `m` datasets of `n` demonstrations `[t, x, y]`, task parameter = goal (2-D), each dataset
 /// covering one region of task space.
 fn library_data(m: usize, n: usize) -> Vec<Dataset> {
-    let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let ns = sizes::FRAMEWORK_SAMPLES;
-    (0..m)
-        .map(|k| {
-            let a = std::f64::consts::TAU * k as f64 / m as f64;
-            let demos = (0..n)
-                .map(|_| {
-                    let q = [
-                        1.0 + a.cos() + rng.random_range(-0.25..0.25),
-                        1.0 + a.sin() + rng.random_range(-0.25..0.25),
-                    ];
-                    let samples = DMatrix::from_fn(ns, 3, |i, c| {
-                        let t = i as f64 / (ns - 1) as f64;
-                        let s = t * t * (3.0 - 2.0 * t);
-                        let b = 0.3 * (std::f64::consts::PI * t).sin();
-                        match c {
-                            0 => t,
-                            1 => q[0] * s - b * q[1] + rng.random_range(-0.005..0.005),
-                            _ => q[1] * s + b * q[0] + rng.random_range(-0.005..0.005),
-                        }
-                    });
-                    Demonstration::new(samples, q.to_vec())
-                })
-                .collect();
-            Dataset::new(demos)
-        })
-        .collect()
+    mp_bench::scale::library_data(m, n, sizes::FRAMEWORK_SAMPLES)
 }
 
 /// Training a library of `m` datasets of `n` demonstrations with the default configuration

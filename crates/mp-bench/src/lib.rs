@@ -41,6 +41,7 @@ pub mod outcome;
 pub mod plot;
 pub mod real;
 pub mod reproduce;
+pub mod scale;
 pub mod scenario;
 pub mod table;
 

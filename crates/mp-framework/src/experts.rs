@@ -101,50 +101,98 @@ impl Expert {
         p: usize,
         coverage: bool,
     ) -> std::result::Result<ExpertOut, GpError> {
-        let cover = |g: &Gp, sf: f64| -> std::result::Result<Option<f64>, GpError> {
-            if coverage {
-                Ok(Some((g.coverage_variance_at(q)? / sf).clamp(0.0, 1.0)))
+        let mut o = ExpertOut {
+            mean: vec![0.0; p],
+            var: vec![0.0; p],
+            prior: vec![0.0; p],
+            local: vec![0.0; p],
+            signal: vec![0.0; p],
+        };
+        self.predict_into(
+            q,
+            coverage,
+            OutMut {
+                mean: &mut o.mean,
+                var: &mut o.var,
+                prior: &mut o.prior,
+                local: &mut o.local,
+                signal: &mut o.signal,
+            },
+        )?;
+        if !coverage {
+            o.local.clear();
+        }
+        Ok(o)
+    }
+
+    /// [`Expert::predict`] into the slices of `out` (each of length `P`); `local` is left
+    /// untouched without `coverage`.
+    pub(crate) fn predict_into(
+        &self,
+        q: &[f64],
+        coverage: bool,
+        out: OutMut<'_>,
+    ) -> std::result::Result<(), GpError> {
+        // Without a basis the coverage variance is the latent variance (same factor).
+        let cover = |g: &Gp, latent: f64, sf: f64| -> std::result::Result<f64, GpError> {
+            if g.hyperparameters().has_basis() {
+                Ok((g.coverage_variance_at(q)? / sf).clamp(0.0, 1.0))
             } else {
-                Ok(None)
+                Ok((latent / sf).clamp(0.0, 1.0))
             }
+        };
+        let p = out.mean.len();
+        let mismatch = |found: usize| GpError::DimensionMismatch {
+            what: "Θ entries of an expert",
+            expected: p,
+            found,
         };
         match self {
             Self::Joint(g) => {
                 let pr = g.predict(q)?;
+                if pr.mean.len() != p {
+                    return Err(mismatch(pr.mean.len()));
+                }
                 let prior = g.prior_variance_at(q)?;
                 let sf = g.hyperparameters().signal_variance;
-                let local = cover(g, sf)?;
-                Ok(ExpertOut {
-                    mean: pr.mean,
-                    var: vec![pr.latent_variance; p],
-                    prior: vec![prior; p],
-                    local: local.map_or_else(Vec::new, |l| vec![l; p]),
-                    signal: vec![sf; p],
-                })
+                out.mean.copy_from_slice(&pr.mean);
+                out.var.fill(pr.latent_variance);
+                out.prior.fill(prior);
+                if coverage {
+                    out.local.fill(cover(g, pr.latent_variance, sf)?);
+                }
+                out.signal.fill(sf);
+                Ok(())
             }
             Self::PerEntry(gs) => {
-                let mut out = ExpertOut {
-                    mean: Vec::with_capacity(p),
-                    var: Vec::with_capacity(p),
-                    prior: Vec::with_capacity(p),
-                    local: Vec::with_capacity(p),
-                    signal: Vec::with_capacity(p),
-                };
-                for g in gs {
-                    let pr = g.predict(q)?;
-                    let sf = g.hyperparameters().signal_variance;
-                    out.mean.push(pr.mean[0]);
-                    out.var.push(pr.latent_variance);
-                    out.prior.push(g.prior_variance_at(q)?);
-                    if let Some(l) = cover(g, sf)? {
-                        out.local.push(l);
-                    }
-                    out.signal.push(sf);
+                if gs.len() != p {
+                    return Err(mismatch(gs.len()));
                 }
-                Ok(out)
+                let mut buf = Vec::new();
+                for (e, g) in gs.iter().enumerate() {
+                    let pr = g.predict_output(q, 0, &mut buf)?;
+                    let sf = g.hyperparameters().signal_variance;
+                    out.mean[e] = pr.mean;
+                    out.var[e] = pr.latent_variance;
+                    out.prior[e] = pr.prior_variance;
+                    if coverage {
+                        out.local[e] = cover(g, pr.latent_variance, sf)?;
+                    }
+                    out.signal[e] = sf;
+                }
+                Ok(())
             }
         }
     }
+}
+
+/// Where [`Expert::predict_into`] writes: one slice of `P` entries per output of [`ExpertOut`].
+pub(crate) struct OutMut<'a> {
+    pub mean: &'a mut [f64],
+    pub var: &'a mut [f64],
+    pub prior: &'a mut [f64],
+    pub local: &'a mut [f64],
+    pub signal: &'a mut [f64],
 }
 
 /// The hyperparameters shared by the whole library ([`HyperMode::Shared`]).

@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::data::check_finite;
 use crate::error::{COMMUNICATION_EXPERT, FrameworkError, Result};
-use crate::experts::{Expert, ExpertOut};
+use crate::experts::{Expert, ExpertOut, OutMut};
 use crate::frames::{Frame, FrameChoice};
 use crate::library::{Library, end_from_theta, globalise};
 
@@ -317,16 +317,24 @@ pub struct Prediction {
 /// Smallest latent variance passed to the fusion, relative to the prior variance.
 const MIN_REL_VARIANCE: f64 = 1e-12;
 
-/// One shard's expert outputs at a query, and their means and variances expert-major.
-#[derive(Default)]
+/// Experts per rayon task when a library's experts predict in parallel (below it, one task).
+const EXPERTS_PER_TASK: usize = 64;
+
 /// One shard's part of a prediction ([`Library::shard_outputs`]), fused by
 /// [`Library::predict_from`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ShardOutputs {
     /// Index of the shard's first expert in the library.
     offset: usize,
-    /// Every expert's output, latent variances floored.
-    outs: Vec<ExpertOut>,
+    /// Θ entries per expert.
+    p: usize,
+    /// Every expert's outputs, expert-major (`M × P`): mean, latent variance (floored), prior
+    /// variance, local coverage, σ_f².
+    mean: Vec<f64>,
+    var: Vec<f64>,
+    prior: Vec<f64>,
+    local: Vec<f64>,
+    signal: Vec<f64>,
     n_floored: usize,
     /// The shard's datasets, nearest first (indices in the library).
     nearest: Vec<NearestDataset>,
@@ -339,8 +347,64 @@ pub struct ShardOutputs {
 impl ShardOutputs {
     /// Number of experts in the part.
     pub fn n_experts(&self) -> usize {
-        self.outs.len()
+        self.mean.len().checked_div(self.p).unwrap_or(0)
     }
+
+    /// Expert `k`'s outputs (within the part).
+    fn view(&self, k: usize) -> OutView<'_> {
+        let r = k * self.p..(k + 1) * self.p;
+        OutView {
+            mean: &self.mean[r.clone()],
+            var: &self.var[r.clone()],
+            prior: &self.prior[r.clone()],
+            local: &self.local[r],
+        }
+    }
+
+    /// Whether the flat arrays have the shape of experts of `p` entries (at least one).
+    fn well_formed(&self, p: usize) -> bool {
+        let n = self.mean.len();
+        self.p == p
+            && p > 0
+            && n > 0
+            && n.is_multiple_of(p)
+            && [&self.var, &self.prior, &self.local, &self.signal]
+                .iter()
+                .all(|v| v.len() == n)
+    }
+}
+
+/// One expert's outputs at a query (slices of a [`ShardOutputs`] or of an [`ExpertOut`]).
+#[derive(Clone, Copy)]
+struct OutView<'a> {
+    mean: &'a [f64],
+    var: &'a [f64],
+    prior: &'a [f64],
+    local: &'a [f64],
+}
+
+impl ExpertOut {
+    fn view(&self) -> OutView<'_> {
+        OutView {
+            mean: &self.mean,
+            var: &self.var,
+            prior: &self.prior,
+            local: &self.local,
+        }
+    }
+}
+
+/// Floors latent variances at [`MIN_REL_VARIANCE`] of the prior; the number floored.
+fn floor_variances(var: &mut [f64], prior: &[f64]) -> usize {
+    let mut n_floored = 0;
+    for (v, pr) in var.iter_mut().zip(prior) {
+        let floor = MIN_REL_VARIANCE * pr;
+        if *v < floor {
+            n_floored += 1;
+            *v = floor;
+        }
+    }
+    n_floored
 }
 
 /// Expert `k`'s output at the scaled query `q`, latent variances floored at
@@ -349,14 +413,7 @@ fn predict_floored(k: usize, e: &Expert, q: &[f64], p: usize) -> Result<(ExpertO
     let mut out = e
         .predict(q, p, true)
         .map_err(|source| FrameworkError::Gp { expert: k, source })?;
-    let mut n_floored = 0;
-    for (v, pr) in out.var.iter_mut().zip(&out.prior) {
-        let floor = MIN_REL_VARIANCE * pr;
-        if *v < floor {
-            n_floored += 1;
-            *v = floor;
-        }
-    }
+    let n_floored = floor_variances(&mut out.var, &out.prior);
     Ok((out, n_floored))
 }
 
@@ -451,18 +508,51 @@ impl Library {
         let q = self.task_scaler.apply(q_star);
         let p = self.theta_len();
         let (experts, _) = self.committee(opts.rule)?;
+        let n = experts.len() * p;
         let mut sh = ShardOutputs {
             offset,
-            outs: Vec::with_capacity(experts.len()),
+            p,
+            mean: vec![0.0; n],
+            var: vec![0.0; n],
+            prior: vec![0.0; n],
+            local: vec![0.0; n],
+            signal: vec![0.0; n],
             n_floored: 0,
             nearest: Vec::new(),
             noise: Vec::new(),
             informative: self.informative_entries(experts.first()),
         };
-        for (j, e) in experts.iter().enumerate() {
-            let (out, n) = predict_floored(offset + j, e, &q, p)?;
-            sh.n_floored += n;
-            sh.outs.push(out);
+        // In parallel over the experts, each writing its own rows: identical for any thread
+        // count; the first failing expert's error.
+        let results: Vec<std::result::Result<usize, mp_gp::GpError>> = sh
+            .mean
+            .par_chunks_mut(p)
+            .zip(sh.var.par_chunks_mut(p))
+            .zip(sh.prior.par_chunks_mut(p))
+            .zip(sh.local.par_chunks_mut(p))
+            .zip(sh.signal.par_chunks_mut(p))
+            .zip(experts.par_iter())
+            .with_min_len(EXPERTS_PER_TASK)
+            .map(|(((((mean, var), prior), local), signal), e)| {
+                e.predict_into(
+                    &q,
+                    true,
+                    OutMut {
+                        mean,
+                        var,
+                        prior,
+                        local,
+                        signal,
+                    },
+                )?;
+                Ok(floor_variances(var, prior))
+            })
+            .collect();
+        for (j, r) in results.into_iter().enumerate() {
+            sh.n_floored += r.map_err(|source| FrameworkError::Gp {
+                expert: offset + j,
+                source,
+            })?;
         }
         if !self.frames.product.is_empty() {
             sh.noise = experts.iter().map(|e| noise_of(e, p)).collect();
@@ -499,38 +589,26 @@ impl Library {
         let comm = self.committee(opts.rule)?.1;
         let mut at = 0;
         for (i, part) in parts.iter().enumerate() {
-            if part.offset != at
-                || part.outs.is_empty()
-                || part
-                    .outs
-                    .iter()
-                    .any(|o| o.mean.len() != p || o.var.len() != p)
-            {
+            if part.offset != at || !part.well_formed(p) {
                 return Err(FrameworkError::Staging {
                     reason: format!(
                         "prediction part {i} holds experts from {} ({} of them), expected them from {at} with {p} Θ entries",
                         part.offset,
-                        part.outs.len()
+                        part.n_experts()
                     ),
                 });
             }
-            at += part.outs.len();
+            at += part.n_experts();
         }
         let Some(first) = parts.first() else {
             return Err(FrameworkError::Staging {
                 reason: "a prediction from no shards".into(),
             });
         };
-        let flat = |part: &ShardOutputs| -> (Vec<f64>, Vec<f64>) {
-            let mut mean = Vec::with_capacity(part.outs.len() * p);
-            let mut var = Vec::with_capacity(part.outs.len() * p);
-            for o in &part.outs {
-                mean.extend_from_slice(&o.mean);
-                var.extend_from_slice(&o.var);
-            }
-            (mean, var)
-        };
-        let flats: Vec<(Vec<f64>, Vec<f64>)> = parts.iter().map(flat).collect();
+        let flats: Vec<(&[f64], &[f64])> = parts
+            .iter()
+            .map(|part| (part.mean.as_slice(), part.var.as_slice()))
+            .collect();
         let comm_pred = comm
             .map(|e| predict_floored(COMMUNICATION_EXPERT, e, &q, p))
             .transpose()?;
@@ -539,7 +617,7 @@ impl Library {
             n_variance_floored += n;
             o
         });
-        let prior_var = first.outs[0].prior.clone();
+        let prior_var = first.prior[..p].to_vec();
         let bcm = Bcm::new(BcmParams::new(opts.rule).parallel(false))?;
         let prior = Prior::zero_mean(&prior_var);
         let comm_mv = comm_pred
@@ -565,7 +643,10 @@ impl Library {
                 fused.with_weights(weights)?
             }
         };
-        let outs: Vec<&ExpertOut> = parts.iter().flat_map(|s| &s.outs).collect();
+        let outs: Vec<OutView<'_>> = parts
+            .iter()
+            .flat_map(|s| (0..s.n_experts()).map(move |k| s.view(k)))
+            .collect();
         let trend = self.trend_at(&q);
         add_trend(trend.as_deref(), &mut fusion.mean);
         let with_trend = |z: &[f64]| -> Vec<f64> {
@@ -587,29 +668,29 @@ impl Library {
         let trajectory =
             self.retrieve_theta(&gmm, &theta, &times, task.as_ref(), origin.as_deref())?;
         let informative = &first.informative;
-        let gain = |o: &ExpertOut| -> f64 {
+        let gain = |o: OutView<'_>| -> f64 {
             informative
                 .iter()
                 .map(|&e| (1.0 / o.var[e] - 1.0 / o.prior[e]).max(0.0))
                 .sum()
         };
-        let total_gain: f64 =
-            outs.iter().map(|o| gain(o)).sum::<f64>() + comm_pred.as_ref().map_or(0.0, gain);
+        let total_gain: f64 = outs.iter().map(|&o| gain(o)).sum::<f64>()
+            + comm_pred.as_ref().map_or(0.0, |o| gain(o.view()));
         let mean_over = |v: &mut dyn Iterator<Item = f64>| {
             let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
             s / n.max(1) as f64
         };
-        let describe = |o: &ExpertOut, kind: ExpertKind, coefficient: f64, weight: f64| {
+        let describe = |o: OutView<'_>, kind: ExpertKind, coefficient: f64, weight: f64| {
             let v = o.var.iter().sum::<f64>() / p as f64;
             let ratio = mean_over(&mut informative.iter().map(|&e| o.var[e] / o.prior[e]));
             let local = mean_over(&mut informative.iter().map(|&e| 1.0 - o.local[e]));
             let g = gain(o);
             ExpertPrediction {
                 kind,
-                theta: s.invert(&with_trend(&o.mean)),
+                theta: s.invert(&with_trend(o.mean)),
                 latent_variance: v,
-                latent_variances: o.var.clone(),
-                prior_variances: o.prior.clone(),
+                latent_variances: o.var.to_vec(),
+                prior_variances: o.prior.to_vec(),
                 variance_ratio: ratio,
                 variance_reduction: 1.0 - ratio,
                 local_reduction: local,
@@ -629,8 +710,9 @@ impl Library {
             ExpertKind::Dataset
         };
         let experts_out: Vec<ExpertPrediction> = outs
-            .iter()
+            .par_iter()
             .enumerate()
+            .with_min_len(EXPERTS_PER_TASK)
             .map(|(k, &o)| {
                 let c = fusion.weights[k * p..(k + 1) * p].iter().sum::<f64>() / p as f64;
                 describe(o, kind, c, fusion.expert_weight[k])
@@ -640,7 +722,7 @@ impl Library {
         let base_coefficient = fusion.base_weight.iter().sum::<f64>() / p as f64;
         let communication = comm_pred.as_ref().map(|o| {
             describe(
-                o,
+                o.view(),
                 ExpertKind::Communication,
                 base_coefficient,
                 base_coefficient,

@@ -37,7 +37,7 @@ impl Library {
     ///
     /// # Errors
     /// [`FrameworkError::InvalidParam`] unless `1 ≤ n ≤ M`.
-    pub fn into_shards(self, n: usize) -> Result<Vec<Library>> {
+    pub fn into_shards(mut self, n: usize) -> Result<Vec<Library>> {
         let m = self.experts.len();
         if n == 0 || n > m {
             return Err(FrameworkError::InvalidParam {
@@ -46,23 +46,43 @@ impl Library {
                 reason: "between 1 and the number of experts",
             });
         }
+        // The experts are moved, not copied: only what is library-wide is cloned per shard.
+        let mut experts = std::mem::take(&mut self.experts).into_iter();
+        let mut augmented = self
+            .communication
+            .as_mut()
+            .map(|c| std::mem::take(&mut c.augmented).into_iter());
         let mut shards = Vec::with_capacity(n);
         let mut start = 0;
         for i in 0..n {
             let len = m / n + usize::from(i < m % n);
-            shards.push(self.shard(start, start + len));
+            let mut s = self.shard(start, start + len);
+            s.experts = experts.by_ref().take(len).collect();
+            if let (Some(c), Some(a)) = (s.communication.as_mut(), augmented.as_mut()) {
+                c.augmented = a.by_ref().take(len).collect();
+            }
+            shards.push(s);
             start += len;
         }
         Ok(shards)
     }
 
-    /// The shard of experts `lo..hi` (dataset indices in its report made local).
-    fn shard(&self, lo: usize, hi: usize) -> Library {
-        let mut s = self.clone();
-        s.experts = self.experts[lo..hi].to_vec();
-        if let Some(c) = s.communication.as_mut() {
-            c.augmented = c.augmented[lo..hi].to_vec();
+    /// The library with its first expert only (and its augmented expert): everything
+    /// library-wide, for a machine that fuses other shards' outputs
+    /// ([`Library::predict_from`]) without holding their experts.
+    pub fn head(&self) -> Library {
+        let mut s = self.shard(0, 1.min(self.experts.len()));
+        s.experts = self.experts.first().cloned().into_iter().collect();
+        if let (Some(c), Some(d)) = (s.communication.as_mut(), self.communication.as_ref()) {
+            c.augmented = d.augmented.first().cloned().into_iter().collect();
         }
+        s
+    }
+
+    /// Everything but the experts of the shard of experts `lo..hi` (dataset indices in its
+    /// report made local).
+    fn shard(&self, lo: usize, hi: usize) -> Library {
+        let mut s = self.clone_without_experts();
         let r = &mut s.report;
         r.gmm_iters = self.report.gmm_iters[lo..hi].to_vec();
         r.log_marginal_likelihood = self.report.log_marginal_likelihood[lo..hi].to_vec();
@@ -75,6 +95,38 @@ impl Library {
             .map(|&(d, j)| (d - lo, j))
             .collect();
         s
+    }
+}
+
+impl Library {
+    /// A copy of everything library-wide, without experts (nor augmented experts).
+    fn clone_without_experts(&self) -> Library {
+        Library {
+            params: self.params.clone(),
+            dims: self.dims,
+            codec: self.codec,
+            standardisation: self.standardisation.clone(),
+            task_scaler: self.task_scaler.clone(),
+            frames: self.frames.clone(),
+            time_range: self.time_range,
+            partition: self.partition.clone(),
+            experts: Vec::new(),
+            length_scale_bounds: self.length_scale_bounds.clone(),
+            prior_variance: self.prior_variance,
+            shared: self.shared.clone(),
+            communication: self.communication.as_ref().map(|c| Communication {
+                gp: c.gp.clone(),
+                augmented: Vec::new(),
+                members: c.members.clone(),
+                x: c.x.clone(),
+                y: c.y.clone(),
+            }),
+            report: self.report.clone(),
+            trend: self.trend.clone(),
+            timing: self.timing.clone(),
+            residual: self.residual.clone(),
+            blend: self.blend.clone(),
+        }
     }
 }
 

@@ -47,6 +47,6 @@ mod tests;
 pub use error::{DataKind, GpError, Hyperparameter};
 pub use kernel::{Hyperparameters, Kernel};
 pub use lml::log_marginal_likelihood_and_gradient;
-pub use model::{FitReport, Gp, Prediction, PredictiveCovariance};
+pub use model::{FitReport, Gp, OutputPrediction, Prediction, PredictiveCovariance};
 pub use params::{Basis, DEFAULT_BOUNDS, GpParams, Tuning, pooled_standardization};
 pub use scaling::{OutputScaling, Scaling};

@@ -57,6 +57,18 @@ pub struct Prediction {
     pub clipped: bool,
 }
 
+/// One output's prediction at one query ([`Gp::predict_output`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
+pub struct OutputPrediction {
+    /// Predictive mean, original units.
+    pub mean: f64,
+    /// Latent variance, scaled units ([`Prediction::latent_variance`]).
+    pub latent_variance: f64,
+    /// Prior variance `k(x, x)` at the query ([`Gp::prior_variance_at`]).
+    pub prior_variance: f64,
+}
+
 /// Joint prediction at a batch of m query points.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[non_exhaustive]
@@ -541,6 +553,55 @@ impl Gp {
         check_finite_output(&p.mean, &p.variance)?;
         check_finite_output(&p.mean, &p.noisy_variance)?;
         Ok(p)
+    }
+
+    /// [`Gp::predict`] of output column `c` only, with the scratch buffer `buf` (resized to
+    /// `n`) instead of allocations: the same mean, latent variance and prior variance
+    /// ([`Gp::prior_variance_at`]), bit for bit, and the same checks. For many small GPs
+    /// predicted at one query (a committee's per-entry experts).
+    ///
+    /// # Errors
+    /// As [`Gp::predict`]; [`GpError::DimensionMismatch`] for `c` outside the outputs.
+    pub fn predict_output(
+        &self,
+        x_star: &[f64],
+        c: usize,
+        buf: &mut Vec<f64>,
+    ) -> Result<OutputPrediction, GpError> {
+        self.check_query(x_star)?;
+        if c >= self.n_outputs() {
+            return Err(GpError::DimensionMismatch {
+                what: "output column",
+                expected: self.n_outputs(),
+                found: c,
+            });
+        }
+        let n = self.n_samples();
+        buf.clear();
+        buf.resize(n, 0.0);
+        self.cross_covariance(x_star, buf);
+        let m: f64 = self
+            .alpha
+            .column(c)
+            .iter()
+            .zip(buf.iter())
+            .map(|(a, k)| a * k)
+            .sum();
+        let mean = self.scaling.mean[c] + self.scaling.scale[c] * m;
+        lml::forward_substitute(self.chol.as_slice(), n, buf);
+        let prior = self.prior_at(x_star);
+        let raw = prior - buf.iter().map(|v| v * v).sum::<f64>();
+        check_finite_output(&[mean], &[raw])?;
+        let latent = raw.max(0.0);
+        let noise = self.hyperparameters.noise_variance;
+        let s2 = self.scaling.scale[c] * self.scaling.scale[c];
+        check_finite_output(&[mean], &[latent * s2, (latent + noise) * s2])?;
+        check_finite_output(&[], &[prior])?;
+        Ok(OutputPrediction {
+            mean,
+            latent_variance: latent,
+            prior_variance: prior,
+        })
     }
 
     fn scaled_mean_to_original(&self, k: &[f64]) -> Vec<f64> {

@@ -20,6 +20,7 @@
 mod convert;
 mod distributed;
 mod errors;
+mod evaluate;
 mod gmm;
 mod gp;
 mod library;
@@ -53,6 +54,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(distributed::plan_arrays, m)?)?;
     m.add_function(wrap_pyfunction!(distributed::rigid_mask, m)?)?;
     m.add_function(wrap_pyfunction!(distributed::outputs, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate::evaluate, m)?)?;
     m.add_class::<tpgmm::NativeTpGmm>()?;
     m.add_class::<yumi::NativeYumi>()?;
     m.add_function(wrap_pyfunction!(gmm::gmm_fit, m)?)?;

@@ -64,7 +64,7 @@ fn datasets_of(datasets: &[(String, PyDemos<'_>)]) -> Vec<Dataset> {
 }
 
 /// The fusion rule named `name`.
-fn rule_of(name: &str) -> Result<FusionRule, mpfuse::MpfuseError> {
+pub(crate) fn rule_of(name: &str) -> Result<FusionRule, mpfuse::MpfuseError> {
     FusionRule::ALL
         .into_iter()
         .find(|r| r.name() == name)
@@ -607,6 +607,15 @@ impl NativeLibrary {
         run(py, Context::ModelFile, || {
             Ok(NativeLibrary {
                 model: mpfuse::io::load_model(&path)?,
+            })
+        })
+    }
+
+    /// The library with its first expert only (what fuses other shards' outputs).
+    fn head(&self, py: Python<'_>) -> PyResult<NativeLibrary> {
+        run(py, Context::Input, || {
+            Ok(NativeLibrary {
+                model: self.model.head()?,
             })
         })
     }

@@ -186,3 +186,13 @@ def test_messages_of_the_wrong_kind_are_typed_errors():
         mpfuse._native.NativeTrainPlan(b"junk")
     with pytest.raises(mpfuse.InputError, match="CRC"):
         mpfuse._native.NativeTrainPlan(params[:-1] + bytes([params[-1] ^ 1]))
+
+
+def test_evaluation_folds_as_dask_tasks_are_the_local_evaluation(client, example_manifest):
+    local = mpfuse.evaluate(example_manifest, 3, seed=2, fusion=["bcm", "rbcm"])
+    dist = mpd.evaluate(client, example_manifest, 3, seed=2, fusion=["bcm", "rbcm"])
+    assert dist == local
+    assert len(local["folds"]) == sum(mpfuse.Library.from_manifest(example_manifest).n_demos)
+    assert [s["method"] for s in local["summary"]][:2] == ["bcm", "rbcm"]
+    with pytest.raises(mpfuse.InputError, match="folds"):
+        mpd.evaluate(client, example_manifest, 3, folds="everything")

@@ -439,7 +439,7 @@ fn invalid(reason: String) -> MpfuseError {
 }
 
 /// How one method did on one held-out demonstration.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 #[serde(tag = "status", rename_all = "snake_case")]
 pub enum Outcome {
     /// Scored.
@@ -469,7 +469,7 @@ pub enum Outcome {
 }
 
 /// One method's result on one held-out demonstration.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct MethodScore {
     /// `"bcm"`, …, `"expert:<name>"`, `"tpgmm"`.
     pub method: String,
@@ -482,13 +482,13 @@ pub struct MethodScore {
     pub trajectory: Option<Vec<Vec<f64>>>,
     /// For a fusion rule: each expert's part in the prediction (the paper's Fig. 6 view), in the
     /// fold library's expert order; empty for single experts and TP-GMM.
-    #[serde(skip_serializing_if = "Vec::is_empty")]
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub committee: Vec<CommitteeMember>,
 }
 
 /// One expert's part in a committee prediction (see
 /// [`ExpertPrediction`](mp_framework::ExpertPrediction)).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 #[non_exhaustive]
 pub struct CommitteeMember {
     /// The expert's dataset.
@@ -502,7 +502,7 @@ pub struct CommitteeMember {
 }
 
 /// A held-out demonstration and every method's result on it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct HeldOut {
     /// Its dataset's name.
     pub dataset: String,
@@ -538,7 +538,7 @@ impl HeldOut {
 }
 
 /// An expert left out of a fold.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct DroppedExpert {
     /// The dataset.
     pub dataset: String,
@@ -547,7 +547,7 @@ pub struct DroppedExpert {
 }
 
 /// One fold: what it held out, what it trained, and the held-out demonstrations' results.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Fold {
     /// Fold index (0-based, in dataset then demonstration order).
     pub index: usize,
@@ -887,6 +887,7 @@ pub fn average_demonstration(
 }
 
 /// One fold's plan: what it holds out and which demonstrations train it.
+#[derive(Debug, Clone, PartialEq)]
 struct Plan {
     /// Held-out dataset and, for demo folds, demonstration.
     dataset: usize,
@@ -934,86 +935,17 @@ pub fn evaluate(
     opts: &EvaluateOptions,
     progress: Option<&(dyn Fn(usize, usize) + Sync)>,
 ) -> Result<Evaluation> {
-    opts.library.validate()?;
-    if data.datasets.is_empty() || data.n_demos() == 0 {
-        return Err(invalid("the library has no demonstrations".into()));
-    }
-    for (i, n) in data.names.iter().enumerate() {
-        if data.names[..i].contains(n) {
-            return Err(invalid(format!("duplicate dataset name `{n}`")));
-        }
-    }
-    let rules = opts.resolved_rules();
-    for (i, r) in rules.iter().enumerate() {
-        if rules[..i].contains(r) {
-            return Err(invalid(format!("rule `{}` given twice", rule_name(*r))));
-        }
-    }
-    let use_tpgmm = match opts.tpgmm {
-        TpGmmMode::Off => false,
-        TpGmmMode::Auto => data.has_frames(),
-        TpGmmMode::On if data.has_frames() => true,
-        TpGmmMode::On => return Err(EvaluateError::NoFrames.into()),
-    };
-    if rules.is_empty() && !opts.experts && !use_tpgmm && !opts.baselines && !opts.promp {
-        return Err(EvaluateError::NoMethods.into());
-    }
-    let mut notes = Vec::new();
-    let mut library = opts.library.clone();
-    library.seed = opts.seed;
-    library.n_threads = 0;
-    if library.task_frame.is_none() {
-        library.task_frame.clone_from(&data.task_frame);
-    }
-    let per_fold_communication =
-        rules.contains(&FusionRule::Grbcm) && library.communication.is_none();
-    if let Some(c) = library.communication.as_mut() {
-        c.seed = opts.seed;
-    }
-    if per_fold_communication {
-        notes.push(format!(
-            "grbcm: a communication expert of half the fold's demonstrations (at most {MAX_COMMUNICATION_DEMOS}) is trained in every fold"
-        ));
-    }
-    if opts.tpgmm == TpGmmMode::Auto && !use_tpgmm {
-        notes.push("tpgmm: not run, the demonstrations have no frames".into());
-    }
-    let plans = plan(data, opts.folds)?;
-    let mut methods: Vec<String> = rules.iter().map(|r| rule_name(*r).to_string()).collect();
-    if opts.experts {
-        methods.extend(data.names.iter().map(|n| expert_method(n)));
-    }
-    if use_tpgmm {
-        methods.push(TPGMM.into());
-    }
-    if opts.promp {
-        methods.push(PROMP.into());
-    }
-    if opts.baselines {
-        methods.push(AVERAGE.into());
-        methods.push(AVERAGE_OFFSET.into());
-    }
-    let mut tp_params = opts.tpgmm_params.clone();
-    tp_params.seed = opts.seed;
-    let ctx = Ctx {
-        data,
-        opts,
-        rules: &rules,
-        library: &library,
-        per_fold_communication,
-        tp_params: use_tpgmm.then_some(&tp_params),
-    };
-    let total = plans.len();
+    let plan = EvalPlan::new(data, opts)?;
+    let total = plan.n_folds();
     let done = AtomicUsize::new(0);
     if let Some(p) = progress {
         p(0, total);
     }
     let run = || -> Vec<Fold> {
-        plans
-            .par_iter()
-            .enumerate()
-            .map(|(index, plan)| {
-                let fold = ctx.run_fold(index, plan);
+        (0..total)
+            .into_par_iter()
+            .map(|index| {
+                let fold = plan.fold(data, opts, index);
                 let n = done.fetch_add(1, Ordering::SeqCst) + 1;
                 if let Some(p) = progress {
                     p(n, total);
@@ -1034,41 +966,191 @@ pub fn evaluate(
             })?
             .install(run)
     };
-    let mut dropped: Vec<String> = Vec::new();
-    for f in &folds {
-        for d in &f.dropped {
-            if !dropped.contains(&d.dataset) {
-                dropped.push(d.dataset.clone());
+    plan.assemble(data, opts, folds)
+}
+
+/// What [`evaluate`] decided before running any fold: the checked options, the methods, the
+/// folds. [`EvalPlan::fold`] runs one fold (anywhere: a distributed engine runs them as
+/// tasks, each on the same data and options) and [`EvalPlan::assemble`] puts the folds, in
+/// any completion order, into the [`Evaluation`] that [`evaluate`] returns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvalPlan {
+    rules: Vec<FusionRule>,
+    library: LibraryParams,
+    per_fold_communication: bool,
+    tp_params: Option<TpGmmParams>,
+    plans: Vec<Plan>,
+    methods: Vec<String>,
+    notes: Vec<String>,
+}
+
+impl EvalPlan {
+    /// The plan of [`evaluate`] for `data` with `opts`.
+    ///
+    /// # Errors
+    /// As [`evaluate`], for everything that is wrong before a fold runs.
+    pub fn new(data: &EvalData, opts: &EvaluateOptions) -> Result<Self> {
+        opts.library.validate()?;
+        if data.datasets.is_empty() || data.n_demos() == 0 {
+            return Err(invalid("the library has no demonstrations".into()));
+        }
+        for (i, n) in data.names.iter().enumerate() {
+            if data.names[..i].contains(n) {
+                return Err(invalid(format!("duplicate dataset name `{n}`")));
             }
         }
+        let rules = opts.resolved_rules();
+        for (i, r) in rules.iter().enumerate() {
+            if rules[..i].contains(r) {
+                return Err(invalid(format!("rule `{}` given twice", rule_name(*r))));
+            }
+        }
+        let use_tpgmm = match opts.tpgmm {
+            TpGmmMode::Off => false,
+            TpGmmMode::Auto => data.has_frames(),
+            TpGmmMode::On if data.has_frames() => true,
+            TpGmmMode::On => return Err(EvaluateError::NoFrames.into()),
+        };
+        if rules.is_empty() && !opts.experts && !use_tpgmm && !opts.baselines && !opts.promp {
+            return Err(EvaluateError::NoMethods.into());
+        }
+        let mut notes = Vec::new();
+        let mut library = opts.library.clone();
+        library.seed = opts.seed;
+        library.n_threads = 0;
+        if library.task_frame.is_none() {
+            library.task_frame.clone_from(&data.task_frame);
+        }
+        let per_fold_communication =
+            rules.contains(&FusionRule::Grbcm) && library.communication.is_none();
+        if let Some(c) = library.communication.as_mut() {
+            c.seed = opts.seed;
+        }
+        if per_fold_communication {
+            notes.push(format!(
+                "grbcm: a communication expert of half the fold's demonstrations (at most {MAX_COMMUNICATION_DEMOS}) is trained in every fold"
+            ));
+        }
+        if opts.tpgmm == TpGmmMode::Auto && !use_tpgmm {
+            notes.push("tpgmm: not run, the demonstrations have no frames".into());
+        }
+        let plans = plan(data, opts.folds)?;
+        let mut methods: Vec<String> = rules.iter().map(|r| rule_name(*r).to_string()).collect();
+        if opts.experts {
+            methods.extend(data.names.iter().map(|n| expert_method(n)));
+        }
+        if use_tpgmm {
+            methods.push(TPGMM.into());
+        }
+        if opts.promp {
+            methods.push(PROMP.into());
+        }
+        if opts.baselines {
+            methods.push(AVERAGE.into());
+            methods.push(AVERAGE_OFFSET.into());
+        }
+        let mut tp_params = opts.tpgmm_params.clone();
+        tp_params.seed = opts.seed;
+        Ok(Self {
+            rules,
+            library,
+            per_fold_communication,
+            tp_params: use_tpgmm.then_some(tp_params),
+            plans,
+            methods,
+            notes,
+        })
     }
-    for d in dropped {
-        let n = folds
-            .iter()
-            .filter(|f| f.dropped.iter().any(|x| x.dataset == d))
-            .count();
-        notes.push(format!(
-            "expert:{d}: dropped from {n} fold(s), its dataset kept fewer than 2 demonstrations"
-        ));
+
+    /// Number of folds.
+    pub fn n_folds(&self) -> usize {
+        self.plans.len()
     }
-    let summary = methods.iter().map(|m| summarise(m, &folds)).collect();
-    Ok(Evaluation {
-        name: data.name.clone(),
-        folds_kind: opts.folds,
-        datasets: data.names.clone(),
-        columns: data.columns.iter().skip(1).cloned().collect(),
-        task_names: data.task_names.clone(),
-        methods,
-        seed: opts.seed,
-        n_components: opts
-            .library
-            .select_k
-            .is_none()
-            .then_some(opts.library.n_components),
-        notes,
-        folds,
-        summary,
-    })
+
+    /// Fold `index` (`< n_folds`) on `data` with `opts` (those of [`EvalPlan::new`]); a fold
+    /// out of range is a fold that records the error.
+    pub fn fold(&self, data: &EvalData, opts: &EvaluateOptions, index: usize) -> Fold {
+        let ctx = Ctx {
+            data,
+            opts,
+            rules: &self.rules,
+            library: &self.library,
+            per_fold_communication: self.per_fold_communication,
+            tp_params: self.tp_params.as_ref(),
+        };
+        match self.plans.get(index) {
+            Some(plan) => ctx.run_fold(index, plan),
+            None => Fold {
+                index,
+                dataset: String::new(),
+                demo: None,
+                experts: Vec::new(),
+                dropped: Vec::new(),
+                n_components: None,
+                training_error: Some(format!(
+                    "fold {index} of a plan of {} folds",
+                    self.plans.len()
+                )),
+                held_out: Vec::new(),
+            },
+        }
+    }
+
+    /// The [`Evaluation`] of every fold, given in any order.
+    ///
+    /// # Errors
+    /// [`EvaluateError::Invalid`] unless `folds` holds each fold of the plan exactly once.
+    pub fn assemble(
+        self,
+        data: &EvalData,
+        opts: &EvaluateOptions,
+        mut folds: Vec<Fold>,
+    ) -> Result<Evaluation> {
+        folds.sort_by_key(|f| f.index);
+        if folds.len() != self.plans.len() || folds.iter().enumerate().any(|(i, f)| f.index != i) {
+            return Err(invalid(format!(
+                "{} folds for a plan of {} (each exactly once)",
+                folds.len(),
+                self.plans.len()
+            )));
+        }
+        let mut notes = self.notes;
+        let mut dropped: Vec<String> = Vec::new();
+        for f in &folds {
+            for d in &f.dropped {
+                if !dropped.contains(&d.dataset) {
+                    dropped.push(d.dataset.clone());
+                }
+            }
+        }
+        for d in dropped {
+            let n = folds
+                .iter()
+                .filter(|f| f.dropped.iter().any(|x| x.dataset == d))
+                .count();
+            notes.push(format!(
+                "expert:{d}: dropped from {n} fold(s), its dataset kept fewer than 2 demonstrations"
+            ));
+        }
+        let summary = self.methods.iter().map(|m| summarise(m, &folds)).collect();
+        Ok(Evaluation {
+            name: data.name.clone(),
+            folds_kind: opts.folds,
+            datasets: data.names.clone(),
+            columns: data.columns.iter().skip(1).cloned().collect(),
+            task_names: data.task_names.clone(),
+            methods: self.methods,
+            seed: opts.seed,
+            n_components: opts
+                .library
+                .select_k
+                .is_none()
+                .then_some(opts.library.n_components),
+            notes,
+            folds,
+            summary,
+        })
+    }
 }
 
 /// The folds of `data`, checked to be trainable.

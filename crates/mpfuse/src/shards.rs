@@ -41,6 +41,19 @@ impl LibraryModel {
     }
 }
 
+impl LibraryModel {
+    /// The model with its first expert only ([`mp_framework::Library::head`]): what a machine
+    /// that fuses the shards' outputs ([`crate::distributed::ShardedHead`]) needs of shard 0.
+    pub fn head(&self) -> Result<LibraryModel> {
+        let meta = LibraryMeta {
+            datasets: self.meta.datasets.iter().take(1).cloned().collect(),
+            n_demos: self.meta.n_demos.iter().take(1).copied().collect(),
+            ..self.meta.clone()
+        };
+        LibraryModel::with_meta(meta, self.library.head())
+    }
+}
+
 /// Shard models that predict as one library.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ShardedModel {

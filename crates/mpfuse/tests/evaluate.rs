@@ -353,3 +353,32 @@ fn the_example_manifest_runs_tpgmm_on_its_frames_and_writes_csv() {
     assert_eq!(json["folds"][0]["held_out"][0]["scores"][0]["status"], "ok");
     assert!(json["summary"][0]["rms"]["median"].is_f64());
 }
+
+#[test]
+fn folds_run_apart_and_assembled_in_any_order_are_the_evaluation() {
+    let d = data(3, 3);
+    let o = opts();
+    let whole = evaluate(&d, &o, None).unwrap();
+    let plan = mpfuse::evaluate::EvalPlan::new(&d, &o).unwrap();
+    assert_eq!(plan.n_folds(), 9);
+    // Each fold as a distributed engine ships it (JSON), in reverse order.
+    let folds: Vec<mpfuse::evaluate::Fold> = (0..plan.n_folds())
+        .rev()
+        .map(|i| {
+            let text = serde_json::to_string(&plan.fold(&d, &o, i)).unwrap();
+            serde_json::from_str(&text).unwrap()
+        })
+        .collect();
+    let joined = plan.clone().assemble(&d, &o, folds.clone()).unwrap();
+    assert_eq!(
+        serde_json::to_string(&joined).unwrap(),
+        serde_json::to_string(&whole).unwrap()
+    );
+    // A fold missing or given twice is an error, not another evaluation.
+    let mut short = folds.clone();
+    short.pop();
+    assert!(plan.clone().assemble(&d, &o, short).is_err());
+    let mut twice = folds;
+    twice[0] = twice[1].clone();
+    assert!(plan.assemble(&d, &o, twice).is_err());
+}

@@ -164,7 +164,9 @@ fn out_of_step_parts_are_typed_errors() {
     assert!(staging(
         TrainPlan::new(&params).step(&[b.clone(), a.clone()])
     ));
-    assert!(staging(TrainPlan::new(&params).step(std::slice::from_ref(&b))));
+    assert!(staging(
+        TrainPlan::new(&params).step(std::slice::from_ref(&b))
+    ));
     assert!(staging(TrainPlan::new(&params).step(&[])));
     let mut plan = TrainPlan::new(&params);
     let PlanStep::Apply(d) = plan.step(&[a.clone(), b.clone()]).unwrap() else {

@@ -275,3 +275,23 @@ fn loo_residuals_match_refitting_without_each_sample() {
         }
     }
 }
+
+#[test]
+fn one_output_without_allocation_is_predict_bit_for_bit() {
+    let (x, y) = toy(9, 2, 2);
+    let gp = standardized_gp(Kernel::SquaredExponential, hyp(2), &x, &y);
+    let mut buf = Vec::new();
+    for q in [[0.0, 0.0], [0.3, -0.2], [5.0, 5.0]] {
+        let p = gp.predict(&q).unwrap();
+        let prior = gp.prior_variance_at(&q).unwrap();
+        for c in 0..2 {
+            let o = gp.predict_output(&q, c, &mut buf).unwrap();
+            assert_eq!(o.mean.to_bits(), p.mean[c].to_bits());
+            assert_eq!(o.latent_variance.to_bits(), p.latent_variance.to_bits());
+            assert_eq!(o.prior_variance.to_bits(), prior.to_bits());
+        }
+    }
+    assert!(gp.predict_output(&[0.0, 0.0], 2, &mut buf).is_err());
+    assert!(gp.predict_output(&[0.0], 0, &mut buf).is_err());
+    assert!(gp.predict_output(&[f64::NAN, 0.0], 0, &mut buf).is_err());
+}

@@ -33,6 +33,7 @@ from .library import (
     NearestDataset,
     Prediction,
     ShardedLibrary,
+    evaluate,
 )
 from .mixture import ConvergenceWarning, GaussianMixture, NotFittedError
 from .tpgmm import Reproduction, TpGmm
@@ -66,4 +67,5 @@ __all__ = [
     "TpGmm",
     "Yumi",
     "__version__",
+    "evaluate",
 ]

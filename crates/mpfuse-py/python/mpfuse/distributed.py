@@ -26,6 +26,7 @@ that fails on a worker, a message that is not what a stage expects), never a han
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any, Callable, Mapping, Optional, Sequence, Union
 
@@ -38,11 +39,12 @@ from .library import (
     ShardedLibrary,
     _as_dataset,
     _Committee,
+    _evaluate_args,
     _opt_int,
     _task_frame_json,
 )
 
-__all__ = ["DistributedLibrary", "train"]
+__all__ = ["DistributedLibrary", "evaluate", "train"]
 
 
 def _require_distributed() -> Any:
@@ -96,6 +98,14 @@ def _outputs(
     return bytes(_native.outputs(shard._lib, offset, tasks, fusion, steps, band, times))
 
 
+def _folds(path: str, head: tuple, kw: dict, indices: list) -> list:
+    return _native.evaluate(path, *head, **kw, mode="folds", indices=indices)
+
+
+def _head(shard: Library) -> Library:
+    return Library(shard._lib.head())
+
+
 def _save(shard: Library, path: str) -> str:
     shard.save(path)
     return path
@@ -106,10 +116,16 @@ def _sizes(n_datasets: int, n_shards: int) -> list[int]:
     return [n_datasets // n_shards + (1 if i < n_datasets % n_shards else 0) for i in range(n_shards)]
 
 
+#: Datasets per shard at most when :func:`train` chooses the number of shards: a shard must
+#: pickle (Dask moves and spills it) and a model file holds at most 256 MiB, ~10,000 experts.
+MAX_SHARD_DATASETS = 5000
+
+
 def _n_shards(client: Any, n_shards: Optional[int], n_datasets: int) -> int:
     if n_shards is None:
         workers = len(client.scheduler_info().get("workers", {}))
-        n_shards = max(1, min(workers, n_datasets))
+        n_shards = max(1, workers, -(-n_datasets // MAX_SHARD_DATASETS))
+        n_shards = min(n_shards, n_datasets)
     if isinstance(n_shards, bool) or not isinstance(n_shards, (int, np.integer)):
         raise _native.InputError(f"n_shards must be None or an integer, got {n_shards!r}")
     if not 1 <= n_shards <= n_datasets:
@@ -146,7 +162,8 @@ def train(
 
     ``manifest_or_datasets`` is a manifest path (its files must be readable by every worker,
     e.g. on a shared file system) or a list of :class:`mpfuse.Dataset`. ``n_shards`` defaults to
-    the number of workers (at most one shard per dataset). The keyword arguments are those of
+    the number of workers, or more so that no shard holds more than :data:`MAX_SHARD_DATASETS`
+    datasets (a shard must fit a model file to be pickled), and at most one per dataset. The keyword arguments are those of
     :meth:`mpfuse.Library.from_manifest` (a manifest) and :meth:`mpfuse.Library.train` (arrays;
     ``columns``, ``task_names`` and ``name`` are for arrays only), with the same defaults: the
     library is the one they train, to the bit, whatever the number of workers and shards.
@@ -207,6 +224,12 @@ def train(
             break
         states = [client.submit(_apply, s, message) for s in states]
     shards = [client.submit(_finish, s, message, meta) for s in states]
+    # Wait for the experts where they are (no transfer), raising a shard's error here.
+    dist = _require_distributed()
+    dist.wait(shards)
+    for f in shards:
+        if f.status == "error":
+            f.result()
     return DistributedLibrary(client, shards, names, n_demos, sizes)
 
 
@@ -263,8 +286,8 @@ class DistributedLibrary(_Committee):
 
     def _native_head(self) -> _native.NativeShardedHead:
         if self._head is None:
-            first = self._client.gather(self._shards[0])
-            self._head = _native.NativeShardedHead(first._lib, self._names, self._n_demos)
+            head = self._client.gather(self._client.submit(_head, self._shards[0]))
+            self._head = _native.NativeShardedHead(head._lib, self._names, self._n_demos)
         return self._head
 
     @property
@@ -306,3 +329,28 @@ class DistributedLibrary(_Committee):
         return (
             f"DistributedLibrary({self.n_shards} shards {self._sizes}, {self.n_experts} experts)"
         )
+
+
+def evaluate(client: Any, manifest: Union[str, Path], n_components: int = 3, **kwargs: Any) -> dict:
+    """:func:`mpfuse.evaluate` with its folds as Dask tasks (one training per fold, each worker
+    reading the manifest's files from a shared path); the same keyword arguments and the same
+    result, to the bit, for any number of workers."""
+    _require_distributed()
+    import inspect
+
+    from .library import evaluate as local
+
+    sig = inspect.signature(local)
+    bound = sig.bind(manifest, n_components, **kwargs)
+    bound.apply_defaults()
+    a = dict(bound.arguments)
+    path = str(Path(a.pop("manifest")).resolve())
+    head, kw = _evaluate_args(*(a[k] for k in (
+        "n_components", "preset", "hyper", "kernel", "seed", "n_threads", "communication",
+        "gmr_refit", "theta_end", "time_windows", "task_frame", "path_residual", "task_blend",
+        "folds", "fusion", "experts", "tpgmm", "baselines", "promp", "normalise_time",
+    )))
+    n = _native.evaluate(path, *head, **kw, mode="count")
+    futures = [client.submit(_folds, path, head, kw, [i]) for i in range(n)]
+    parts = [f for part in client.gather(futures) for f in part]
+    return json.loads(_native.evaluate(path, *head, **kw, mode="assemble", folds_json=parts))

@@ -500,7 +500,13 @@ class Library(_Committee):
         )
 
     def __getstate__(self) -> dict[str, Any]:
-        return {"bytes": bytes(self._lib.to_bytes())}
+        try:
+            return {"bytes": bytes(self._lib.to_bytes())}
+        except _native.ModelFileError as e:
+            raise _native.ModelFileError(
+                f"{e} (a library of {self.n_experts} experts does not fit one model file, "
+                "~10,000 experts do: split it with into_shards, or train it in more shards)"
+            ) from None
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self._lib = _native.NativeLibrary.from_bytes(state["bytes"])
@@ -541,3 +547,65 @@ class ShardedLibrary(_Committee):
 
     def __repr__(self) -> str:
         return f"ShardedLibrary({self.n_shards} shards, {self.n_experts} experts {self.dataset_names})"
+
+
+def _evaluate_args(
+    n_components: int, preset: str, hyper: str, kernel: str, seed: int, n_threads: int,
+    communication: Union[None, str, int], gmr_refit: str, theta_end: str, time_windows: str,
+    task_frame: Optional[Mapping[str, Any]], path_residual: Optional[int],
+    task_blend: Optional[bool], folds: str, fusion: Optional[Sequence[str]], experts: bool,
+    tpgmm: str, baselines: bool, promp: bool, normalise_time: bool,
+) -> tuple[tuple, dict]:
+    """The native evaluation's positional and keyword arguments (one place for both doors)."""
+    head = (int(n_components), str(preset), str(hyper), str(kernel), int(seed), int(n_threads), communication)
+    kw = dict(
+        gmr_refit=str(gmr_refit), theta_end=str(theta_end), time_windows=str(time_windows),
+        task_frame=_task_frame_json(task_frame),
+        path_residual=_opt_int(path_residual, "path_residual"),
+        task_blend=None if task_blend is None else bool(task_blend),
+        folds=str(folds), fusion=None if fusion is None else [str(f) for f in fusion],
+        experts=bool(experts), tpgmm=str(tpgmm), baselines=bool(baselines), promp=bool(promp),
+        normalise_time=bool(normalise_time),
+    )
+    return head, kw
+
+
+def evaluate(
+    manifest: Any,
+    n_components: int = 3,
+    *,
+    folds: str = "demo",
+    fusion: Optional[Sequence[str]] = None,
+    experts: bool = True,
+    tpgmm: str = "auto",
+    baselines: bool = True,
+    promp: bool = True,
+    normalise_time: bool = False,
+    preset: str = "default",
+    hyper: str = "preset",
+    kernel: str = "se",
+    seed: int = 0,
+    n_threads: int = 0,
+    communication: Union[None, str, int] = None,
+    gmr_refit: str = "preset",
+    theta_end: str = "preset",
+    time_windows: str = "preset",
+    task_frame: Optional[Mapping[str, Any]] = None,
+    path_residual: Optional[int] = None,
+    task_blend: Optional[bool] = None,
+) -> dict[str, Any]:
+    """Cross-validates a manifest's library on its own demonstrations, as ``mpfuse evaluate
+    --json`` does: every fold (``folds="demo"``: leave one demonstration out; ``"dataset"``:
+    one dataset) retrains everything on what it keeps and predicts what it holds out on its own
+    time stamps. Methods: the fusion rules (``fusion``, default BCM, rBCM, gPoE, PoE and GRBCM
+    with a ``communication`` expert), each expert alone (``experts``), TP-GMM (``tpgmm``:
+    ``"auto"`` when the demonstrations have frames, ``"on"``, ``"off"``), contextual ProMP
+    (``promp``) and the two sanity baselines (``baselines``). ``normalise_time`` maps every
+    demonstration to [0, 1] first. The training keywords are :meth:`Library.from_manifest`'s.
+    Returns the evaluation as a dict (``summary`` per method, ``folds`` per fold)."""
+    head, kw = _evaluate_args(
+        n_components, preset, hyper, kernel, seed, n_threads, communication, gmr_refit,
+        theta_end, time_windows, task_frame, path_residual, task_blend, folds, fusion, experts,
+        tpgmm, baselines, promp, normalise_time,
+    )
+    return json.loads(_native.evaluate(str(manifest), *head, **kw, mode="all"))

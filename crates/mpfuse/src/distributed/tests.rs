@@ -151,7 +151,10 @@ fn predictions_fused_from_shard_outputs_are_the_sharded_models() {
     opts.communication = Communication::Auto;
     let shards = train_sharded(&opts, &m, &[1, 2]);
     let sharded = ShardedModel::new(shards.clone()).unwrap();
-    let head = ShardedHead::new(shards[0].clone(), sharded.meta().clone()).unwrap();
+    // The head holds shard 0's first expert only.
+    let first = shards[0].head().unwrap();
+    assert_eq!(first.library.n_experts(), 1);
+    let head = ShardedHead::new(first, sharded.meta().clone()).unwrap();
     let task = [0.33, -0.28, 0.99, 0.1];
     for rule in FusionRule::ALL {
         let opts = PredictOptions::new(rule);
