@@ -1463,3 +1463,73 @@ fn shard_files_predict_as_the_whole_library() {
         "lib-1.mpf",
     );
 }
+
+#[test]
+fn orientation_columns_are_checked_and_announced_not_dropped_silently() {
+    let dir = tmp();
+    let demo = |name: &str, q: f64, flip: bool, bad: bool| {
+        let mut text = String::from("t,x,y,qw,qx,qy,qz\n");
+        for i in 0..20 {
+            let t = i as f64 / 19.0;
+            let a = 0.3 * t;
+            let s = if flip && i % 2 == 1 { -1.0 } else { 1.0 };
+            let w = if bad && i == 7 { 0.5 } else { a.cos() };
+            text.push_str(&format!(
+                "{t},{},{},{},0,0,{}\n",
+                t,
+                q * t * t,
+                s * w,
+                s * a.sin()
+            ));
+        }
+        std::fs::write(p(&dir, name), text).unwrap();
+    };
+    demo("a.csv", 0.2, false, false);
+    demo("b.csv", 0.5, true, false);
+    demo("c.csv", 0.8, false, true);
+    let manifest = |second: &str| {
+        write_manifest(
+            &dir,
+            &format!(
+                "format = 1\n[[datasets]]\nname = 'a'\n[[datasets.demos]]\nfile = 'a.csv'\ntask = [0.2]\n[[datasets.demos]]\nfile = '{second}'\ntask = [0.5]\n"
+            ),
+        )
+    };
+    // Sign flips every other row are fine (made continuous); the note says what is learned.
+    let o = ok(&[
+        "train",
+        &manifest("b.csv"),
+        "-k",
+        "2",
+        "-o",
+        &p(&dir, "m.mpf"),
+    ]);
+    assert!(
+        o.stderr
+            .contains("2 of 2 demonstrations carry the tool orientation"),
+        "{}",
+        o.stderr
+    );
+    // A quaternion of norm 0.5 in data row 8 is an input error naming the file and row.
+    fails(
+        &[
+            "train",
+            &manifest("c.csv"),
+            "-k",
+            "2",
+            "-o",
+            &p(&dir, "m.mpf"),
+        ],
+        3,
+        "c.csv",
+    );
+    let o = run(&[
+        "train",
+        &manifest("c.csv"),
+        "-k",
+        "2",
+        "-o",
+        &p(&dir, "m.mpf"),
+    ]);
+    assert!(o.stderr.contains("data row 8"), "{}", o.stderr);
+}

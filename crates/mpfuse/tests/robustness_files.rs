@@ -548,6 +548,32 @@ fn manifest_with_missing_or_bad_demonstration_files() {
         load("ok.csv", "four.csv"),
         Err(MpfuseError::Columns { .. })
     ));
+    // Orientation columns: loaded and checked; a garbled one is an error naming the file.
+    d.write(
+        "pose.csv",
+        b"t,x,y,qw,qx,qy,qz\n0,0,0,1,0,0,0\n1,1,1,-0.8,0,0,-0.6\n",
+    );
+    d.write(
+        "garbled.csv",
+        b"t,x,y,qw,qx,qy,qz\n0,0,0,1,0,0,0\n1,1,1,0.5,0,0,0\n",
+    );
+    let loaded = load("pose.csv", "ok.csv").unwrap();
+    let o = loaded[0].demos[0].orientation.as_ref().unwrap();
+    assert_eq!(
+        o.quats[1],
+        [0.8, 0.0, 0.0, 0.6],
+        "made continuous with row 1"
+    );
+    assert!(loaded[0].demos[1].orientation.is_none());
+    match load("pose.csv", "garbled.csv") {
+        Err(MpfuseError::Columns { path, message }) => {
+            assert!(
+                path.ends_with("garbled.csv") && message.contains("data row 2"),
+                "{message}"
+            )
+        }
+        other => panic!("expected a column error, got {other:?}"),
+    }
 }
 
 // ------------------------------------------------------------------------------------------

@@ -81,6 +81,18 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
             save_model(&shard_path(&a.output, i), shard)?;
         }
     }
+    let with_orientation = manifest.orientation_files()?;
+    if !with_orientation.is_empty() {
+        eprintln!(
+            "note: {} of {} demonstrations carry the tool orientation (qw, qx, qy, qz; checked, normalised, made sign-continuous): mpfuse learns the positions only for now, a predicted waypoint gets the task frame's orientation (issue 21)",
+            with_orientation.len(),
+            manifest
+                .datasets
+                .iter()
+                .map(|d| d.demos.len())
+                .sum::<usize>()
+        );
+    }
     let report = model.library.report();
     let lib = &model.library;
     let k_chosen = lib.params().n_components;

@@ -213,6 +213,11 @@ pub struct Manifest {
     /// Θ in task frames. `task_yaw` alone still works for RAPID export.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub task_frame: Option<TaskFrameSpec>,
+    /// Names of the tool-orientation columns, a unit quaternion `w, x, y, z` (default
+    /// `qw, qx, qy, qz`, found by name); checked, normalised and made sign-continuous on load
+    /// ([`super::Orientations`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub orientation_columns: Option<[String; 4]>,
     /// The datasets.
     pub datasets: Vec<DatasetSpec>,
 }
@@ -225,6 +230,8 @@ pub struct ManifestDemo {
     pub spec: DemoSpec,
     /// Its `t, x, y[, z]` columns.
     pub table: Table,
+    /// Its tool orientation, if the file has orientation columns.
+    pub orientation: Option<super::Orientations>,
 }
 
 /// A dataset with its demonstrations loaded.
@@ -373,6 +380,49 @@ impl Manifest {
         self.datasets[0].demos[0].frames.len()
     }
 
+    /// The demonstration files that have the orientation columns (read from their headers
+    /// only; `.npy` files by [`Manifest::npy_columns`]).
+    ///
+    /// # Errors
+    /// [`MpfuseError::Io`] or [`MpfuseError::Csv`] for a file whose header cannot be read.
+    pub fn orientation_files(&self) -> Result<Vec<std::path::PathBuf>> {
+        let names: Vec<String> = match &self.orientation_columns {
+            Some(n) => n.to_vec(),
+            None => super::ORIENTATION_COLUMNS.map(String::from).to_vec(),
+        };
+        let mut out = Vec::new();
+        for spec in self.datasets.iter().flat_map(|d| &d.demos) {
+            let columns: Vec<String> = if spec
+                .file
+                .extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("npy"))
+            {
+                self.npy_columns.clone().unwrap_or_default()
+            } else {
+                let file =
+                    std::fs::File::open(&spec.file).map_err(|e| MpfuseError::io(&spec.file, e))?;
+                let mut r = csv::ReaderBuilder::new()
+                    .has_headers(true)
+                    .trim(csv::Trim::All)
+                    .comment(Some(b'#'))
+                    .from_reader(file);
+                r.headers()
+                    .map_err(|e| MpfuseError::Csv {
+                        path: spec.file.clone(),
+                        line: 1,
+                        message: e.to_string(),
+                    })?
+                    .iter()
+                    .map(str::to_string)
+                    .collect()
+            };
+            if names.iter().any(|n| columns.contains(n)) {
+                out.push(spec.file.clone());
+            }
+        }
+        Ok(out)
+    }
+
     /// Loads every demonstration's `t, x, y[, z]` columns.
     ///
     /// # Errors
@@ -404,9 +454,10 @@ impl Manifest {
                     .demos
                     .iter()
                     .map(|spec| {
-                        let table =
-                            read_table(&spec.file, self.npy_columns.as_deref())?.demonstration()?;
+                        let full = read_table(&spec.file, self.npy_columns.as_deref())?;
+                        let table = full.demonstration()?;
                         table.check_time_increasing()?;
+                        let orientation = full.orientation(self.orientation_columns.as_ref())?;
                         match dim {
                             None => dim = Some(table.n_cols()),
                             Some(d) if d != table.n_cols() => {
@@ -424,6 +475,7 @@ impl Manifest {
                         Ok(ManifestDemo {
                             spec: spec.clone(),
                             table,
+                            orientation,
                         })
                     })
                     .collect::<Result<Vec<_>>>()?;

@@ -22,7 +22,7 @@ pub use manifest::{
     DatasetSpec, DemoSpec, FrameSpec, MANIFEST_VERSION, Manifest, ManifestDataset, ManifestDemo,
     TaskFrameSpec,
 };
-pub use table::{Table, read_csv, read_npy, read_table};
+pub use table::{ORIENTATION_COLUMNS, Orientations, Table, read_csv, read_npy, read_table};
 pub(crate) use trajectory::check_column_names;
 pub use trajectory::{RapidOptions, Trajectory, quat_from_yaw, rapid_module, read_trajectory};
 

@@ -101,6 +101,87 @@ impl Table {
     }
 }
 
+/// Default names of a demonstration's orientation columns: the tool's unit quaternion, scalar
+/// first (`w, x, y, z`), as a lead-through recording of the TCP pose writes it.
+pub const ORIENTATION_COLUMNS: [&str; 4] = ["qw", "qx", "qy", "qz"];
+
+/// A demonstration's tool orientation, one unit quaternion `[w, x, y, z]` per row: checked
+/// (`|‖q‖ − 1| ≤` [`mp_gmm::manifold::UNIT_NORM_TOL`]), normalised and made sign-continuous
+/// along the demonstration (`q` and `−q` are one rotation: a flip is not a spike).
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub struct Orientations {
+    /// The quaternions, one per row of the table.
+    pub quats: Vec<[f64; 4]>,
+    /// Rows whose sign was flipped to keep the sequence continuous.
+    pub n_flipped: usize,
+}
+
+impl Table {
+    /// The orientation columns (`names`, default [`ORIENTATION_COLUMNS`]), if the table has
+    /// them ([`Orientations`]); `None` if it has none of them.
+    ///
+    /// # Errors
+    /// [`MpfuseError::Columns`] (with the file) if only some of the four are present, or for the
+    /// first data row whose quaternion is not unit within [`mp_gmm::manifold::UNIT_NORM_TOL`]
+    /// (its norm given).
+    pub fn orientation(&self, names: Option<&[String; 4]>) -> Result<Option<Orientations>> {
+        let names: Vec<&str> = match names {
+            Some(n) => n.iter().map(String::as_str).collect(),
+            None => ORIENTATION_COLUMNS.to_vec(),
+        };
+        let found: Vec<Option<usize>> = names.iter().map(|n| self.column_index(n)).collect();
+        if found.iter().all(Option::is_none) {
+            return Ok(None);
+        }
+        let idx: Vec<usize> = match found.iter().copied().collect::<Option<Vec<_>>>() {
+            Some(i) => i,
+            None => {
+                let missing: Vec<&str> = names
+                    .iter()
+                    .zip(&found)
+                    .filter(|(_, f)| f.is_none())
+                    .map(|(n, _)| *n)
+                    .collect();
+                return Err(MpfuseError::Columns {
+                    path: self.path.clone(),
+                    message: format!(
+                        "orientation columns {} are incomplete: no column {}",
+                        names.join(", "),
+                        missing.join(", ")
+                    ),
+                });
+            }
+        };
+        let rows: Vec<[f64; 4]> = (0..self.n_rows())
+            .map(|r| {
+                let row = self.row(r);
+                [row[idx[0]], row[idx[1]], row[idx[2]], row[idx[3]]]
+            })
+            .collect();
+        let tol = mp_gmm::manifold::UNIT_NORM_TOL;
+        let mut quats = mp_gmm::manifold::normalize_quats(&rows, tol).map_err(|e| {
+            let row = match &e {
+                mp_gmm::GmmError::NotUnitQuaternion { index, .. } => *index,
+                _ => 0,
+            };
+            MpfuseError::Columns {
+                path: self.path.clone(),
+                message: format!(
+                    "data row {}: the orientation ({}) is not a unit quaternion: {e}",
+                    row + 1,
+                    names.join(", ")
+                ),
+            }
+        })?;
+        let n_flipped = mp_gmm::manifold::make_continuous(&mut quats);
+        Ok(Some(Orientations {
+            quats: quats.iter().map(|q| q.as_array()).collect(),
+            n_flipped,
+        }))
+    }
+}
+
 /// Reads a CSV or `.npy` file by extension (`.npy` → [`read_npy`], anything else → [`read_csv`]).
 ///
 /// # Errors

@@ -150,3 +150,58 @@ fn npy_shape_overflow_is_rejected_before_npyz() {
     let err = read_npy(&p, None).unwrap_err();
     assert!(err.to_string().contains("too large"), "{err}");
 }
+
+#[test]
+fn orientation_columns_are_checked_normalised_and_made_continuous() {
+    let d = Dir::new("quat");
+    // Row 2 is the same rotation as row 1 with the opposite sign; row 3 is written with 4
+    // decimals (norm 1 - 2e-5); the sequence must come out continuous and unit.
+    let h = 0.5_f64.sqrt();
+    let p = d.write(
+        "q.csv",
+        &format!(
+            "t,x,y,z,qw,qx,qy,qz\n0,0,0,0,1,0,0,0\n1,0,0,0,-{h},-{h},0,0\n2,0,0,0,0.7071,0.7071,0,0\n"
+        ),
+    );
+    let t = read_csv(&p).unwrap();
+    let o = t.orientation(None).unwrap().unwrap();
+    assert_eq!(o.quats.len(), 3);
+    assert_eq!(o.n_flipped, 1);
+    assert!(o.quats[1][0] > 0.0 && o.quats[2][0] > 0.0, "{:?}", o.quats);
+    for q in &o.quats {
+        let n: f64 = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        assert!((n - 1.0).abs() < 1e-15);
+    }
+    assert!((o.quats[2][1] - h).abs() < 1e-15);
+    // No orientation columns: none.
+    let p = d.write("plain.csv", "t,x,y\n0,0,0\n1,1,1\n");
+    assert_eq!(read_csv(&p).unwrap().orientation(None).unwrap(), None);
+    // A scaled row names the file and its data row.
+    let p = d.write(
+        "bad.csv",
+        "t,x,y,qw,qx,qy,qz\n0,0,0,1,0,0,0\n1,0,0,2,0,0,0\n",
+    );
+    let e = read_csv(&p)
+        .unwrap()
+        .orientation(None)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("bad.csv") && e.contains("data row 2"), "{e}");
+    // Three of the four columns.
+    let p = d.write("part.csv", "t,x,y,qw,qx,qy\n0,0,0,1,0,0\n");
+    let e = read_csv(&p)
+        .unwrap()
+        .orientation(None)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("incomplete") && e.contains("qz"), "{e}");
+    // Named columns (a manifest's `orientation_columns`).
+    let p = d.write("named.csv", "t,x,y,w,i,j,k\n0,0,0,0,0,0,1\n");
+    let names = ["w", "i", "j", "k"].map(String::from);
+    let o = read_csv(&p)
+        .unwrap()
+        .orientation(Some(&names))
+        .unwrap()
+        .unwrap();
+    assert_eq!(o.quats, vec![[0.0, 0.0, 0.0, 1.0]]);
+}
