@@ -1511,25 +1511,11 @@ fn orientation_columns_are_checked_and_announced_not_dropped_silently() {
         o.stderr
     );
     // A quaternion of norm 0.5 in data row 8 is an input error naming the file and row.
-    fails(
-        &[
-            "train",
-            &manifest("c.csv"),
-            "-k",
-            "2",
-            "-o",
-            &p(&dir, "m.mpf"),
-        ],
+    let model = p(&dir, "m.mpf");
+    let o = fails(
+        &["train", &manifest("c.csv"), "-k", "2", "-o", &model],
         3,
         "c.csv",
     );
-    let o = run(&[
-        "train",
-        &manifest("c.csv"),
-        "-k",
-        "2",
-        "-o",
-        &p(&dir, "m.mpf"),
-    ]);
     assert!(o.stderr.contains("data row 8"), "{}", o.stderr);
 }
