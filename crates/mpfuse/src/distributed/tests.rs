@@ -208,3 +208,28 @@ fn a_message_of_another_kind_or_corrupted_is_a_typed_error() {
     assert!(ShardTrainer::from_manifest(&params, &m, 2..5, 1).is_err());
     assert!(ShardTrainer::from_manifest(&params, &m, 1..1, 1).is_err());
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 64, ..Default::default() })]
+
+    /// Any bytes decode to an error or a value, never a panic; any single-byte change of a
+    /// valid message is refused (magic, kind, CRC32 over the payload).
+    #[test]
+    fn decoding_arbitrary_or_damaged_messages_never_panics(
+        junk in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..300),
+        at in 0usize..10_000,
+        flip in 1u8..=255,
+    ) {
+        let _ = decode::<TrainTemplate>(MessageKind::Template, &junk);
+        let _ = decode::<ShardSummary>(MessageKind::Summary, &junk);
+        let m = example();
+        let opts = TrainOptions::new(3);
+        let bytes = encode(MessageKind::Meta, &opts.manifest_meta(&m)).unwrap();
+        let mut bad = bytes.clone();
+        let i = at % bad.len();
+        bad[i] ^= flip;
+        let r = decode::<LibraryMeta>(MessageKind::Meta, &bad);
+        // Magic, kind, CRC or payload: every changed byte is refused.
+        proptest::prop_assert!(r.is_err(), "byte {i} changed and accepted");
+    }
+}
