@@ -94,6 +94,39 @@ impl Default for GmmParams {
     }
 }
 
+/// The settings every EM checks: `K ≥ 1`, finite non-negative `reg_covar` and `tol`,
+/// `max_iter ≥ 1`.
+///
+/// # Errors
+/// [`GmmError::BadParam`] naming the first bad one.
+pub(crate) fn check_em_settings(
+    n_components: usize,
+    reg_covar: f64,
+    tol: f64,
+    max_iter: usize,
+) -> Result<()> {
+    let bad = |name, value: f64, reason| {
+        Err(GmmError::BadParam {
+            name,
+            value,
+            reason,
+        })
+    };
+    if n_components == 0 {
+        return bad("n_components", 0.0, "must be at least 1");
+    }
+    if !(reg_covar >= 0.0 && reg_covar.is_finite()) {
+        return bad("reg_covar", reg_covar, "must be finite and non-negative");
+    }
+    if !(tol >= 0.0 && tol.is_finite()) {
+        return bad("tol", tol, "must be finite and non-negative");
+    }
+    if max_iter == 0 {
+        return bad("max_iter", 0.0, "must be at least 1");
+    }
+    Ok(())
+}
+
 impl GmmParams {
     /// Parameters for `n_components` components with the defaults listed on [`GmmParams`].
     pub fn new(n_components: usize) -> Self {
@@ -178,22 +211,7 @@ impl GmmParams {
                 reason,
             })
         };
-        if self.n_components == 0 {
-            return bad("n_components", 0.0, "must be at least 1");
-        }
-        if !(self.reg_covar >= 0.0 && self.reg_covar.is_finite()) {
-            return bad(
-                "reg_covar",
-                self.reg_covar,
-                "must be finite and non-negative",
-            );
-        }
-        if !(self.tol >= 0.0 && self.tol.is_finite()) {
-            return bad("tol", self.tol, "must be finite and non-negative");
-        }
-        if self.max_iter == 0 {
-            return bad("max_iter", 0.0, "must be at least 1");
-        }
+        check_em_settings(self.n_components, self.reg_covar, self.tol, self.max_iter)?;
         if self.n_init == 0 {
             return bad("n_init", 0.0, "must be at least 1");
         }

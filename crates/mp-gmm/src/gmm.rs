@@ -35,6 +35,33 @@ pub struct Gmm {
     components: Vec<Gaussian>,
 }
 
+/// Mixture weights checked (finite, non-negative, summing to one within 1e-8) and renormalised;
+/// weights already normalised to rounding are kept bit for bit, so that a stored model decodes
+/// to exactly the model that was written.
+///
+/// # Errors
+/// [`GmmError::BadWeights`].
+pub(crate) fn checked_weights(weights: Vec<f64>) -> Result<Vec<f64>> {
+    let sum: f64 = weights.iter().sum();
+    if weights.iter().any(|w| !w.is_finite() || *w < 0.0) {
+        return Err(GmmError::BadWeights {
+            sum,
+            reason: "weights must be finite and non-negative",
+        });
+    }
+    if (sum - 1.0).abs() > WEIGHT_SUM_TOL {
+        return Err(GmmError::BadWeights {
+            sum,
+            reason: "weights must sum to one",
+        });
+    }
+    Ok(if (sum - 1.0).abs() <= 8.0 * f64::EPSILON {
+        weights
+    } else {
+        weights.into_iter().map(|w| w / sum).collect()
+    })
+}
+
 /// Serialised form of a [`Gmm`] (re-validated on deserialisation).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 struct GmmParts {
@@ -90,26 +117,7 @@ impl Gmm {
                 got: c.dim(),
             });
         }
-        let sum: f64 = weights.iter().sum();
-        if weights.iter().any(|w| !w.is_finite() || *w < 0.0) {
-            return Err(GmmError::BadWeights {
-                sum,
-                reason: "weights must be finite and non-negative",
-            });
-        }
-        if (sum - 1.0).abs() > WEIGHT_SUM_TOL {
-            return Err(GmmError::BadWeights {
-                sum,
-                reason: "weights must sum to one",
-            });
-        }
-        // Weights already normalised to rounding are kept bit for bit, so that a stored model
-        // decodes to exactly the model that was written.
-        let weights = if (sum - 1.0).abs() <= 8.0 * f64::EPSILON {
-            weights
-        } else {
-            weights.into_iter().map(|w| w / sum).collect()
-        };
+        let weights = checked_weights(weights)?;
         Ok(Gmm {
             weights,
             components,

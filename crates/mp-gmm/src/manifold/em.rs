@@ -11,9 +11,6 @@ use crate::em::{JitterEvent, MIN_COMPONENT_MASS, factor_with_jitter, time_bin_la
 use crate::error::{GmmError, Result};
 use crate::linalg;
 
-/// Tolerance on `|Σ π_k − 1|` accepted by [`RdS3Gmm::new`] (as [`Gmm::new`](crate::Gmm::new)).
-const WEIGHT_SUM_TOL: f64 = 1e-8;
-
 /// A mixture `Σ_k π_k N_M(x; μ_k, Σ_k)` of [`RdS3Gaussian`]s of one Euclidean dimension `d`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "RdS3GmmParts", into = "RdS3GmmParts")]
@@ -73,24 +70,7 @@ impl RdS3Gmm {
                 got: c.euclid_dim(),
             });
         }
-        let sum: f64 = weights.iter().sum();
-        if weights.iter().any(|w| !w.is_finite() || *w < 0.0) {
-            return Err(GmmError::BadWeights {
-                sum,
-                reason: "weights must be finite and non-negative",
-            });
-        }
-        if (sum - 1.0).abs() > WEIGHT_SUM_TOL {
-            return Err(GmmError::BadWeights {
-                sum,
-                reason: "weights must sum to one",
-            });
-        }
-        let weights = if (sum - 1.0).abs() <= 8.0 * f64::EPSILON {
-            weights
-        } else {
-            weights.into_iter().map(|w| w / sum).collect()
-        };
+        let weights = crate::gmm::checked_weights(weights)?;
         Ok(RdS3Gmm {
             weights,
             components,
@@ -279,29 +259,7 @@ impl RdS3GmmParams {
     /// coordinate out of range; [`GmmError::DimMismatch`] for a given mixture of the wrong
     /// `K` or `d`.
     pub fn validate(&self, d: usize) -> Result<()> {
-        let bad = |name, value: f64, reason| {
-            Err(GmmError::BadParam {
-                name,
-                value,
-                reason,
-            })
-        };
-        if self.n_components == 0 {
-            return bad("n_components", 0.0, "must be at least 1");
-        }
-        if !(self.reg_covar >= 0.0 && self.reg_covar.is_finite()) {
-            return bad(
-                "reg_covar",
-                self.reg_covar,
-                "must be finite and non-negative",
-            );
-        }
-        if !(self.tol >= 0.0 && self.tol.is_finite()) {
-            return bad("tol", self.tol, "must be finite and non-negative");
-        }
-        if self.max_iter == 0 {
-            return bad("max_iter", 0.0, "must be at least 1");
-        }
+        crate::em::check_em_settings(self.n_components, self.reg_covar, self.tol, self.max_iter)?;
         self.gauss_newton.validate()?;
         match &self.init {
             RdS3Init::TimeBins { dim } => crate::gaussian::check_dims(&[*dim], d, false)?,

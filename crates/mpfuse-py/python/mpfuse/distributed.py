@@ -40,8 +40,7 @@ from .library import (
     _as_dataset,
     _Committee,
     _evaluate_args,
-    _opt_int,
-    _task_frame_json,
+    _model_kwargs,
 )
 
 __all__ = ["DistributedLibrary", "evaluate", "train"]
@@ -169,12 +168,7 @@ def train(
     library is the one they train, to the bit, whatever the number of workers and shards.
     """
     _require_distributed()
-    common = dict(
-        gmr_refit=str(gmr_refit), theta_end=str(theta_end), time_windows=str(time_windows),
-        task_frame=_task_frame_json(task_frame),
-        path_residual=_opt_int(path_residual, "path_residual"),
-        task_blend=None if task_blend is None else bool(task_blend),
-    )
+    common = _model_kwargs(gmr_refit, theta_end, time_windows, task_frame, path_residual, task_blend)
     head = (int(n_components), str(preset), str(hyper), str(kernel), int(seed), int(n_threads), communication)
     if isinstance(manifest_or_datasets, (str, Path)):
         if columns is not None or task_names is not None or name is not None:

@@ -223,6 +223,20 @@ def _task_frame_json(task_frame: Optional[Mapping[str, Any]]) -> Optional[str]:
         raise _native.InputError(f"task_frame: {e}") from None
 
 
+def _model_kwargs(
+    gmr_refit: str, theta_end: str, time_windows: str, task_frame: Optional[Mapping[str, Any]],
+    path_residual: Optional[int], task_blend: Optional[bool],
+) -> dict[str, Any]:
+    """The modelling keywords every native training takes (``Library.train``,
+    ``Library.from_manifest``, ``evaluate``, ``mpfuse.distributed``), checked and converted."""
+    return dict(
+        gmr_refit=str(gmr_refit), theta_end=str(theta_end), time_windows=str(time_windows),
+        task_frame=_task_frame_json(task_frame),
+        path_residual=_opt_int(path_residual, "path_residual"),
+        task_blend=None if task_blend is None else bool(task_blend),
+    )
+
+
 class _Committee:
     """What a library and a sharded library share: fused predictions and their experts."""
 
@@ -364,12 +378,7 @@ class Library(_Committee):
             None if columns is None else list(columns),
             None if task_names is None else list(task_names),
             name,
-            gmr_refit=str(gmr_refit),
-            theta_end=str(theta_end),
-            time_windows=str(time_windows),
-            task_frame=_task_frame_json(task_frame),
-            path_residual=_opt_int(path_residual, "path_residual"),
-            task_blend=None if task_blend is None else bool(task_blend),
+            **_model_kwargs(gmr_refit, theta_end, time_windows, task_frame, path_residual, task_blend),
         )
         return cls(native)
 
@@ -401,10 +410,7 @@ class Library(_Committee):
             _native.NativeLibrary.from_manifest(
                 str(path), int(n_components), str(preset), str(hyper), str(kernel),
                 int(seed), int(n_threads), communication,
-                gmr_refit=str(gmr_refit), theta_end=str(theta_end),
-                time_windows=str(time_windows), task_frame=_task_frame_json(task_frame),
-                path_residual=_opt_int(path_residual, "path_residual"),
-                task_blend=None if task_blend is None else bool(task_blend),
+                **_model_kwargs(gmr_refit, theta_end, time_windows, task_frame, path_residual, task_blend),
             )
         )
 
@@ -559,10 +565,7 @@ def _evaluate_args(
     """The native evaluation's positional and keyword arguments (one place for both doors)."""
     head = (int(n_components), str(preset), str(hyper), str(kernel), int(seed), int(n_threads), communication)
     kw = dict(
-        gmr_refit=str(gmr_refit), theta_end=str(theta_end), time_windows=str(time_windows),
-        task_frame=_task_frame_json(task_frame),
-        path_residual=_opt_int(path_residual, "path_residual"),
-        task_blend=None if task_blend is None else bool(task_blend),
+        **_model_kwargs(gmr_refit, theta_end, time_windows, task_frame, path_residual, task_blend),
         folds=str(folds), fusion=None if fusion is None else [str(f) for f in fusion],
         experts=bool(experts), tpgmm=str(tpgmm), baselines=bool(baselines), promp=bool(promp),
         normalise_time=bool(normalise_time),
