@@ -2,7 +2,7 @@
 //! per-expert or library-shared hyperparameters, optionally with a linear basis.
 
 use chacha20::ChaCha8Rng;
-use mp_gp::{Basis, Gp, GpError, GpParams, Hyperparameters, OutputScaling, Tuning};
+use mp_gp::{Basis, Gp, GpError, GpParams, HyperPrior, Hyperparameters, OutputScaling, Tuning};
 use nalgebra::DMatrix;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -267,6 +267,8 @@ impl Fitter<'_> {
                 SharedHyper::Joint(gps[0].hyperparameters().clone())
             }
             GpStructure::PerEntry => {
+                let pairs: Vec<_> = subset.iter().map(|&k| (&xs[k], &ys[k])).collect();
+                let pooled = self.pooled_prior(&pairs)?;
                 let hyps = (0..p)
                     .into_par_iter()
                     .map(|e| {
@@ -277,7 +279,13 @@ impl Fitter<'_> {
                             .zip(&cols)
                             .map(|(&k, c)| (&xs[k], c))
                             .collect();
-                        self.optimising(seed.wrapping_add(e as u64))
+                        let mut params = self.optimising(seed.wrapping_add(e as u64));
+                        if let Some((start, prior)) = &pooled {
+                            params = params
+                                .initial(start.clone())
+                                .hyper_prior(Some(prior.clone()));
+                        }
+                        params
                             .fit_shared(&pairs)
                             .map(|g| g[0].hyperparameters().clone())
                             .map_err(|source| FrameworkError::Gp { expert: 0, source })
@@ -286,6 +294,34 @@ impl Fitter<'_> {
                 SharedHyper::PerEntry(hyps)
             }
         }))
+    }
+
+    /// The pooled hyperparameters of [`GpSettings::pooled_prior_sd`](crate::GpSettings::pooled_prior_sd):
+    /// one kernel fitted to every Θ entry of `pairs` at once, returned as the per-entry fits'
+    /// starting point and the centre of their prior; `None` when the setting is 0.
+    fn pooled_prior(
+        &self,
+        pairs: &[(&DMatrix<f64>, &DMatrix<f64>)],
+    ) -> Result<Option<(Hyperparameters, HyperPrior)>> {
+        let tau = self.params.gp.pooled_prior_sd;
+        if tau == 0.0 {
+            return Ok(None);
+        }
+        // One start, from mp-gp's data-driven guess: the pooled evidence sums over every entry
+        // and is far better determined than any one entry's. Restarts cost ~5 ms of the 12 × 4
+        // library's training and did not help: without them clustered 4.46 → 4.36 mm, outside
+        // 9.10 → 8.92, the rest within 1 % (docs/results.md, issue 20, third round).
+        let gps = self
+            .optimising(self.params.seed)
+            .n_restarts(0)
+            .fit_shared(pairs)
+            .map_err(|source| FrameworkError::Gp { expert: 0, source })?;
+        let pooled = gps[0].hyperparameters().clone();
+        let prior = HyperPrior {
+            log_mean: pooled.to_log(),
+            log_sd: tau,
+        };
+        Ok(Some((pooled, prior)))
     }
 
     /// Fits one expert: with the shared hyperparameters (no optimisation) or its own.

@@ -565,7 +565,10 @@ impl Library {
         if let Some(t) = &self.timing
             && (t.log_duration.coef.shape() != (q + 1, 1)
                 || !t.t0.is_finite()
-                || t.log_duration.coef.iter().any(|v| !v.is_finite()))
+                || t.log_duration.coef.iter().any(|v| !v.is_finite())
+                || !(t.duration_range.0 > 0.0
+                    && t.duration_range.0 <= t.duration_range.1
+                    && t.duration_range.1.is_finite()))
         {
             return bad("timing model (phase time axis)".into());
         }

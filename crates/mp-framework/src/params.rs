@@ -376,6 +376,18 @@ pub struct GpSettings {
     pub n_restarts: usize,
     /// L-BFGS iterations per start (default 100).
     pub max_iters: u64,
+    /// With [`GpStructure::PerEntry`] in [`HyperMode::Shared`]: the prior standard deviation τ
+    /// (natural-log units) of each entry's log-hyperparameters around the *pooled* ones — one
+    /// kernel, signal and noise fitted to all entries at once — so that each entry's fit is a
+    /// MAP estimate shrunk towards the pool ([`mp_gp::HyperPrior`]) and starts from it.
+    /// Default 2 (a factor `e² ≈ 7` either way is a priori typical; measured on every scenario
+    /// against 0.5, 1 and 3, docs/results.md); 0 switches it off (each entry's evidence alone,
+    /// the behaviour before issue 20's third round, and the paper preset's). Why: an entry's evidence
+    /// over a handful of demonstrations is flat in its hyperparameters and often peaks on a
+    /// bound; 105 entries standardised to unit variance share one scale of noise and
+    /// smoothness far better than each finds its own. The prior's weight is fixed while the
+    /// evidence grows with the data, so large libraries are held less.
+    pub pooled_prior_sd: f64,
 }
 
 impl Default for GpSettings {
@@ -388,9 +400,13 @@ impl Default for GpSettings {
             signal_bounds: (1e-2, 1e2),
             n_restarts: 2,
             max_iters: 100,
+            pooled_prior_sd: DEFAULT_POOLED_PRIOR_SD,
         }
     }
 }
+
+/// [`GpSettings::pooled_prior_sd`] of the default.
+pub const DEFAULT_POOLED_PRIOR_SD: f64 = 2.0;
 
 /// The communication expert of GRBCM (Liu et al. 2018).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -575,6 +591,7 @@ impl LibraryParams {
                     lower_factor: 0.1,
                     spacing_factor: 0.0,
                 },
+                pooled_prior_sd: 0.0,
                 ..GpSettings::default()
             },
             ..Self::default()
@@ -641,6 +658,13 @@ impl LibraryParams {
                 "prior_variance",
                 self.prior_variance,
                 "must be finite and > 0",
+            );
+        }
+        if !(self.gp.pooled_prior_sd.is_finite() && self.gp.pooled_prior_sd >= 0.0) {
+            return bad(
+                "gp.pooled_prior_sd",
+                self.gp.pooled_prior_sd,
+                "must be finite and >= 0 (0 = no pooled prior)",
             );
         }
         if let LengthScaleBounds::LibrarySpread {

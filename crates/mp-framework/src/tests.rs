@@ -1877,3 +1877,81 @@ proptest! {
         prop_assert!(t.mean != on_path.mean || w.iter().all(|v| *v == 0.0));
     }
 }
+
+/// The pooled prior (`GpSettings::pooled_prior_sd`): a narrow one holds every entry at the
+/// pooled hyperparameters, so they agree with each other; switched off, the entries' own
+/// evidences spread them; a negative or non-finite width is a typed error.
+#[test]
+fn the_pooled_prior_holds_the_entries_together() {
+    let data = toy_datasets(3, 4, 7);
+    let spread = |tau: f64| {
+        let mut p = LibraryParams::new(2);
+        p.path_residual = 0;
+        p.gp.pooled_prior_sd = tau;
+        let lib = Library::train(&p, &data).unwrap();
+        let logs: Vec<Vec<f64>> = lib.experts()[0]
+            .gps()
+            .iter()
+            .map(|g| g.hyperparameters().to_log())
+            .collect();
+        let n = logs[0].len();
+        (0..n)
+            .map(|i| {
+                let (lo, hi) = logs
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |a, l| {
+                        (a.0.min(l[i]), a.1.max(l[i]))
+                    });
+                hi - lo
+            })
+            .fold(0.0, f64::max)
+    };
+    let (narrow, off) = (spread(1e-3), spread(0.0));
+    assert!(
+        narrow < 0.05,
+        "narrow prior: entries spread by {narrow} log units"
+    );
+    assert!(
+        off > 1.0,
+        "without the prior the entries spread by only {off}"
+    );
+    for tau in [-1.0, f64::NAN, f64::INFINITY] {
+        let mut p = LibraryParams::new(2);
+        p.gp.pooled_prior_sd = tau;
+        assert!(matches!(
+            Library::train(&p, &data),
+            Err(FrameworkError::InvalidParam {
+                name: "gp.pooled_prior_sd",
+                ..
+            })
+        ));
+    }
+}
+
+/// The duration model never predicts outside the demonstrated durations, however far the
+/// task is from the library.
+#[test]
+fn predicted_durations_stay_within_the_demonstrated_ones() {
+    // Durations grow with the first task parameter: 1.0 … 1.9 over q₀ ∈ [0, 0.9].
+    let demos: Vec<Demonstration> = (0..10)
+        .map(|i| {
+            let q0 = i as f64 * 0.1;
+            let dur = 1.0 + q0;
+            let samples = DMatrix::from_fn(25, 2, |r, c| {
+                let s = r as f64 / 24.0;
+                if c == 0 { s * dur } else { q0 + s * s }
+            });
+            Demonstration::new(samples, vec![q0, 0.3 * (i % 3) as f64])
+        })
+        .collect();
+    let mut p = LibraryParams::new(2);
+    p.path_residual = 0;
+    let lib = Library::train(&p, &[Dataset::new(demos)]).unwrap();
+    let timing = lib.timing().expect("phase time axis");
+    assert_eq!(timing.duration_range, (1.0, 1.9));
+    let scaled = |q: [f64; 2]| lib.task_scaler.apply(&q);
+    let inside = timing.duration(&scaled([0.45, 0.3]));
+    assert!(inside > 1.2 && inside < 1.7, "{inside}");
+    assert_eq!(timing.duration(&scaled([50.0, 0.3])), 1.9);
+    assert_eq!(timing.duration(&scaled([-50.0, 0.3])), 1.0);
+}

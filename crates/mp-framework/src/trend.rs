@@ -173,6 +173,11 @@ pub struct Timing {
     pub t0: f64,
     /// `ln(t_end − t₀)` as a trend in the scaled task (one output).
     pub log_duration: LibraryTrend,
+    /// The shortest and the longest demonstrated duration: a predicted duration is clamped
+    /// into them. A trend fitted on a handful of demonstrations extrapolates its noise; on LASA
+    /// (six demonstrations per fold) one fold's trend predicted a duration outside every
+    /// demonstration's and cost that shape 1.2 mm RMS (docs/results.md, issue 20, third round).
+    pub duration_range: (f64, f64),
 }
 
 impl Timing {
@@ -208,11 +213,23 @@ impl Timing {
             }
         });
         let t0 = starts.iter().sum::<f64>() / starts.len().max(1) as f64;
-        Self { t0, log_duration }
+        let (lo, hi) = durations
+            .iter()
+            .flatten()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &d| {
+                (lo.min(d), hi.max(d))
+            });
+        Self {
+            t0,
+            log_duration,
+            duration_range: (lo, hi),
+        }
     }
 
-    /// The predicted duration at the scaled task `q`.
+    /// The predicted duration at the scaled task `q`, within [`Timing::duration_range`].
     pub fn duration(&self, q: &[f64]) -> f64 {
-        self.log_duration.at(q)[0].exp()
+        let (lo, hi) = self.duration_range;
+        let d = self.log_duration.at(q)[0].exp();
+        if lo <= hi { d.clamp(lo, hi) } else { d }
     }
 }

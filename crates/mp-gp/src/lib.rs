@@ -10,7 +10,8 @@
 //!   within bounds), data-driven initial guess, seeded restarts, L-BFGS (argmin, More–Thuente) in
 //!   log space with bounds enforced by a smooth `tanh` reparametrisation. [`GpParams::fit_shared`]
 //!   maximises a sum of LMLs with shared hyperparameters (Eq. (14));
-//!   [`log_marginal_likelihood_and_gradient`] exposes the objective itself.
+//!   [`log_marginal_likelihood_and_gradient`] exposes the objective itself; with a
+//!   [`HyperPrior`] (Gaussian on the log-hyperparameters) the fit is a MAP estimate instead.
 //! - [`OutputScaling`]: none, centre, standardise, or a given mean/scale shared by many experts.
 //! - [`Gp::predict`], [`Gp::predict_batch`], [`Gp::predict_covariance`]: Eqs. (10)-(11) from the
 //!   cached factor; [`FitReport`] records iterations, rejected evaluations, jitter.
@@ -48,5 +49,5 @@ pub use error::{DataKind, GpError, Hyperparameter};
 pub use kernel::{Hyperparameters, Kernel};
 pub use lml::log_marginal_likelihood_and_gradient;
 pub use model::{FitReport, Gp, OutputPrediction, Prediction, PredictiveCovariance};
-pub use params::{Basis, DEFAULT_BOUNDS, GpParams, Tuning, pooled_standardization};
+pub use params::{Basis, DEFAULT_BOUNDS, GpParams, HyperPrior, Tuning, pooled_standardization};
 pub use scaling::{OutputScaling, Scaling};

@@ -139,6 +139,24 @@ pub struct GpParams {
     lbfgs_memory: usize,
     #[serde(default)]
     basis: Basis,
+    #[serde(default)]
+    hyper_prior: Option<HyperPrior>,
+}
+
+/// A Gaussian prior on the optimised log-hyperparameters: the fit then maximises
+/// `LML(θ) − ½ Σ_i ((ln θ_i − μ_i) / τ)²` (a MAP estimate) instead of the evidence alone.
+///
+/// `log_mean` is in the packing order of [`Hyperparameters::to_log`] (`[ln σ_f², ln ℓ_1..ℓ_d,
+/// ln σ_ω²]`, + `[ln σ_b², ln σ_l²]` with a basis); fixed hyperparameters ignore their entry.
+/// With few observations the prior holds the estimate near `μ`; as the data grow the evidence
+/// (a sum over observations) outweighs it. A hierarchical use: `μ` the hyperparameters pooled
+/// over many related outputs, each output's own fit shrunk towards them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct HyperPrior {
+    /// Prior means of the log-hyperparameters (packing order).
+    pub log_mean: Vec<f64>,
+    /// Prior standard deviation `τ > 0` in log units (the same for every hyperparameter).
+    pub log_sd: f64,
 }
 
 impl Default for GpParams {
@@ -167,6 +185,7 @@ impl GpParams {
             tol_cost: 1e-10,
             lbfgs_memory: 10,
             basis: Basis::None,
+            hyper_prior: None,
         }
     }
 
@@ -191,6 +210,14 @@ impl GpParams {
                     .collect(),
             )
             .noise_variance(Tuning::Fixed(hyp.noise_variance))
+    }
+
+    /// A Gaussian prior on the optimised log-hyperparameters ([`HyperPrior`]; default none: the
+    /// evidence alone). The report's `objective` is then the log posterior (up to a constant);
+    /// `log_marginal_likelihood` stays the evidence at the result.
+    pub fn hyper_prior(mut self, prior: Option<HyperPrior>) -> Self {
+        self.hyper_prior = prior;
+        self
     }
 
     /// The kernel.
@@ -340,6 +367,14 @@ impl GpParams {
         if !(self.restart_spread.is_finite() && self.restart_spread >= 0.0) {
             return bad("restart_spread", self.restart_spread);
         }
+        if let Some(prior) = &self.hyper_prior {
+            if !(prior.log_sd.is_finite() && prior.log_sd > 0.0) {
+                return bad("hyper_prior.log_sd", prior.log_sd);
+            }
+            if let Some(v) = prior.log_mean.iter().find(|v| !v.is_finite()) {
+                return bad("hyper_prior.log_mean", *v);
+            }
+        }
         Ok(())
     }
 
@@ -409,6 +444,15 @@ impl GpParams {
         let tunings = self.tunings(d)?;
         if let Some(init) = &self.initial {
             init.validate(d)?;
+        }
+        if let Some(prior) = &self.hyper_prior
+            && prior.log_mean.len() != tunings.len()
+        {
+            return Err(GpError::DimensionMismatch {
+                what: "hyper_prior.log_mean entries",
+                expected: tunings.len(),
+                found: prior.log_mean.len(),
+            });
         }
         if tunings[d + 1] == Tuning::Fixed(0.0) {
             for dt in &data {
@@ -557,7 +601,11 @@ impl GpParams {
                 Tuning::Fixed(_) => unreachable!("free indices are optimised"),
             })
             .collect();
-        let problem = Objective::new(self.kernel, guess.to_vec(), free.to_vec(), &bounds, data);
+        let mut problem = Objective::new(self.kernel, guess.to_vec(), free.to_vec(), &bounds, data);
+        problem.prior = self
+            .hyper_prior
+            .as_ref()
+            .map(|p| (p.log_mean.clone(), p.log_sd));
         let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
         let mut report = FitReport {
             optimised: true,
@@ -642,6 +690,8 @@ struct Objective<'a> {
     /// `1 / Σ n_k p_k`: the cost is the negative LML per scalar observation, so that gradient
     /// magnitudes (and L-BFGS's first step) do not grow with the data size.
     cost_scale: f64,
+    /// [`HyperPrior`]: `(μ, τ)` over the full log vector.
+    prior: Option<(Vec<f64>, f64)>,
     state: RefCell<ObjectiveState>,
 }
 
@@ -700,6 +750,7 @@ impl<'a> Objective<'a> {
             half,
             data,
             cost_scale,
+            prior: None,
             state: RefCell::new(state),
         }
     }
@@ -784,6 +835,14 @@ impl<'a> Objective<'a> {
             }
         }
         let finite = ok && lml_sum.is_finite() && s.grad_full.iter().all(|g| g.is_finite());
+        if finite && let Some((mu, tau)) = &self.prior {
+            // Log posterior: the evidence plus the Gaussian log prior on the free entries.
+            for &i in &self.free {
+                let z = (v[i] - mu[i]) / tau;
+                lml_sum -= 0.5 * z * z;
+                s.grad_full[i] -= z / tau;
+            }
+        }
         let (cost, grad_u) = if finite {
             let grad_v: Vec<f64> = self.free.iter().map(|&i| s.grad_full[i]).collect();
             let gnorm = self.projected_norm(&v, &grad_v);

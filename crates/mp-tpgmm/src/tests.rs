@@ -247,7 +247,11 @@ proptest! {
         prop_assert!((q.cov() - p.cov()).amax() < 1e-10);
     }
 
-    /// EM never decreases the TP-GMM likelihood (up to round-off), for both initialisations.
+    /// EM never decreases the TP-GMM likelihood, for both initialisations, up to what the
+    /// covariance floor costs: `reg_covar · I` added after each M-step moves the covariances
+    /// off the M-step's optimum, so at convergence the likelihood can drop by a few parts in
+    /// 10⁹ (seed 643: 10.38019182 → 10.38019180, in proptest-regressions/tests.txt).
+    /// The bound, 1e-7 relative, is still far below any real EM step.
     #[test]
     fn em_likelihood_is_monotone(seed in 0u64..1000, kmeans in any::<bool>()) {
         let demos = planar_demos(3, 40, 0.01, seed);
@@ -255,7 +259,7 @@ proptest! {
         let m = TpGmmParams { init, seed, ..TpGmmParams::default() }.fit(&demos).unwrap();
         let tr = &m.report().log_likelihood_trace;
         for w in tr.windows(2) {
-            prop_assert!(w[1] >= w[0] - 1e-9 * w[0].abs().max(1.0), "{:?}", tr);
+            prop_assert!(w[1] >= w[0] - 1e-7 * w[0].abs().max(1.0), "{:?}", tr);
         }
         let w: f64 = m.components().iter().map(|c| c.weight).sum();
         prop_assert!((w - 1.0).abs() < 1e-12);

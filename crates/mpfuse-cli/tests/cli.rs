@@ -23,7 +23,7 @@ fn train_predict_check_export() {
 
     let info = ok(&["inspect", &model, "--json"]).json();
     assert_eq!(info["kind"], "library");
-    assert_eq!(info["format_version"], 6);
+    assert_eq!(info["format_version"], mpfuse::io::FORMAT_VERSION);
     assert_eq!(info["summary"]["n_experts"], 3);
     assert_eq!(info["summary"]["task_dim"], 4);
     assert_eq!(info["summary"]["gmr_refit"], "AnchorEnd");
@@ -645,17 +645,18 @@ fn bad_model_files_are_model_errors() {
 
     let newer = p(&dir, "newer.mpf");
     let mut n = bytes.clone();
-    n[8] = 7;
+    n[8] = 8;
     std::fs::write(&newer, &n).unwrap();
     fails(
         &["predict", &newer, task[0], task[1]],
         4,
-        "format version 7 is newer",
+        "format version 8 is newer",
     );
     // Libraries of the previous formats (version 1, before task frames and per-entry experts;
     // version 2, before the GMR refit; version 3, before the time windows; version 4, before
-    // the library trend; version 5, before the path residual and the task blend).
-    for v in [1u8, 2, 3, 4, 5] {
+    // the library trend; version 5, before the path residual and the task blend; version 6,
+    // before the pooled prior and the duration range).
+    for v in [1u8, 2, 3, 4, 5, 6] {
         let older = p(&dir, "older.mpf");
         let mut o = bytes.clone();
         o[8] = v;
@@ -1256,10 +1257,12 @@ fn suggest_scores_are_shares_of_the_prior_variance_on_the_example() {
             .contains("1 = knows no more than the prior")
     );
     let lib: mpfuse::models::LibraryModel = mpfuse::io::load_model(&model).unwrap();
-    // At a demonstration what is left is the experts' noise around the library trend (0.07).
+    // At a demonstration what is left is the experts' noise around the library trend (0.13;
+    // 0.07 before the pooled prior, which gives the experts the library's noise level instead
+    // of each entry's own, often at its floor).
     let at_demo = lib.library.suggest_score(&[0.3, -0.3, 1.0, 0.0]).unwrap();
     assert!(
-        (0.0..0.1).contains(&at_demo),
+        (0.0..0.2).contains(&at_demo),
         "at a demonstration: {at_demo}"
     );
 }
@@ -1329,10 +1332,15 @@ fn suggest_ranks_uncertain_task_vectors_inside_the_box() {
         prev = score;
         assert!(s["nearest_dataset"].is_string());
     }
-    // The top suggestion is far less certain than a demonstration's own task vector.
+    // The top suggestion is far less certain than a demonstration's own task vector (0.71
+    // against 0.13 on the example).
     let lib: mpfuse::models::LibraryModel = mpfuse::io::load_model(&model).unwrap();
     let at_demo = lib.library.suggest_score(&[0.3, -0.3, 1.0, 0.0]).unwrap();
-    assert!(list[0]["score"].as_f64().unwrap() > 10.0 * at_demo);
+    let top = list[0]["score"].as_f64().unwrap();
+    assert!(
+        top > 4.0 * at_demo,
+        "top {top}, at a demonstration {at_demo}"
+    );
     // Deterministic; a given box is respected.
     assert_eq!(
         ok(&["suggest", &model, "--n", "3", "--json"]).stdout,

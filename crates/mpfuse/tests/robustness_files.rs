@@ -235,7 +235,11 @@ fn json_exports_that_are_truncated_newer_or_of_another_kind() {
             "cut {cut}"
         );
     }
-    let newer = text.replacen("\"mpfuse_format\": 6", "\"mpfuse_format\": 99", 1);
+    let newer = text.replacen(
+        &format!("\"mpfuse_format\": {FORMAT_VERSION}"),
+        "\"mpfuse_format\": 99",
+        1,
+    );
     assert!(matches!(
         io::import_json::<GmmModel>(&newer),
         Err(ModelFileError::NewerVersion { found: 99, .. })

@@ -5,6 +5,7 @@ mod basis;
 mod errors;
 mod fit;
 mod gradient;
+mod hyper_prior;
 mod properties;
 mod sklearn;
 

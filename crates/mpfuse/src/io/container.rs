@@ -35,10 +35,12 @@ pub const MAGIC: [u8; 8] = *b"MPFUSE\x00M";
 /// parameters hold the library trend (`Trend`) and the time axis (`TimeAxis`), and libraries
 /// store the fitted trend and duration model. Version 6 (issue 20, second round): library
 /// parameters hold the path residual and the task blend, and libraries store their basis and
-/// weights. Files older than their kind's
+/// weights. Version 7 (issue 20, third round): the GP settings hold the pooled prior's
+/// width (`GpSettings::pooled_prior_sd`) and the duration model its demonstrated range. Files
+/// older than their kind's
 /// [`PayloadKind::oldest_readable_version`] are refused with [`ModelFileError::OlderVersion`]
 /// (retrain from the manifest).
-pub const FORMAT_VERSION: u16 = 6;
+pub const FORMAT_VERSION: u16 = 7;
 
 /// The oldest container format version this build reads for any payload kind (libraries need
 /// a newer one: [`PayloadKind::oldest_readable_version`]).
@@ -92,7 +94,7 @@ impl PayloadKind {
     /// others.
     pub fn oldest_readable_version(self) -> u16 {
         match self {
-            PayloadKind::Library => 6,
+            PayloadKind::Library => 7,
             PayloadKind::Gmm | PayloadKind::Gp | PayloadKind::TpGmm => OLDEST_READABLE_VERSION,
         }
     }

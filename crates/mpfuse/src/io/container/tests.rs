@@ -26,31 +26,33 @@ impl ModelPayload for LibToy {
     const KIND: PayloadKind = PayloadKind::Library;
 }
 
-/// Libraries written before the path residual and task blend (version 5), the library trend
-/// (version 4), the time windows (version 3) or the GMR refit (version 2) are refused with a
-/// typed error that says to retrain, in binary and in JSON; version 6 reads.
+/// Libraries written before the pooled prior and duration range (version 6), the path residual
+/// and task blend (version 5), the library trend (version 4), the time windows (version 3) or
+/// the GMR refit (version 2) are refused with a typed error that says to retrain, in binary and
+/// in JSON; version 7 reads.
 #[test]
-fn libraries_older_than_version_6_are_refused() {
+fn libraries_older_than_version_7_are_refused() {
     let mut bytes = encode(&LibToy(7)).unwrap();
     assert_eq!(decode::<LibToy>(&bytes).unwrap(), LibToy(7));
     let text = to_json(&LibToy(7)).unwrap();
-    for v in [2u16, 3, 4, 5] {
+    assert_eq!(FORMAT_VERSION, 7);
+    for v in [2u16, 3, 4, 5, 6] {
         bytes[8..10].copy_from_slice(&v.to_le_bytes());
         let err = decode::<LibToy>(&bytes).unwrap_err();
         assert_eq!(
             err,
             ModelFileError::OlderVersion {
                 found: v,
-                oldest: 6,
-                supported: 6
+                oldest: 7,
+                supported: 7
             }
         );
         assert!(err.to_string().contains("retrain"), "{err}");
-        let old = text.replace("\"mpfuse_format\": 6", &format!("\"mpfuse_format\": {v}"));
+        let old = text.replace("\"mpfuse_format\": 7", &format!("\"mpfuse_format\": {v}"));
         assert_ne!(old, text);
         assert!(matches!(
             import_json::<LibToy>(&old),
-            Err(ModelFileError::OlderVersion { found, oldest: 6, .. }) if found == v
+            Err(ModelFileError::OlderVersion { found, oldest: 7, .. }) if found == v
         ));
     }
 }
@@ -93,7 +95,7 @@ fn json_round_trip_and_kind_check() {
         import_json::<Other>(&text),
         Err(ModelFileError::WrongKind { .. })
     ));
-    let newer = text.replace("\"mpfuse_format\": 6", "\"mpfuse_format\": 9");
+    let newer = text.replace("\"mpfuse_format\": 7", "\"mpfuse_format\": 9");
     assert!(matches!(
         import_json::<Toy>(&newer),
         Err(ModelFileError::NewerVersion { found: 9, .. })
@@ -145,8 +147,8 @@ fn newer_and_zero_version() {
     assert_eq!(
         err,
         ModelFileError::NewerVersion {
-            found: 7,
-            supported: 6
+            found: 8,
+            supported: 7
         }
     );
     assert!(err.to_string().contains("newer"));
@@ -159,7 +161,7 @@ fn newer_and_zero_version() {
         ModelFileError::OlderVersion {
             found: 1,
             oldest: 2,
-            supported: 6
+            supported: 7
         }
     );
     assert!(err.to_string().contains("retrain"), "{err}");
