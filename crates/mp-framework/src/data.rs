@@ -21,6 +21,12 @@ pub struct Demonstration {
     /// frame itself comes from [`LibraryParams::task_frame`](crate::LibraryParams::task_frame).
     #[serde(default)]
     pub frames: Vec<Frame>,
+    /// The tool's orientation per sample, unit quaternions `[w, x, y, z]` in the base frame
+    /// (optional; all or none of a library's demonstrations): learned, fused and predicted with
+    /// the positions ([`OrientationCodec`](crate::OrientationCodec)). Normalised and made
+    /// sign-continuous when the library is trained (`q` and `−q` are one rotation).
+    #[serde(default)]
+    pub orientation: Option<Vec<[f64; 4]>>,
 }
 
 impl Demonstration {
@@ -30,6 +36,7 @@ impl Demonstration {
             samples,
             task,
             frames: Vec::new(),
+            orientation: None,
         }
     }
 
@@ -39,7 +46,14 @@ impl Demonstration {
             samples,
             task,
             frames,
+            orientation: None,
         }
+    }
+
+    /// With the tool's orientation per sample (`[w, x, y, z]`, one per sample row).
+    pub fn with_orientation(mut self, quats: Vec<[f64; 4]>) -> Self {
+        self.orientation = Some(quats);
+        self
     }
 }
 
@@ -132,8 +146,60 @@ pub(crate) fn validate_dataset(
         }
         check_finite("samples", index, demo, d.samples.as_slice())?;
         check_finite("task", index, demo, &d.task)?;
+        if let Some(q) = &d.orientation {
+            unit_orientations(q, n_rows, index, demo)?;
+        }
     }
     Ok(())
+}
+
+/// The demonstration's orientations as unit quaternions (normalised, made sign-continuous):
+/// one per sample row, each finite and unit within [`mp_gmm::manifold::UNIT_NORM_TOL`].
+pub(crate) fn unit_orientations(
+    quats: &[[f64; 4]],
+    n_rows: usize,
+    dataset: usize,
+    demo: usize,
+) -> Result<Vec<mp_gmm::manifold::Quat>> {
+    let err = |reason: String| FrameworkError::Orientation {
+        dataset,
+        demo,
+        reason,
+    };
+    if quats.len() != n_rows {
+        return Err(err(format!(
+            "{} orientations for {n_rows} samples",
+            quats.len()
+        )));
+    }
+    let mut qs = mp_gmm::manifold::normalize_quats(quats, mp_gmm::manifold::UNIT_NORM_TOL)
+        .map_err(|e| err(format!("sample {e}")))?;
+    mp_gmm::manifold::make_continuous(&mut qs);
+    Ok(qs)
+}
+
+/// All or none of the datasets' demonstrations have orientations: `Some(true)` if all do,
+/// `Some(false)` if none does, or [`FrameworkError::Orientation`] naming the first one that
+/// differs from the first demonstration (`first`: index of `datasets[0]` in the library).
+pub(crate) fn orientation_presence(datasets: &[Dataset], first: usize) -> Result<bool> {
+    let mut want = None;
+    for (i, set) in datasets.iter().enumerate() {
+        for (j, d) in set.demos.iter().enumerate() {
+            let has = d.orientation.is_some();
+            if *want.get_or_insert(has) != has {
+                return Err(FrameworkError::Orientation {
+                    dataset: first + i,
+                    demo: j,
+                    reason: if has {
+                        "has orientations where the first demonstration has none".into()
+                    } else {
+                        "has no orientations where the first demonstration has them".into()
+                    },
+                });
+            }
+        }
+    }
+    Ok(want.unwrap_or(false))
 }
 
 /// [`FrameworkError::NonFinite`] for the first NaN/inf in `values`.

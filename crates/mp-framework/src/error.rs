@@ -169,6 +169,17 @@ pub enum FrameworkError {
     /// The fusion failed.
     #[error("fusion: {0}")]
     Bcm(#[from] BcmError),
+    /// A demonstration's orientations cannot be used: missing where others have them, of the
+    /// wrong length, not unit, or spread too widely for one mean (issue 21).
+    #[error("orientation of dataset {dataset}, demo {demo}: {reason}")]
+    Orientation {
+        /// Dataset index (0 for a library-wide problem).
+        dataset: usize,
+        /// Demonstration index.
+        demo: usize,
+        /// What is wrong.
+        reason: String,
+    },
 }
 
 /// Where a non-finite value sits: dataset and demonstration only for a demonstration's data.

@@ -55,6 +55,7 @@ mod error;
 mod experts;
 mod frames;
 mod library;
+mod orientation;
 mod params;
 mod predict;
 mod residual;
@@ -73,6 +74,10 @@ pub use experts::Expert;
 pub use frames::{Frame, FrameAssignment, FrameChoice, Orientation, TaskFrameMap, UNIT_TOLERANCE};
 pub use library::{BOUND_TOLERANCE, BoundCounts, Library, TrainProgress, TrainReport, TrainStage};
 pub use mp_bcm::{Fused, FusionRule};
+pub use orientation::{
+    ORIENTATION_DIMS, OrientationCodec, OrientationPoints, OrientationTrajectory, fuse_on_manifold,
+    yaw_quat,
+};
 pub use params::{
     CommunicationParams, DEFAULT_PATH_RESIDUAL, FramePolicy, GmrRefit, GpSettings, GpStructure,
     HyperMode, LengthScaleBounds, LibraryParams, MAX_PATH_RESIDUAL, MeanFunction, TaskScaling,

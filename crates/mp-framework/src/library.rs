@@ -10,6 +10,7 @@ use crate::data::{Dataset, Dims, validate_dataset};
 use crate::error::{FrameworkError, Result};
 use crate::experts::{Expert, Fitter, SharedHyper};
 use crate::frames::{Frame, FrameAssignment, FrameChoice};
+use crate::orientation::OrientationCodec;
 use crate::params::{FramePolicy, GmrRefit, LibraryParams, ThetaEnd, TimePartition};
 use crate::residual::ResidualBasis;
 use crate::staged::{PlanStep, ShardTraining, TrainPlan};
@@ -205,6 +206,9 @@ pub struct Library {
     pub(crate) residual: Option<ResidualBasis>,
     /// The task-frame offset blended over the movement ([`LibraryParams::task_blend`]), frozen.
     pub(crate) blend: Option<TaskBlend>,
+    /// The orientation's encoding, if the demonstrations have orientations (issue 21): `dims`
+    /// then counts its three tangent columns after the positions.
+    pub(crate) orientation: Option<OrientationCodec>,
 }
 
 /// The stored form of a [`Library`]; decoding goes through [`Library::validate`], so an edited
@@ -237,6 +241,9 @@ pub(crate) struct LibraryData {
     /// Absent in a hand-written JSON library: no task blend.
     #[serde(default)]
     blend: Option<TaskBlend>,
+    /// Absent in a hand-written JSON library: no orientation.
+    #[serde(default)]
+    orientation: Option<OrientationCodec>,
 }
 
 impl TryFrom<LibraryData> for Library {
@@ -261,6 +268,7 @@ impl TryFrom<LibraryData> for Library {
             timing: d.timing,
             residual: d.residual,
             blend: d.blend,
+            orientation: d.orientation,
         };
         lib.validate()?;
         Ok(lib)
@@ -288,6 +296,7 @@ impl From<Library> for LibraryData {
             timing: l.timing,
             residual: l.residual,
             blend: l.blend,
+            orientation: l.orientation,
         }
     }
 }
@@ -409,8 +418,30 @@ impl Library {
         seed_index: usize,
     ) -> Result<usize> {
         let k = self.experts.len();
-        let mut dims = Some(self.dims);
+        let mut dims = Some(self.dims());
         validate_dataset(k, dataset, &mut dims, self.params.n_components)?;
+        let has = crate::data::orientation_presence(std::slice::from_ref(dataset), k)?;
+        if has != self.orientation.is_some() {
+            return Err(FrameworkError::Orientation {
+                dataset: k,
+                demo: 0,
+                reason: if has {
+                    "has orientations, the library was trained without".into()
+                } else {
+                    "has no orientations, the library was trained with them".into()
+                },
+            });
+        }
+        let augmented = match &self.orientation {
+            Some(c) => Some(crate::orientation::augment_dataset(
+                c,
+                self.params.task_frame.as_ref(),
+                dataset,
+                k,
+            )?),
+            None => None,
+        };
+        let dataset = augmented.as_ref().unwrap_or(dataset);
         // On phase like the library (the timing model stays frozen).
         let phased = match self.timing {
             Some(_) => Some(phase_dataset(dataset)?.0),
@@ -535,6 +566,14 @@ impl Library {
         }
         if self.codec.n_components == 0 || p == 0 {
             return bad("Θ is empty".into());
+        }
+        if let Some(o) = &self.orientation {
+            o.check()?;
+            if d < 2 + o.n_dims() {
+                return bad(format!(
+                    "an orientation codec with {d} sample columns (time, positions and 3 tangent columns needed)"
+                ));
+            }
         }
         match &self.residual {
             None if self.params.path_residual != 0 => {
@@ -697,9 +736,19 @@ impl Library {
         &self.params
     }
 
-    /// Shapes of the demonstrations.
+    /// Shapes of the demonstrations: sample columns `[t, positions…]` (without the
+    /// orientation, which [`Library::orientation`] describes) and the task length.
     pub fn dims(&self) -> Dims {
-        self.dims
+        let mut d = self.dims;
+        if let Some(o) = &self.orientation {
+            d.dim -= o.n_dims();
+        }
+        d
+    }
+
+    /// The orientation's encoding, if the library learned orientations (issue 21).
+    pub fn orientation(&self) -> Option<&OrientationCodec> {
+        self.orientation.as_ref()
     }
 
     /// The Θ codec.

@@ -15,6 +15,7 @@ use crate::error::{COMMUNICATION_EXPERT, FrameworkError, Result};
 use crate::experts::{Expert, ExpertOut, OutMut};
 use crate::frames::{Frame, FrameChoice};
 use crate::library::{Library, end_from_theta, globalise};
+use crate::orientation::OrientationTrajectory;
 
 /// Where the trajectory is retrieved.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -101,6 +102,10 @@ pub struct Trajectory {
     /// Covariances (`n_outputs × n_outputs`), one per step.
     #[serde(with = "mp_gmm::serde_matrix::many")]
     pub cov: Vec<DMatrix<f64>>,
+    /// The tool's orientation per step, if the library learned orientations (issue 21); the
+    /// positions' `mean` and `cov` then leave its tangent columns out.
+    #[serde(default)]
+    pub orientation: Option<OrientationTrajectory>,
 }
 
 impl Trajectory {
@@ -270,6 +275,10 @@ pub struct Band {
     /// around the fused mean (law of total covariance; see [`BandMethod`]).
     #[serde(with = "mp_gmm::serde_matrix::many")]
     pub cov: Vec<DMatrix<f64>>,
+    /// The orientation with the band's tangent covariance, if the library learned
+    /// orientations.
+    #[serde(default)]
+    pub orientation: Option<OrientationTrajectory>,
     /// Number of Θ points decoded.
     pub n_points: usize,
     /// Exponents or eigenvalues clamped while decoding the points.
@@ -753,6 +762,23 @@ impl Library {
         };
         let mut trajectory = trajectory;
         trajectory.times = out_times;
+        let mut band = band;
+        if self.orientation.is_some() {
+            let yaw = self.query_yaw(q_star)?;
+            self.split_orientation(&mut trajectory, yaw)?;
+            if let Some(b) = &mut band {
+                let mut t = Trajectory {
+                    times: Vec::new(),
+                    mean: std::mem::replace(&mut b.mean, DMatrix::zeros(0, 0)),
+                    cov: std::mem::take(&mut b.cov),
+                    orientation: None,
+                };
+                self.split_orientation(&mut t, yaw)?;
+                b.mean = t.mean;
+                b.cov = t.cov;
+                b.orientation = t.orientation;
+            }
+        }
         Ok(Prediction {
             theta,
             theta_var,
@@ -900,7 +926,51 @@ impl Library {
         let mut traj =
             self.retrieve_theta(&gmm, &theta, &times, task.as_ref(), origin.as_deref())?;
         traj.times = out_times;
+        if self.orientation.is_some() {
+            let yaw = self.query_yaw(q_star)?;
+            self.split_orientation(&mut traj, yaw)?;
+        }
         Ok((gmm, traj))
+    }
+
+    /// The yaw of the query's task frame (0 without one).
+    fn query_yaw(&self, q_star: &[f64]) -> Result<f64> {
+        match &self.params.task_frame {
+            Some(map) => map.yaw(q_star),
+            None => Ok(0.0),
+        }
+    }
+
+    /// Cuts the orientation's tangent columns off `traj` (a trajectory of the encoded outputs)
+    /// and decodes them into [`Trajectory::orientation`] ([`OrientationCodec::decode`](crate::OrientationCodec::decode): each
+    /// view's exponential map, the views multiplied on S³).
+    fn split_orientation(&self, traj: &mut Trajectory, yaw: f64) -> Result<()> {
+        let Some(codec) = &self.orientation else {
+            return Ok(());
+        };
+        let n_all = traj.mean.ncols();
+        let m = codec.n_dims();
+        let d = n_all - m;
+        let mut quats = Vec::with_capacity(traj.mean.nrows());
+        let mut covs = Vec::with_capacity(traj.mean.nrows());
+        for i in 0..traj.mean.nrows() {
+            let w: Vec<f64> = (d..n_all).map(|j| traj.mean[(i, j)]).collect();
+            let s = match traj.cov.get(i) {
+                Some(c) => c.view((d, d), (m, m)).into_owned(),
+                None => DMatrix::identity(m, m),
+            };
+            let (q, c) = codec.decode(&w, &s, yaw)?;
+            quats.push(q.as_array());
+            if !traj.cov.is_empty() {
+                covs.push(c);
+            }
+        }
+        traj.mean = traj.mean.columns(0, d).into_owned();
+        for c in &mut traj.cov {
+            *c = c.view((0, 0), (d, d)).into_owned();
+        }
+        traj.orientation = Some(OrientationTrajectory { quats, cov: covs });
+        Ok(())
     }
 
     /// The task frame of `q_star` if the library writes components in it.
@@ -1269,6 +1339,7 @@ impl Library {
             method: method.clone(),
             mean,
             cov,
+            orientation: None,
             n_points: trajs.len(),
             n_decode_clamped,
         })
@@ -1297,6 +1368,7 @@ pub fn retrieve(gmm: &Gmm, times: &[f64]) -> Result<Trajectory> {
         times: times.to_vec(),
         mean: batch.means_matrix(),
         cov,
+        orientation: None,
     })
 }
 

@@ -126,6 +126,7 @@ impl Library {
             timing: self.timing.clone(),
             residual: self.residual.clone(),
             blend: self.blend.clone(),
+            orientation: self.orientation.clone(),
         }
     }
 }

@@ -49,6 +49,7 @@ use crate::library::{
     encode_demo, end_time, finish_dataset, fit_gmms, mean_signal, phase_dataset, shared_partition,
     task_frames, task_matrix, theta_matrix, time_range, vstack_rows,
 };
+use crate::orientation::{OrientationCodec, OrientationPoints};
 use crate::params::{LibraryParams, TaskScaling, TimeAxis, TimePartition};
 use crate::residual::ResidualBasis;
 use crate::theta::{Standardisation, ThetaCodec};
@@ -124,6 +125,8 @@ enum SummaryBody {
         durations: Vec<Vec<f64>>,
         starts: Vec<f64>,
         n_explicit: usize,
+        /// Per demonstration, its orientation points (none without orientations).
+        orientation: Vec<OrientationPoints>,
     },
     Mixtures {
         /// Per candidate `K`: the BIC of every demonstration (with `select_k`) and EM's
@@ -160,6 +163,7 @@ enum DirectiveBody {
     Mixtures {
         blend: Option<TaskBlend>,
         ks: Vec<usize>,
+        orientation: Option<OrientationCodec>,
     },
     /// Keep `K`'s mixtures, re-estimate on the shared windows, refit.
     Finish { k: usize, partition: Option<Gmm> },
@@ -204,6 +208,7 @@ pub struct TrainTemplate {
     timing: Option<Timing>,
     residual: Option<ResidualBasis>,
     blend: Option<TaskBlend>,
+    orientation: Option<OrientationCodec>,
     k_selection: Vec<(usize, f64)>,
     n_experts: usize,
 }
@@ -248,6 +253,7 @@ pub struct TrainPlan {
     durations: Vec<Vec<f64>>,
     starts: Vec<f64>,
     blend: Option<TaskBlend>,
+    orientation: Option<OrientationCodec>,
     k: usize,
     k_selection: Vec<(usize, f64)>,
     partition: Option<Gmm>,
@@ -333,6 +339,7 @@ impl ShardTraining {
             }
         };
         check_explicit_frames(&datasets, dims.n_outputs())?;
+        crate::data::orientation_presence(&datasets, first)?;
         Ok(Self {
             params: params.clone(),
             shard,
@@ -394,6 +401,11 @@ impl ShardTraining {
                     durations: self.durations.clone(),
                     starts: self.starts.clone(),
                     n_explicit: first.frames.len(),
+                    orientation: crate::orientation::points_of(
+                        &self.datasets,
+                        p.task_frame.as_ref(),
+                        self.first,
+                    )?,
                 }
             }
             ShardStage::Mixtures { candidates } => {
@@ -467,7 +479,34 @@ impl ShardTraining {
         let n_out = self.datasets[0].demos[0].samples.ncols() - 1;
         let stage = std::mem::replace(&mut self.stage, ShardStage::Loaded);
         self.stage = match (stage, &directive.0) {
-            (ShardStage::Loaded, DirectiveBody::Mixtures { blend, ks }) => {
+            (
+                ShardStage::Loaded,
+                DirectiveBody::Mixtures {
+                    blend,
+                    ks,
+                    orientation,
+                },
+            ) => {
+                let n_out = match orientation {
+                    Some(codec) => {
+                        let first = self.first;
+                        self.datasets = self
+                            .datasets
+                            .iter()
+                            .enumerate()
+                            .map(|(i, d)| {
+                                crate::orientation::augment_dataset(
+                                    codec,
+                                    p.task_frame.as_ref(),
+                                    d,
+                                    first + i,
+                                )
+                            })
+                            .collect::<Result<_>>()?;
+                        n_out + codec.n_dims()
+                    }
+                    None => n_out,
+                };
                 if let (Some(b), Some(map)) = (blend, &p.task_frame) {
                     self.datasets = self
                         .datasets
@@ -671,6 +710,7 @@ impl ShardTraining {
             timing: t.timing.clone(),
             residual: t.residual.clone(),
             blend: t.blend.clone(),
+            orientation: t.orientation.clone(),
         };
         lib.report.at_bound = lib.bound_counts();
         Ok(lib)
@@ -697,6 +737,7 @@ impl TrainPlan {
             durations: Vec::new(),
             starts: Vec::new(),
             blend: None,
+            orientation: None,
             k: params.n_components,
             k_selection: Vec::new(),
             partition: None,
@@ -776,6 +817,8 @@ impl TrainPlan {
     fn on_loaded(&mut self, summaries: &[ShardSummary]) -> Result<PlanStep> {
         let p = &self.params;
         let mut blend_points = Vec::new();
+        let mut orientation_points = Vec::new();
+        let mut with_orientation = None;
         let mut n_explicit = None;
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
         let mut min_rows = usize::MAX;
@@ -790,10 +833,36 @@ impl TrainPlan {
                 durations,
                 starts,
                 n_explicit: explicit,
+                orientation,
             } = &s.body
             else {
                 unreachable!("stage checked in step")
             };
+            let n_here: usize = n_demos.iter().sum();
+            if !orientation.is_empty() && orientation.len() != n_here {
+                return Err(out_of_step(format!(
+                    "shard {i} sent {} orientation summaries for {n_here} demonstrations",
+                    orientation.len()
+                )));
+            }
+            let has = !orientation.is_empty();
+            if *with_orientation.get_or_insert(has) != has {
+                return Err(in_shard(
+                    Some(i),
+                    FrameworkError::Orientation {
+                        dataset: s.first,
+                        demo: 0,
+                        reason: if has {
+                            "has orientations where the first shard's demonstrations have none"
+                                .into()
+                        } else {
+                            "has no orientations where the first shard's demonstrations have them"
+                                .into()
+                        },
+                    },
+                ));
+            }
+            orientation_points.extend(orientation.iter().copied());
             let expected = *self.dims.get_or_insert(*dims);
             for (what, e, g) in [
                 ("sample columns", expected.dim, dims.dim),
@@ -851,9 +920,23 @@ impl TrainPlan {
                 reason: "no candidate K fits the shortest demonstration",
             });
         }
+        self.orientation = if orientation_points.is_empty() {
+            None
+        } else {
+            let has_yaw = p
+                .task_frame
+                .as_ref()
+                .is_some_and(|m| m.orientation != crate::frames::Orientation::None);
+            let codec = OrientationCodec::fit(&orientation_points, has_yaw)?;
+            if let Some(d) = &mut self.dims {
+                d.dim += codec.n_dims();
+            }
+            Some(codec)
+        };
         Ok(PlanStep::Apply(Directive(DirectiveBody::Mixtures {
             blend: self.blend.clone(),
             ks,
+            orientation: self.orientation.clone(),
         })))
     }
 
@@ -1045,6 +1128,7 @@ impl TrainPlan {
             timing,
             residual: self.residual.clone(),
             blend: self.blend.clone(),
+            orientation: self.orientation.clone(),
             k_selection: self.k_selection.clone(),
             n_experts: self.n_demos.len(),
         })))

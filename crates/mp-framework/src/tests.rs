@@ -1847,6 +1847,7 @@ proptest! {
             times: s.column(0).iter().copied().collect(),
             mean: s.columns(1, 2).into_owned(),
             cov: vec![DMatrix::zeros(2, 2); s.nrows()],
+            orientation: None,
         };
         blend.add(&mut traj, &[ox, oy]);
         for i in 0..21 {

@@ -115,8 +115,9 @@ impl ContextualProMp {
         let (chol, jitter) = cholesky_jittered(&s_cc, "context covariance")?;
         report.note_jitter(jitter);
         let gain_t = chol.solve(&s_co); // Σ_cc⁻¹ Σ_co
+        // `tr_mul`: one dot product per entry, so adding outputs leaves the others' bits alone.
         let mut conditional_cov =
-            joint_cov.view((n_context, n_context), (n_out, n_out)) - s_co.transpose() * &gain_t;
+            joint_cov.view((n_context, n_context), (n_out, n_out)) - s_co.tr_mul(&gain_t);
         symmetrize(&mut conditional_cov);
         let marginal = ProMp::from_weight_distribution(
             params,

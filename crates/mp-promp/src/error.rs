@@ -98,4 +98,62 @@ pub enum ProMpError {
     /// model fitted without [`ProMpParams::learn_duration`](crate::ProMpParams::learn_duration).
     #[error("the model was fitted without learn_duration")]
     DurationNotLearned,
+    /// The number of quaternion trajectories differs from the number of demonstrations
+    /// ([`ContextualPoseProMp::fit`](crate::ContextualPoseProMp::fit)).
+    #[error("{n_quaternions} quaternion trajectories for {n_demos} demonstrations")]
+    QuaternionCountMismatch {
+        /// Number of demonstrations.
+        n_demos: usize,
+        /// Number of quaternion trajectories.
+        n_quaternions: usize,
+    },
+    /// A demonstration's quaternions are not `expected_rows × 4` (one `[w, x, y, z]` row per
+    /// sample of the demonstration, at least one).
+    #[error(
+        "quaternions of demonstration {demo_idx} are {n_rows}×{n_cols}, expected {expected_rows}×4"
+    )]
+    QuaternionShape {
+        /// Index of the demonstration.
+        demo_idx: usize,
+        /// Number of samples (rows) the demonstration has.
+        expected_rows: usize,
+        /// Rows of its quaternion matrix.
+        n_rows: usize,
+        /// Columns of its quaternion matrix.
+        n_cols: usize,
+    },
+    /// An input quaternion holds NaN or ±inf.
+    #[error(
+        "quaternion at row {row} of demonstration {demo_idx} has a non-finite component {component}"
+    )]
+    NonFiniteQuaternion {
+        /// Index of the demonstration.
+        demo_idx: usize,
+        /// Row (sample) of the quaternion.
+        row: usize,
+        /// Its component, 0..4 for `w, x, y, z`.
+        component: usize,
+    },
+    /// An input quaternion is not of unit length: `|‖q‖ − 1|` exceeds
+    /// [`UNIT_QUATERNION_TOLERANCE`](crate::UNIT_QUATERNION_TOLERANCE).
+    #[error("quaternion at row {row} of demonstration {demo_idx} has norm {norm}, not 1")]
+    NonUnitQuaternion {
+        /// Index of the demonstration.
+        demo_idx: usize,
+        /// Row (sample) of the quaternion.
+        row: usize,
+        /// Its Euclidean norm.
+        norm: f64,
+    },
+    /// A predicted quaternion (the conditional mean of the four components, before
+    /// normalisation) is shorter than
+    /// [`MIN_PREDICTED_QUATERNION_NORM`](crate::MIN_PREDICTED_QUATERNION_NORM), so it names no
+    /// rotation: the demonstrations disagree there by about 360° (q against −q).
+    #[error("predicted quaternion at phase index {phase_idx} has norm {norm:e}, too close to 0")]
+    DegenerateQuaternion {
+        /// Index into the queried phases.
+        phase_idx: usize,
+        /// Norm of the unnormalised prediction.
+        norm: f64,
+    },
 }

@@ -11,7 +11,9 @@
 //! the mean and covariance `Ψᵀ Σ_w Ψ` per phase; [`ProMp::condition_via_point`] conditions on
 //! a via point. [`ContextualProMp`] fits one Gaussian over `[context, weights]` and conditions
 //! it on a new context; optionally (our extension, [`ProMpParams::learn_duration`]) it also
-//! regresses the duration, to return to absolute time.
+//! regresses the duration, to return to absolute time. [`ContextualPoseProMp`] adds
+//! orientations: unit quaternions, sign-aligned ([`align_quaternion_signs`]), as four more
+//! outputs, normalised after conditioning (a Euclidean approximation, not a Riemannian model).
 //!
 //! Deliberately left out: movement_primitives' EM learning (`ProMP.imitate`), velocities,
 //! sampling, mixtures of more than one component over `[context, weights]`, phase estimation
@@ -26,12 +28,17 @@
 mod contextual;
 mod error;
 mod linalg;
+mod orientation;
 mod params;
 mod promp;
 
 pub use contextual::ContextualProMp;
 pub use error::ProMpError;
 pub use linalg::MAX_RELATIVE_JITTER;
+pub use orientation::{
+    ContextualPoseProMp, MIN_PREDICTED_QUATERNION_NORM, PosePrediction, UNIT_QUATERNION_TOLERANCE,
+    align_quaternion_signs,
+};
 pub use params::ProMpParams;
 pub use promp::{ProMp, ProMpReport, ProMpTrajectory};
 

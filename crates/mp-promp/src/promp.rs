@@ -139,7 +139,9 @@ pub(crate) fn fit_weights(
         gram[(k, k)] += params.ridge;
     }
     let (chol, jitter) = cholesky_jittered(&gram, "weight-fit Gram matrix ΦᵀΦ + λI")?;
-    let rhs = phi.transpose() * demo.columns(1, n_dims);
+    // Φᵀ y_d entry by entry (`tr_mul` takes one dot product per entry, whatever the shape), so
+    // the weights of one dimension do not depend on which other dimensions are fitted with it.
+    let rhs = phi.tr_mul(&demo.columns(1, n_dims));
     let sol = chol.solve(&rhs);
     let mut w = DVector::zeros(n_dims * n_w);
     for d in 0..n_dims {
@@ -157,7 +159,9 @@ pub(crate) fn mean_and_ml_cov(x: &DMatrix<f64>, regularizer: f64) -> (DVector<f6
     for mut row in centred.row_iter_mut() {
         row -= mean.transpose();
     }
-    let mut cov = centred.transpose() * &centred / n;
+    // One dot product of two columns per entry (not a blocked product whose rounding depends on
+    // the matrix size), so adding columns to `x` leaves the other entries bit-identical.
+    let mut cov = centred.tr_mul(&centred) / n;
     symmetrize(&mut cov);
     for i in 0..cov.nrows() {
         cov[(i, i)] += regularizer;

@@ -192,6 +192,88 @@ pub enum TpGmmError {
         #[source]
         source: Box<TpGmmError>,
     },
+    /// Pose samples must be `[t, x, y]` or `[t, x, y, z]` ([`crate::PoseTpGmmParams::fit`]).
+    #[error("pose samples have {found} columns; need 3 ([t, x, y]) or 4 ([t, x, y, z])")]
+    PoseDimension {
+        /// Number of columns found.
+        found: usize,
+    },
+    /// A pose demonstration has a different number of quaternions than samples.
+    #[error("demonstration {demo} has {samples} samples but {quats} quaternions")]
+    QuaternionCountMismatch {
+        /// Demonstration index.
+        demo: usize,
+        /// Rows of its samples.
+        samples: usize,
+        /// Number of quaternions.
+        quats: usize,
+    },
+    /// A quaternion component is NaN or infinite.
+    #[error("demonstration {demo}, quaternion row {row}, component {column} is not finite")]
+    NonFiniteQuaternion {
+        /// Demonstration index.
+        demo: usize,
+        /// Row (sample) of the quaternion.
+        row: usize,
+        /// Component (`0 = w`, `1..=3 = x, y, z`).
+        column: usize,
+    },
+    /// A quaternion's norm differs from one by more than `tol`
+    /// ([`mp_gmm::manifold::UNIT_NORM_TOL`]).
+    #[error("demonstration {demo}, quaternion row {row} has norm {norm}, not 1 within {tol:e}")]
+    NotUnitQuaternion {
+        /// Demonstration index.
+        demo: usize,
+        /// Row (sample) of the quaternion.
+        row: usize,
+        /// Its Euclidean norm.
+        norm: f64,
+        /// Accepted deviation `|‖q‖ − 1|`.
+        tol: f64,
+    },
+    /// A pose frame's spatial block is not a rotation: `max |AᵀA − I| > ROTATION_TOL` or
+    /// `det A ≤ 0` ([`crate::ROTATION_TOL`]).
+    #[error(
+        "demo {demo:?}, frame {frame}: not a rotation (max |AᵀA − I| = {orthonormality_err:e}, det = {det})"
+    )]
+    FrameNotRotation {
+        /// Demonstration index, `None` for a reproduction.
+        demo: Option<usize>,
+        /// Frame index.
+        frame: usize,
+        /// `max |AᵀA − I|` of the spatial block.
+        orthonormality_err: f64,
+        /// Its determinant.
+        det: f64,
+    },
+    /// A Gauss–Newton mean of a pose component did not converge (data spread near the
+    /// antipodal ambiguity have no unique mean).
+    #[error(
+        "component {component}, frame {frame}: Gauss-Newton mean not converged after {n_iter} iterations (last step {last_step:e})"
+    )]
+    MeanNotConverged {
+        /// Component index.
+        component: usize,
+        /// Frame index.
+        frame: usize,
+        /// Iterations performed.
+        n_iter: usize,
+        /// Norm of the last tangent step.
+        last_step: f64,
+    },
+    /// The iterative product of Gaussians on R^d × S³ did not converge
+    /// ([`crate::manifold_product`]).
+    #[error(
+        "product on the manifold (component {component:?}) not converged after {n_iter} iterations (last step {last_step:e})"
+    )]
+    ProductNotConverged {
+        /// Component index, `None` for a direct call of [`crate::manifold_product`].
+        component: Option<usize>,
+        /// Iterations performed.
+        n_iter: usize,
+        /// Norm of the last tangent step.
+        last_step: f64,
+    },
     /// A deserialised model whose parts do not fit together.
     #[error("inconsistent model: {reason}")]
     InconsistentModel {

@@ -13,6 +13,11 @@
 //! ([`TpGmmParams::pbdlib`]). [`TpGmmParams::fit_per_dataset`] and [`reproduce_per_dataset`] give
 //! one TP-GMM per dataset (the paper's Figs. 4/7).
 //!
+//! [`PoseTpGmmParams::fit`] → [`PoseTpGmm`] adds orientation: samples `[t, x…]` with a unit
+//! quaternion each, frames that rotate positions and orientations, one Gaussian on
+//! R^{1+d} × S³ per (component, frame) and, for new frames, the product on the manifold
+//! ([`manifold_product`], Gauss–Newton) then GMR (module `orientation`; issue 21, item 4).
+//!
 //! Deliberately left out: frames that change during a demonstration, missing frames, HMM/HSMM
 //! variants, LQR tracking, non-time inputs; time must pass through every frame unchanged.
 //!
@@ -34,6 +39,7 @@ mod frame;
 mod gaussian;
 mod linalg;
 mod model;
+mod orientation;
 mod per_dataset;
 mod reproduce;
 pub mod synthetic;
@@ -43,6 +49,10 @@ pub use frame::{Frame, MIN_RCOND};
 pub use gaussian::product;
 pub use model::{TpComponent, TpDemonstration, TpGmm, TpGmmInit, TpGmmParams, TpGmmReport};
 pub use mp_gmm::{Gaussian, Gmm};
+pub use orientation::{
+    ManifoldProduct, PRODUCT_MAX_FINAL_STEP, PoseComponent, PoseDemonstration, PoseReproduction,
+    PoseTpGmm, PoseTpGmmParams, PoseTpGmmReport, ProductReport, ROTATION_TOL, manifold_product,
+};
 pub use per_dataset::reproduce_per_dataset;
 pub use reproduce::{Reproduction, ReproductionMethod};
 

@@ -665,7 +665,7 @@ impl<'a> Em<'a> {
             trace.push(ll);
             self.m_step(s, params.reg_covar, 0.0, it)?;
             n_iter = it;
-            if it > params.min_iter && ll - trace[it - 2] < params.tol {
+            if it > params.min_iter && it >= 2 && ll - trace[it - 2] < params.tol {
                 converged = true;
                 break;
             }
@@ -706,55 +706,19 @@ impl<'a> Em<'a> {
         &self.data[(j * self.d + i) * self.n..][..self.n]
     }
 
-    /// pbdlib's time-based initialisation: K equal bins over [t_min, t_max] (the last bin
-    /// closed, so t_max is used).
+    /// pbdlib's time-based initialisation, on this model's time column.
     fn time_bin_labels(&self) -> Vec<usize> {
-        let time = self.coord(0, 0);
-        let (lo, hi) = time
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &t| {
-                (lo.min(t), hi.max(t))
-            });
-        let k = self.k;
-        let sep: Vec<f64> = (0..=k)
-            .map(|i| lo + (hi - lo) * i as f64 / k as f64)
-            .collect();
-        time.iter()
-            .map(|&t| {
-                (0..k)
-                    .find(|&i| t >= sep[i] && t < sep[i + 1])
-                    .unwrap_or(k - 1)
-            })
-            .collect()
+        time_bin_labels(self.coord(0, 0), self.k)
     }
 
-    /// pbdlib-python's k-bins: per demonstration of `n` samples, bin i holds the samples
-    /// `round(i · n / K) .. round((i + 1) · n / K)` (numpy's `round(linspace(0, n, K + 1))`:
-    /// `i · (n / K)`, ties to even, the last edge exactly `n`).
+    /// pbdlib-python's k-bins over this model's demonstrations.
     fn sample_bin_labels(&self) -> Vec<usize> {
-        let k = self.k;
-        let mut labels = Vec::with_capacity(self.n);
-        for &len in &self.lengths {
-            let step = len as f64 / k as f64;
-            let edge = |i: usize| {
-                if i == k {
-                    len
-                } else {
-                    (i as f64 * step).round_ties_even() as usize
-                }
-            };
-            for i in 0..k {
-                let (lo, hi) = (edge(i), edge(i + 1));
-                labels.extend(std::iter::repeat_n(i, hi.saturating_sub(lo)));
-            }
-        }
-        labels
+        sample_bin_labels(&self.lengths, self.k)
     }
 
-    /// k-means++ seeding then Lloyd iterations (at most 100) on the concatenated frame
-    /// coordinates.
+    /// k-means on the concatenated frame coordinates.
     fn kmeans_labels(&self, seed: u64) -> Vec<usize> {
-        let (n, k, p, d) = (self.n, self.k, self.p, self.d);
+        let (n, p, d) = (self.n, self.p, self.d);
         let dz = p * d;
         let mut zs = vec![0.0; n * dz];
         for j in 0..p {
@@ -764,72 +728,7 @@ impl<'a> Em<'a> {
                 }
             }
         }
-        let dist2 =
-            |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>();
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let mut centres = vec![0.0; k * dz];
-        let first = rng.random_range(0..n);
-        centres[..dz].copy_from_slice(&zs[first * dz..(first + 1) * dz]);
-        let mut best = vec![f64::INFINITY; n];
-        for c in 1..k {
-            let prev = &centres[(c - 1) * dz..c * dz];
-            for i in 0..n {
-                best[i] = best[i].min(dist2(&zs[i * dz..(i + 1) * dz], prev));
-            }
-            let total: f64 = best.iter().sum();
-            let pick = if total > 0.0 {
-                let mut u = rng.random_range(0.0..total);
-                let mut chosen = n - 1;
-                for (i, b) in best.iter().enumerate() {
-                    if u < *b {
-                        chosen = i;
-                        break;
-                    }
-                    u -= b;
-                }
-                chosen
-            } else {
-                rng.random_range(0..n)
-            };
-            centres[c * dz..(c + 1) * dz].copy_from_slice(&zs[pick * dz..(pick + 1) * dz]);
-        }
-        let mut labels = vec![usize::MAX; n];
-        let mut counts = vec![0usize; k];
-        let mut sums = vec![0.0; k * dz];
-        for _ in 0..100 {
-            let mut changed = false;
-            for i in 0..n {
-                let zi = &zs[i * dz..(i + 1) * dz];
-                let l = (0..k)
-                    .map(|c| (c, dist2(zi, &centres[c * dz..(c + 1) * dz])))
-                    .fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a })
-                    .0;
-                if labels[i] != l {
-                    labels[i] = l;
-                    changed = true;
-                }
-            }
-            if !changed {
-                break;
-            }
-            counts.fill(0);
-            sums.fill(0.0);
-            for i in 0..n {
-                counts[labels[i]] += 1;
-                let dst = &mut sums[labels[i] * dz..(labels[i] + 1) * dz];
-                for (s, v) in dst.iter_mut().zip(&zs[i * dz..(i + 1) * dz]) {
-                    *s += v;
-                }
-            }
-            for c in 0..k {
-                if counts[c] > 0 {
-                    for q in 0..dz {
-                        centres[c * dz + q] = sums[c * dz + q] / counts[c] as f64;
-                    }
-                }
-            }
-        }
-        labels
+        kmeans_labels(&zs, dz, self.k, seed)
     }
 
     /// E-step: `log γ_{n,c} = log π_c + Σ_j log N(ξ_n⁽ʲ⁾ | μ_c⁽ʲ⁾, Σ_c⁽ʲ⁾)` normalised by
@@ -1011,4 +910,117 @@ impl<'a> Em<'a> {
             report,
         })
     }
+}
+
+/// pbdlib's time-based initialisation: K equal bins over [t_min, t_max] (the last bin
+/// closed, so t_max is used).
+pub(crate) fn time_bin_labels(time: &[f64], k: usize) -> Vec<usize> {
+    let (lo, hi) = time
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &t| {
+            (lo.min(t), hi.max(t))
+        });
+    let sep: Vec<f64> = (0..=k)
+        .map(|i| lo + (hi - lo) * i as f64 / k as f64)
+        .collect();
+    time.iter()
+        .map(|&t| {
+            (0..k)
+                .find(|&i| t >= sep[i] && t < sep[i + 1])
+                .unwrap_or(k - 1)
+        })
+        .collect()
+}
+
+/// pbdlib-python's k-bins: per demonstration of `n` samples, bin i holds the samples
+/// `round(i · n / K) .. round((i + 1) · n / K)` (numpy's `round(linspace(0, n, K + 1))`:
+/// `i · (n / K)`, ties to even, the last edge exactly `n`).
+pub(crate) fn sample_bin_labels(lengths: &[usize], k: usize) -> Vec<usize> {
+    let mut labels = Vec::with_capacity(lengths.iter().sum());
+    for &len in lengths {
+        let step = len as f64 / k as f64;
+        let edge = |i: usize| {
+            if i == k {
+                len
+            } else {
+                (i as f64 * step).round_ties_even() as usize
+            }
+        };
+        for i in 0..k {
+            let (lo, hi) = (edge(i), edge(i + 1));
+            labels.extend(std::iter::repeat_n(i, hi.saturating_sub(lo)));
+        }
+    }
+    labels
+}
+
+/// k-means++ seeding (seeded ChaCha8) then Lloyd iterations (at most 100) on `n` rows of
+/// `dz` features (`zs`, row-major).
+pub(crate) fn kmeans_labels(zs: &[f64], dz: usize, k: usize, seed: u64) -> Vec<usize> {
+    let n = zs.len() / dz;
+    let dist2 = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut centres = vec![0.0; k * dz];
+    let first = rng.random_range(0..n);
+    centres[..dz].copy_from_slice(&zs[first * dz..(first + 1) * dz]);
+    let mut best = vec![f64::INFINITY; n];
+    for c in 1..k {
+        let prev = &centres[(c - 1) * dz..c * dz];
+        for i in 0..n {
+            best[i] = best[i].min(dist2(&zs[i * dz..(i + 1) * dz], prev));
+        }
+        let total: f64 = best.iter().sum();
+        let pick = if total > 0.0 {
+            let mut u = rng.random_range(0.0..total);
+            let mut chosen = n - 1;
+            for (i, b) in best.iter().enumerate() {
+                if u < *b {
+                    chosen = i;
+                    break;
+                }
+                u -= b;
+            }
+            chosen
+        } else {
+            rng.random_range(0..n)
+        };
+        centres[c * dz..(c + 1) * dz].copy_from_slice(&zs[pick * dz..(pick + 1) * dz]);
+    }
+    let mut labels = vec![usize::MAX; n];
+    let mut counts = vec![0usize; k];
+    let mut sums = vec![0.0; k * dz];
+    for _ in 0..100 {
+        let mut changed = false;
+        for i in 0..n {
+            let zi = &zs[i * dz..(i + 1) * dz];
+            let l = (0..k)
+                .map(|c| (c, dist2(zi, &centres[c * dz..(c + 1) * dz])))
+                .fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a })
+                .0;
+            if labels[i] != l {
+                labels[i] = l;
+                changed = true;
+            }
+        }
+        if !changed {
+            break;
+        }
+        counts.fill(0);
+        sums.fill(0.0);
+        for i in 0..n {
+            counts[labels[i]] += 1;
+            let dst = &mut sums[labels[i] * dz..(labels[i] + 1) * dz];
+            for (s, v) in dst.iter_mut().zip(&zs[i * dz..(i + 1) * dz]) {
+                *s += v;
+            }
+        }
+        for c in 0..k {
+            if counts[c] > 0 {
+                for q in 0..dz {
+                    centres[c * dz + q] = sums[c * dz + q] / counts[c] as f64;
+                }
+            }
+        }
+    }
+    labels
 }

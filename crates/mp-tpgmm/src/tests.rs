@@ -807,3 +807,15 @@ fn per_dataset_errors_name_the_dataset() {
     let e = params.fit_per_dataset(&datasets).unwrap_err();
     assert_eq!(e.to_string(), "dataset 1: no demonstrations");
 }
+
+/// `min_iter = 0` (the tolerance tested from the second iteration on) runs without panicking.
+#[test]
+fn min_iter_zero_tests_the_tolerance_from_the_second_iteration() {
+    let demos = planar_demos(3, 40, 0.01, 5);
+    let params = TpGmmParams {
+        min_iter: 0,
+        ..TpGmmParams::default()
+    };
+    let m = params.fit(&demos).unwrap();
+    assert!(m.report().log_likelihood_trace.len() >= 2);
+}

@@ -645,18 +645,18 @@ fn bad_model_files_are_model_errors() {
 
     let newer = p(&dir, "newer.mpf");
     let mut n = bytes.clone();
-    n[8] = 8;
+    n[8] = 9;
     std::fs::write(&newer, &n).unwrap();
     fails(
         &["predict", &newer, task[0], task[1]],
         4,
-        "format version 8 is newer",
+        "format version 9 is newer",
     );
     // Libraries of the previous formats (version 1, before task frames and per-entry experts;
     // version 2, before the GMR refit; version 3, before the time windows; version 4, before
     // the library trend; version 5, before the path residual and the task blend; version 6,
-    // before the pooled prior and the duration range).
-    for v in [1u8, 2, 3, 4, 5, 6] {
+    // before the pooled prior and the duration range; version 7, before the orientation).
+    for v in [1u8, 2, 3, 4, 5, 6, 7] {
         let older = p(&dir, "older.mpf");
         let mut o = bytes.clone();
         o[8] = v;
@@ -1473,7 +1473,7 @@ fn shard_files_predict_as_the_whole_library() {
 }
 
 #[test]
-fn orientation_columns_are_checked_and_announced_not_dropped_silently() {
+fn orientation_columns_are_checked_learned_and_predicted() {
     let dir = tmp();
     let demo = |name: &str, q: f64, flip: bool, bad: bool| {
         let mut text = String::from("t,x,y,qw,qx,qy,qz\n");
@@ -1514,12 +1514,36 @@ fn orientation_columns_are_checked_and_announced_not_dropped_silently() {
     ]);
     assert!(
         o.stderr
-            .contains("2 of 2 demonstrations carry the tool orientation"),
+            .contains("2 of 2 demonstrations carry the tool orientation")
+            && o.stderr.contains("learned with the positions"),
         "{}",
         o.stderr
     );
-    // A quaternion of norm 0.5 in data row 8 is an input error naming the file and row.
+    // The prediction carries the learned orientation per waypoint: both demonstrations turn
+    // by 0.6 t rad about z (the quaternion's half angle is 0.3 t), whatever their signs.
     let model = p(&dir, "m.mpf");
+    let csv = ok(&["predict", &model, "--task", "0.35"]).stdout;
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
+    let (qw, qz) = (col("qw"), col("qz"));
+    assert!(header.contains(&"angle_std"), "{header:?}");
+    let rows: Vec<Vec<f64>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    for r in &rows {
+        let norm =
+            (r[qw].powi(2) + r[col("qx")].powi(2) + r[col("qy")].powi(2) + r[qz].powi(2)).sqrt();
+        assert!((norm - 1.0).abs() < 1e-12, "norm {norm}");
+        let half = r[qz].atan2(r[qw]);
+        assert!(
+            (half - 0.3 * r[0]).abs() < 0.01,
+            "t {}: half angle {half}",
+            r[0]
+        );
+    }
+    // A quaternion of norm 0.5 in data row 8 is an input error naming the file and row.
     let o = fails(
         &["train", &manifest("c.csv"), "-k", "2", "-o", &model],
         3,

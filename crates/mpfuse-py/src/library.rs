@@ -208,6 +208,33 @@ fn trajectory_arrays<'py>(
     Ok(())
 }
 
+/// `orientation` (S × 4 quaternions `w, x, y, z`) and `orientation_cov` (S × 3 × 3 tangent
+/// covariances), or `None` for both when the library learned no orientation.
+fn orientation_arrays<'py>(
+    py: Python<'py>,
+    o: Option<&mpfuse::framework::OrientationTrajectory>,
+    d: &Bound<'py, PyDict>,
+) -> PyResult<()> {
+    match o {
+        Some(o) => {
+            let n = o.quats.len();
+            let q: Vec<f64> = o.quats.iter().flatten().copied().collect();
+            d.set_item("orientation", array2(py, n, 4, q))?;
+            let covs: Vec<DMatrix<f64>> = o
+                .cov
+                .iter()
+                .map(|c| DMatrix::from_fn(3, 3, |i, j| c[(i, j)]))
+                .collect();
+            d.set_item("orientation_cov", stack(py, &covs, 3, 3))?;
+        }
+        None => {
+            d.set_item("orientation", py.None())?;
+            d.set_item("orientation_cov", py.None())?;
+        }
+    }
+    Ok(())
+}
+
 /// A prediction as a dict of numpy arrays and numbers (the Python layer makes it a dataclass).
 pub(crate) fn prediction_dict<'py>(
     py: Python<'py>,
@@ -217,6 +244,7 @@ pub(crate) fn prediction_dict<'py>(
     let d = PyDict::new(py);
     d.set_item("times", array1(py, p.trajectory.times.clone()))?;
     trajectory_arrays(py, &p.trajectory.mean, &p.trajectory.cov, &d)?;
+    orientation_arrays(py, p.trajectory.orientation.as_ref(), &d)?;
     d.set_item("theta", array1(py, p.theta.clone()))?;
     d.set_item("theta_var", array1(py, p.theta_var.clone()))?;
     d.set_item("rule", p.fusion.rule.name())?;
@@ -245,6 +273,20 @@ pub(crate) fn prediction_dict<'py>(
         Some(b) => {
             let bd = PyDict::new(py);
             trajectory_arrays(py, &b.mean, &b.cov, &bd)?;
+            bd.set_item(
+                "orientation_cov",
+                match &b.orientation {
+                    Some(o) => {
+                        let covs: Vec<DMatrix<f64>> = o
+                            .cov
+                            .iter()
+                            .map(|c| DMatrix::from_fn(3, 3, |i, j| c[(i, j)]))
+                            .collect();
+                        stack(py, &covs, 3, 3).into_any()
+                    }
+                    None => py.None().into_bound(py),
+                },
+            )?;
             bd.set_item("n_points", b.n_points)?;
             d.set_item("band", bd)?;
         }

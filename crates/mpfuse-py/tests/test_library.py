@@ -222,3 +222,37 @@ def test_shards_predict_as_the_whole_library(tmp_path) -> None:
         mpfuse.ShardedLibrary([shards[0], other])
     with pytest.raises(mpfuse.MpfuseError):
         lib.into_shards(4)
+
+
+def test_orientation_columns_are_learned_and_predicted(tmp_path) -> None:
+    # Two datasets of demonstrations that turn the tool about z by 0.6 t rad (half angle
+    # 0.3 t), written with random quaternion signs: the prediction carries unit quaternions
+    # that follow the turn, with tangent covariances; a library without them has None.
+    rng = np.random.default_rng(4)
+    lines = ["format = 1", 'task_names = ["q"]']
+    for ds, qs in (("a", (0.1, 0.2, 0.3)), ("b", (0.6, 0.7, 0.8))):
+        lines += ["[[datasets]]", f'name = "{ds}"']
+        for i, q in enumerate(qs):
+            t = np.linspace(0.0, 1.0, 25)
+            sign = np.where(rng.random(25) < 0.3, -1.0, 1.0)
+            rows = np.column_stack(
+                [t, t, q * t * t, sign * np.cos(0.3 * t), 0 * t, 0 * t, sign * np.sin(0.3 * t)]
+            )
+            name = f"{ds}{i}.csv"
+            np.savetxt(tmp_path / name, rows, delimiter=",", header="t,x,y,qw,qx,qy,qz",
+                       comments="")
+            lines += ["[[datasets.demos]]", f'file = "{name}"', f"task = [{q}]"]
+    manifest = tmp_path / "library.toml"
+    manifest.write_text("\n".join(lines) + "\n")
+    lib = mpfuse.Library.from_manifest(manifest, n_components=2)
+    p = lib.predict([0.45], band=True)
+    assert p.orientation is not None and p.orientation.shape == (len(p.times), 4)
+    assert np.allclose(np.linalg.norm(p.orientation, axis=1), 1.0, atol=1e-12)
+    half = np.arctan2(p.orientation[:, 3], p.orientation[:, 0])
+    assert np.max(np.abs(half - 0.3 * p.times)) < 0.01
+    assert p.orientation_cov.shape == (len(p.times), 3, 3)
+    assert p.band is not None and p.band.orientation_cov.shape == (len(p.times), 3, 3)
+    plain = mpfuse.Library.train(
+        [mpfuse.Dataset("a", [(quadratic_demo(q), [q]) for q in (0.1, 0.2, 0.3)])]
+    )
+    assert plain.predict([0.2]).orientation is None

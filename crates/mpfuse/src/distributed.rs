@@ -212,7 +212,8 @@ impl ShardTrainer {
                 .map(|demo| demo.frames.as_slice())
                 .collect::<Vec<_>>()
         }));
-        let sets = framework_datasets_masked(arrays, &rigid);
+        let sets =
+            crate::models::with_orientations(framework_datasets_masked(arrays, &rigid), &loaded);
         Ok(Self {
             training: ShardTraining::new(params, sets, range.start, shard)?,
             names,

@@ -430,7 +430,21 @@ pub fn manifest_arrays(loaded: &[crate::io::ManifestDataset]) -> Vec<Vec<DemoArr
 /// they are rigid (a frame given as a general matrix serves TP-GMM only; if any demonstration's
 /// frame `j` is not rigid, frame `j` is left out for all of them).
 pub fn framework_datasets(loaded: &[crate::io::ManifestDataset]) -> Vec<mp_framework::Dataset> {
-    framework_datasets_of(manifest_arrays(loaded))
+    with_orientations(framework_datasets_of(manifest_arrays(loaded)), loaded)
+}
+
+/// `datasets` (built from `loaded`, in its order) with each demonstration's tool orientation
+/// from its file's orientation columns, where it has them (issue 21).
+pub fn with_orientations(
+    mut datasets: Vec<mp_framework::Dataset>,
+    loaded: &[crate::io::ManifestDataset],
+) -> Vec<mp_framework::Dataset> {
+    for (set, l) in datasets.iter_mut().zip(loaded) {
+        for (demo, m) in set.demos.iter_mut().zip(&l.demos) {
+            demo.orientation = m.orientation.as_ref().map(|o| o.quats.clone());
+        }
+    }
+    datasets
 }
 
 /// One demonstration as arrays: samples `[t, x…]`, task parameters Q and its frames as a
@@ -700,18 +714,29 @@ impl LibraryModel {
         pred: &mp_framework::Prediction,
     ) -> Result<crate::io::Trajectory> {
         let names = &self.meta.columns[1..];
-        let mut traj = match &pred.band {
-            Some(band) => io_trajectory(
-                &mp_framework::Trajectory {
-                    times: pred.trajectory.times.clone(),
-                    mean: band.mean.clone(),
-                    cov: band.cov.clone(),
-                },
-                names,
-            )?,
-            None => io_trajectory(&pred.trajectory, names)?,
+        let (mut traj, learned) = match &pred.band {
+            Some(band) => (
+                io_trajectory(
+                    &mp_framework::Trajectory {
+                        times: pred.trajectory.times.clone(),
+                        mean: band.mean.clone(),
+                        cov: band.cov.clone(),
+                        orientation: None,
+                    },
+                    names,
+                )?,
+                band.orientation.as_ref(),
+            ),
+            None => (
+                io_trajectory(&pred.trajectory, names)?,
+                pred.trajectory.orientation.as_ref(),
+            ),
         };
         traj.orientation = self.yaw_of(task).map(crate::io::quat_from_yaw);
+        if let Some(o) = learned {
+            traj.orientations = o.quats.clone();
+            traj.orientation_std = o.angle_std();
+        }
         Ok(traj)
     }
 
@@ -840,8 +865,10 @@ pub fn io_trajectory(
 }
 
 /// The waypoints of a 2-D or 3-D trajectory for [`yumi_kin::Yumi::check_trajectory`]: a 2-D
-/// path lies in the plane `z = plane_z_m`; every waypoint gets `orientation` (`[w, x, y, z]`,
-/// normalised) or none (position-only IK). What `mpfuse check` and the RAPID export solve.
+/// path lies in the plane `z = plane_z_m`; every waypoint gets its learned orientation
+/// ([`crate::io::Trajectory::orientations`]) if the trajectory has them, else `orientation`
+/// (`[w, x, y, z]`, normalised); with `orientation = None`, none (position-only IK). What
+/// `mpfuse check` and the RAPID export solve.
 ///
 /// # Errors
 /// [`MpfuseError::Invalid`] for an invalid trajectory, more than 3 position columns, a
@@ -863,25 +890,33 @@ pub fn waypoints(
     if !plane_z_m.is_finite() {
         return Err(invalid(format!("plane height {plane_z_m} is not finite")));
     }
-    let orientation = match orientation {
-        None => None,
-        Some(q) => {
-            let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-            if !(n.is_finite() && n > 1e-12) {
-                return Err(invalid(format!(
-                    "orientation {q:?} has zero or non-finite norm"
-                )));
-            }
-            Some(nalgebra::UnitQuaternion::from_quaternion(
-                nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]),
-            ))
+    let unit = |q: [f64; 4]| -> Result<nalgebra::UnitQuaternion<f64>> {
+        let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if !(n.is_finite() && n > 1e-12) {
+            return Err(invalid(format!(
+                "orientation {q:?} has zero or non-finite norm"
+            )));
         }
+        Ok(nalgebra::UnitQuaternion::from_quaternion(
+            nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]),
+        ))
     };
-    Ok(traj
-        .points_3d(plane_z_m)
+    let fixed = orientation.map(unit).transpose()?;
+    traj.points_3d(plane_z_m)
         .iter()
-        .map(|p| yumi_kin::Waypoint::new(nalgebra::Vector3::new(p[0], p[1], p[2]), orientation))
-        .collect())
+        .enumerate()
+        .map(|(i, p)| {
+            let o = match (fixed, traj.orientations.get(i)) {
+                (None, _) => None,
+                (Some(_), Some(q)) => Some(unit(*q)?),
+                (Some(f), None) => Some(f),
+            };
+            Ok(yumi_kin::Waypoint::new(
+                nalgebra::Vector3::new(p[0], p[1], p[2]),
+                o,
+            ))
+        })
+        .collect()
 }
 
 #[cfg(test)]

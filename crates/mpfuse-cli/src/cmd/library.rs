@@ -84,7 +84,7 @@ pub fn train(a: &TrainArgs, json: bool) -> CliResult<ExitCode> {
     let with_orientation = manifest.orientation_files()?;
     if !with_orientation.is_empty() {
         eprintln!(
-            "note: {} of {} demonstrations carry the tool orientation (qw, qx, qy, qz; checked, normalised, made sign-continuous): mpfuse learns the positions only for now, a predicted waypoint gets the task frame's orientation (issue 21)",
+            "note: {} of {} demonstrations carry the tool orientation (qw, qx, qy, qz; checked, normalised, made sign-continuous): learned with the positions, predictions write it per waypoint",
             with_orientation.len(),
             manifest
                 .datasets

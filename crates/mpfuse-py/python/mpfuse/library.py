@@ -131,6 +131,8 @@ class Band:
     mean: np.ndarray
     cov: np.ndarray
     n_points: int
+    #: The band's tangent covariance of the learned orientation, (S, 3, 3) rad², or ``None``.
+    orientation_cov: Optional[np.ndarray] = None
 
 
 @dataclass
@@ -169,6 +171,11 @@ class Prediction:
     communication: Optional[ExpertPrediction] = None
     #: The band (``band=True`` only).
     band: Optional[Band] = None
+    #: The learned tool orientation per step, unit quaternions ``w, x, y, z`` (S, 4), if the
+    #: demonstrations had orientation columns; else ``None``.
+    orientation: Optional[np.ndarray] = None
+    #: Its tangent covariance per step (S, 3, 3), rad² (half rotation vectors), or ``None``.
+    orientation_cov: Optional[np.ndarray] = None
 
     @classmethod
     def _from_native(cls, d: dict[str, Any]) -> "Prediction":

@@ -31,7 +31,18 @@ pub struct Trajectory {
     /// (JSON only; used by `check` and the RAPID export).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub orientation: Option<[f64; 4]>,
+    /// The learned tool orientation per step, unit quaternions `[w, x, y, z]` in the base
+    /// frame (empty if the library learned none; then `orientation` applies to every step).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub orientations: Vec<[f64; 4]>,
+    /// The learned orientation's angular standard deviation per step, radians (empty if
+    /// unknown).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub orientation_std: Vec<f64>,
 }
+
+/// CSV columns of a learned orientation: the quaternion, then its angular standard deviation.
+pub const ORIENTATION_CSV_COLUMNS: [&str; 5] = ["qw", "qx", "qy", "qz", "angle_std"];
 
 impl Trajectory {
     /// A checked trajectory (see [`Trajectory::validate`]); `covariance` may be empty.
@@ -50,6 +61,8 @@ impl Trajectory {
             mean,
             covariance,
             orientation: None,
+            orientations: Vec::new(),
+            orientation_std: Vec::new(),
         };
         traj.validate().map_err(|e| MpfuseError::Invalid {
             message: format!("trajectory: {e}"),
@@ -150,9 +163,35 @@ impl Trajectory {
             .chain(self.covariance.iter().flatten().flatten());
         if all
             .chain(self.orientation.iter().flatten())
+            .chain(self.orientations.iter().flatten())
+            .chain(&self.orientation_std)
             .any(|v| !v.is_finite())
         {
             return Err("non-finite value".into());
+        }
+        if !self.orientations.is_empty() && self.orientations.len() != self.t.len() {
+            return Err(format!(
+                "{} orientations for {} steps",
+                self.orientations.len(),
+                self.t.len()
+            ));
+        }
+        if !self.orientation_std.is_empty() && self.orientation_std.len() != self.orientations.len()
+        {
+            return Err(format!(
+                "{} orientation deviations for {} orientations",
+                self.orientation_std.len(),
+                self.orientations.len()
+            ));
+        }
+        if let Some(i) = self.orientations.iter().position(|q| {
+            let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+            (n - 1.0).abs() > 1e-6
+        }) {
+            return Err(format!(
+                "step {}: orientation is not a unit quaternion",
+                i + 1
+            ));
         }
         Ok(())
     }
@@ -175,6 +214,18 @@ impl Trajectory {
                 upper(d).map(|(i, j)| format!("cov_{}_{}", self.columns[i], self.columns[j])),
             );
         }
+        let n_orient = if self.orientations.is_empty() {
+            0
+        } else if self.orientation_std.is_empty() {
+            4
+        } else {
+            5
+        };
+        header.extend(
+            ORIENTATION_CSV_COLUMNS[..n_orient]
+                .iter()
+                .map(|c| c.to_string()),
+        );
         let mut out = header.join(",");
         out.push('\n');
         for (s, t) in self.t.iter().enumerate() {
@@ -182,6 +233,12 @@ impl Trajectory {
             row.extend(self.mean[s].iter().map(f64::to_string));
             if let Some(c) = self.covariance.get(s) {
                 row.extend(upper(d).map(|(i, j)| c[i][j].to_string()));
+            }
+            if let Some(q) = self.orientations.get(s) {
+                row.extend(q.iter().map(f64::to_string));
+            }
+            if let Some(a) = self.orientation_std.get(s) {
+                row.push(a.to_string());
             }
             out.push_str(&row.join(","));
             out.push('\n');
@@ -278,6 +335,25 @@ pub fn read_trajectory(path: impl AsRef<Path>) -> Result<Trajectory> {
         } else {
             Vec::new()
         };
+        let q_idx: Option<Vec<usize>> = ORIENTATION_CSV_COLUMNS[..4]
+            .iter()
+            .map(|c| full.column_index(c))
+            .collect();
+        let orientations = match q_idx {
+            Some(ix) => (0..full.n_rows())
+                .map(|r| {
+                    let row = full.row(r);
+                    [row[ix[0]], row[ix[1]], row[ix[2]], row[ix[3]]]
+                })
+                .collect(),
+            None => Vec::new(),
+        };
+        let orientation_std = match full.column_index(ORIENTATION_CSV_COLUMNS[4]) {
+            Some(ix) if !orientations.is_empty() => {
+                (0..full.n_rows()).map(|r| full.row(r)[ix]).collect()
+            }
+            _ => Vec::new(),
+        };
         Trajectory {
             columns,
             t: (0..table.n_rows()).map(|r| table.row(r)[0]).collect(),
@@ -286,6 +362,8 @@ pub fn read_trajectory(path: impl AsRef<Path>) -> Result<Trajectory> {
                 .collect(),
             covariance,
             orientation: None,
+            orientations,
+            orientation_std,
         }
     };
     traj.validate().map_err(bad)?;
@@ -301,7 +379,8 @@ pub struct RapidOptions {
     pub module_name: String,
     /// Name of the procedure holding the moves.
     pub proc_name: String,
-    /// Tool orientation `[q1, q2, q3, q4]` = `[w, x, y, z]` in the base frame (normalised on use).
+    /// Tool orientation `[q1, q2, q3, q4]` = `[w, x, y, z]` in the base frame (normalised on use)
+    /// for waypoints without a learned one ([`Trajectory::orientations`], which take precedence).
     pub orientation: [f64; 4],
     /// Height of a 2-D trajectory's plane in metres (ignored for 3-D).
     pub plane_z_m: f64,
@@ -454,6 +533,12 @@ pub fn rapid_module(traj: &Trajectory, opts: &RapidOptions) -> Result<String> {
         opts.base_offset_z_mm
     );
     for (i, p) in traj.points_3d(opts.plane_z_m).iter().enumerate() {
+        // The learned orientation of this waypoint, else the options' one.
+        let q = match traj.orientations.get(i) {
+            Some(l) => normalize_quat(*l)
+                .ok_or_else(|| invalid(format!("waypoint {}: zero orientation", i + 1)))?,
+            None => q,
+        };
         let (eax, conf) = opts.joints_deg.as_ref().map_or((0.0, [0; 3]), |j| {
             (
                 j[i][6],

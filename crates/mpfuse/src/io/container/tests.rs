@@ -26,33 +26,34 @@ impl ModelPayload for LibToy {
     const KIND: PayloadKind = PayloadKind::Library;
 }
 
-/// Libraries written before the pooled prior and duration range (version 6), the path residual
+/// Libraries written before the orientation codec (version 7), the pooled prior and duration
+/// range (version 6), the path residual
 /// and task blend (version 5), the library trend (version 4), the time windows (version 3) or
 /// the GMR refit (version 2) are refused with a typed error that says to retrain, in binary and
-/// in JSON; version 7 reads.
+/// in JSON; version 8 reads.
 #[test]
-fn libraries_older_than_version_7_are_refused() {
+fn libraries_older_than_version_8_are_refused() {
     let mut bytes = encode(&LibToy(7)).unwrap();
     assert_eq!(decode::<LibToy>(&bytes).unwrap(), LibToy(7));
     let text = to_json(&LibToy(7)).unwrap();
-    assert_eq!(FORMAT_VERSION, 7);
-    for v in [2u16, 3, 4, 5, 6] {
+    assert_eq!(FORMAT_VERSION, 8);
+    for v in [2u16, 3, 4, 5, 6, 7] {
         bytes[8..10].copy_from_slice(&v.to_le_bytes());
         let err = decode::<LibToy>(&bytes).unwrap_err();
         assert_eq!(
             err,
             ModelFileError::OlderVersion {
                 found: v,
-                oldest: 7,
-                supported: 7
+                oldest: 8,
+                supported: 8
             }
         );
         assert!(err.to_string().contains("retrain"), "{err}");
-        let old = text.replace("\"mpfuse_format\": 7", &format!("\"mpfuse_format\": {v}"));
+        let old = text.replace("\"mpfuse_format\": 8", &format!("\"mpfuse_format\": {v}"));
         assert_ne!(old, text);
         assert!(matches!(
             import_json::<LibToy>(&old),
-            Err(ModelFileError::OlderVersion { found, oldest: 7, .. }) if found == v
+            Err(ModelFileError::OlderVersion { found, oldest: 8, .. }) if found == v
         ));
     }
 }
@@ -95,7 +96,7 @@ fn json_round_trip_and_kind_check() {
         import_json::<Other>(&text),
         Err(ModelFileError::WrongKind { .. })
     ));
-    let newer = text.replace("\"mpfuse_format\": 7", "\"mpfuse_format\": 9");
+    let newer = text.replace("\"mpfuse_format\": 8", "\"mpfuse_format\": 9");
     assert!(matches!(
         import_json::<Toy>(&newer),
         Err(ModelFileError::NewerVersion { found: 9, .. })
@@ -147,8 +148,8 @@ fn newer_and_zero_version() {
     assert_eq!(
         err,
         ModelFileError::NewerVersion {
-            found: 8,
-            supported: 7
+            found: 9,
+            supported: 8
         }
     );
     assert!(err.to_string().contains("newer"));
@@ -161,7 +162,7 @@ fn newer_and_zero_version() {
         ModelFileError::OlderVersion {
             found: 1,
             oldest: 2,
-            supported: 7
+            supported: 8
         }
     );
     assert!(err.to_string().contains("retrain"), "{err}");

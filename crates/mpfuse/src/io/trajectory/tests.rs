@@ -7,7 +7,58 @@ fn traj() -> Trajectory {
         mean: vec![vec![0.3, -0.2], vec![0.35, -0.22], vec![0.4, -0.25]],
         covariance: vec![vec![vec![1e-4, 2e-5], vec![2e-5, 3e-4]]; 3],
         orientation: None,
+        orientations: Vec::new(),
+        orientation_std: Vec::new(),
     }
+}
+
+/// `traj()` with a learned orientation per step: the tool turns about z.
+fn oriented() -> Trajectory {
+    let mut t = traj();
+    t.orientations = [0.0f64, 0.2, 0.4]
+        .iter()
+        .map(|h| [h.cos(), 0.0, 0.0, h.sin()])
+        .collect();
+    t.orientation_std = vec![0.01, 0.02, 0.03];
+    t
+}
+
+#[test]
+fn learned_orientations_round_trip_and_reach_every_robtarget() {
+    let dir = std::env::temp_dir().join(format!("mpfuse-otraj-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("t.csv");
+    let text = oriented().to_csv().unwrap();
+    assert!(
+        text.lines()
+            .next()
+            .unwrap()
+            .ends_with(",qw,qx,qy,qz,angle_std"),
+        "{text}"
+    );
+    std::fs::write(&csv, &text).unwrap();
+    assert_eq!(read_trajectory(&csv).unwrap(), oriented());
+    let json = dir.join("t.json");
+    std::fs::write(&json, oriented().to_json()).unwrap();
+    assert_eq!(read_trajectory(&json).unwrap(), oriented());
+    // Each robtarget carries its own waypoint's orientation, not the options' one.
+    let m = rapid_module(&oriented(), &RapidOptions::default()).unwrap();
+    for (i, h) in [0.0f64, 0.2, 0.4].iter().enumerate() {
+        let want = format!("[{:.6},0.000000,0.000000,{:.6}]", h.cos(), h.sin());
+        let line = m
+            .lines()
+            .find(|l| l.contains(&format!("p{}:=", i + 1)))
+            .unwrap();
+        assert!(line.contains(&want), "{line} lacks {want}");
+    }
+    // A wrong count or a non-unit quaternion is refused, never written.
+    let mut bad = oriented();
+    bad.orientations.pop();
+    assert!(bad.to_csv().is_err());
+    let mut bad = oriented();
+    bad.orientations[1] = [0.5, 0.0, 0.0, 0.0];
+    assert!(bad.to_csv().is_err() && rapid_module(&bad, &RapidOptions::default()).is_err());
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
