@@ -37,6 +37,7 @@
 pub mod accuracy;
 pub mod experiment;
 pub mod geom;
+pub mod orientation;
 pub mod outcome;
 pub mod plot;
 pub mod real;

@@ -12,7 +12,9 @@
 //! With a task frame that has a yaw, every orientation is written twice, in the base frame and
 //! relative to the task frame (`r = q_yaw(ψ)⁻¹ ⊗ q`, the tool turning with the part), and a
 //! prediction multiplies the two views' Gaussians on S³ (TP-GMM's product of frames, per time
-//! step): the view in which the demonstrations agree decides.
+//! step): each view's Gaussian carries, besides its own covariance, how much the library's
+//! demonstrations disagree in that view at that phase (`OrientationCodec::profile`), so the
+//! view in which they agree decides.
 //!
 //! The approximation: fusing in one tangent space is exact for the means only when the
 //! experts agree; the error grows with the spread of the orientations around `q_ref` (about
@@ -33,7 +35,7 @@ pub const ORIENTATION_DIMS: usize = 3;
 /// What the coordinator needs of one demonstration's orientation to fit the codec
 /// ([`OrientationCodec::fit`]): its mean orientation, its end orientation (base frame) and
 /// the yaw of its task frame.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OrientationPoints {
     /// The Fréchet mean of the demonstration's orientations, `[w, x, y, z]`.
     pub mean: [f64; 4],
@@ -41,14 +43,25 @@ pub struct OrientationPoints {
     pub end: [f64; 4],
     /// The yaw of the demonstration's task frame (0 without one), radians.
     pub yaw: f64,
+    /// Its orientations at [`PROFILE_BINS`] equally spaced phases (the sample nearest in time).
+    pub profile: Vec<[f64; 4]>,
 }
+
+/// Phases at which [`OrientationPoints::profile`] samples a demonstration.
+pub const PROFILE_BINS: usize = 21;
 
 impl OrientationPoints {
     /// The points of one demonstration's (unit, sign-continuous) orientations.
     ///
     /// # Errors
     /// [`FrameworkError::Orientation`] for no orientations or a mean that does not converge.
-    pub fn of(quats: &[Quat], yaw: f64, dataset: usize, demo: usize) -> Result<Self> {
+    pub fn of(
+        quats: &[Quat],
+        times: &[f64],
+        yaw: f64,
+        dataset: usize,
+        demo: usize,
+    ) -> Result<Self> {
         let end = quats.last().ok_or_else(|| FrameworkError::Orientation {
             dataset,
             demo,
@@ -59,10 +72,23 @@ impl OrientationPoints {
             demo,
             reason,
         })?;
+        let (t0, t1) = (times[0], times[times.len() - 1]);
+        let profile = (0..PROFILE_BINS)
+            .map(|b| {
+                let t = t0 + (t1 - t0) * b as f64 / (PROFILE_BINS - 1) as f64;
+                let i = times
+                    .iter()
+                    .enumerate()
+                    .min_by(|a, b| (a.1 - t).abs().total_cmp(&(b.1 - t).abs()))
+                    .map_or(0, |(i, _)| i);
+                quats[i].as_array()
+            })
+            .collect();
         Ok(Self {
             mean: mean.as_array(),
             end: end.as_array(),
             yaw,
+            profile,
         })
     }
 }
@@ -86,6 +112,11 @@ pub struct OrientationCodec {
     /// Spread (mean squared angle, rad²) of the demonstrations' end orientations around their
     /// mean: in the base view, and in the task view (`None` without one).
     pub spread: (f64, Option<f64>),
+    /// Per view, per phase bin ([`PROFILE_BINS`]): the covariance (3 × 3, row-major, rad²) of
+    /// the demonstrations' orientations around their mean in that view — how much the library
+    /// disagrees there. Added to each view's covariance before the views are multiplied, as
+    /// TP-GMM's components carry the spread over all demonstrations in each frame.
+    pub profile: Vec<Vec<[f64; 9]>>,
 }
 
 impl OrientationCodec {
@@ -123,12 +154,46 @@ impl OrientationCodec {
                 .collect::<Result<_>>()?;
             Ok((karcher_mean(&means).map_err(err)?, spread))
         };
+        let profile_of = |task: bool| -> Result<Vec<[f64; 9]>> {
+            (0..PROFILE_BINS)
+                .map(|b| {
+                    let qs: Vec<Quat> = points
+                        .iter()
+                        .map(|p| {
+                            let q = p.profile.get(b).copied().ok_or_else(|| {
+                                err(format!("a profile of {} phases", p.profile.len()))
+                            })?;
+                            in_view(q, p.yaw, task)
+                        })
+                        .collect::<Result<_>>()?;
+                    let m = karcher_mean(&qs).map_err(err)?;
+                    let mut c = Matrix3::zeros();
+                    for q in &qs {
+                        let u = log_map(&m, q);
+                        c += u * u.transpose();
+                    }
+                    c /= qs.len() as f64;
+                    let mut out = [0.0; 9];
+                    for i in 0..3 {
+                        for j in 0..3 {
+                            out[3 * i + j] = c[(i, j)];
+                        }
+                    }
+                    Ok(out)
+                })
+                .collect()
+        };
         let (reference, base_spread) = view(false)?;
         let task = if has_yaw { Some(view(true)?) } else { None };
+        let mut profile = vec![profile_of(false)?];
+        if has_yaw {
+            profile.push(profile_of(true)?);
+        }
         Ok(Self {
             reference: reference.as_array(),
             task_reference: task.map(|t| t.0.as_array()),
             spread: (base_spread, task.map(|t| t.1)),
+            profile,
         })
     }
 
@@ -150,6 +215,11 @@ impl OrientationCodec {
             || !finite(self.spread.0)
             || !self.spread.1.is_none_or(finite)
             || self.task_reference.is_some() != self.spread.1.is_some()
+            || self.profile.len() != self.n_dims() / ORIENTATION_DIMS
+            || self
+                .profile
+                .iter()
+                .any(|p| p.len() != PROFILE_BINS || p.iter().flatten().any(|v| !v.is_finite()))
         {
             return Err(FrameworkError::Inconsistent {
                 reason: format!("orientation codec {self:?}"),
@@ -166,6 +236,17 @@ impl OrientationCodec {
             v.push((q(t), true));
         }
         v
+    }
+
+    /// View `v`'s library spread at `phase` (clamped to [0, 1]), linear between the bins.
+    fn profile_at(&self, v: usize, phase: f64) -> Matrix3<f64> {
+        let Some(p) = self.profile.get(v) else {
+            return Matrix3::zeros();
+        };
+        let x = phase.clamp(0.0, 1.0) * (PROFILE_BINS - 1) as f64;
+        let i = (x.floor() as usize).min(PROFILE_BINS - 2);
+        let f = x - i as f64;
+        Matrix3::from_fn(|r, c| (1.0 - f) * p[i][3 * r + c] + f * p[i + 1][3 * r + c])
     }
 
     /// The tangent coordinates (`n × n_dims`) of a demonstration's orientations, its task
@@ -202,6 +283,7 @@ impl OrientationCodec {
         omega: &[f64],
         cov: &DMatrix<f64>,
         yaw: f64,
+        phase: f64,
     ) -> Result<(Quat, Matrix3<f64>)> {
         let views = self.views();
         let mut means = Vec::with_capacity(views.len());
@@ -218,6 +300,9 @@ impl OrientationCodec {
         }
         if means.len() == 1 {
             return Ok((means[0], covs[0]));
+        }
+        for (v, c) in covs.iter_mut().enumerate() {
+            *c += self.profile_at(v, phase);
         }
         let w = vec![1.0; means.len()];
         let (q, c, _) = fuse_on_manifold(&means, &covs, &w)?;
@@ -390,7 +475,8 @@ pub(crate) fn points_of(
                 Some(m) => m.yaw(&d.task)?,
                 None => 0.0,
             };
-            out.push(OrientationPoints::of(&quats, yaw, first + i, j)?);
+            let times: Vec<f64> = d.samples.column(0).iter().copied().collect();
+            out.push(OrientationPoints::of(&quats, &times, yaw, first + i, j)?);
         }
     }
     Ok(out)

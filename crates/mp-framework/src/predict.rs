@@ -765,7 +765,7 @@ impl Library {
         let mut band = band;
         if self.orientation.is_some() {
             let yaw = self.query_yaw(q_star)?;
-            self.split_orientation(&mut trajectory, yaw)?;
+            self.split_orientation(&mut trajectory, yaw, &times)?;
             if let Some(b) = &mut band {
                 let mut t = Trajectory {
                     times: Vec::new(),
@@ -773,7 +773,7 @@ impl Library {
                     cov: std::mem::take(&mut b.cov),
                     orientation: None,
                 };
-                self.split_orientation(&mut t, yaw)?;
+                self.split_orientation(&mut t, yaw, &times)?;
                 b.mean = t.mean;
                 b.cov = t.cov;
                 b.orientation = t.orientation;
@@ -928,7 +928,7 @@ impl Library {
         traj.times = out_times;
         if self.orientation.is_some() {
             let yaw = self.query_yaw(q_star)?;
-            self.split_orientation(&mut traj, yaw)?;
+            self.split_orientation(&mut traj, yaw, &times)?;
         }
         Ok((gmm, traj))
     }
@@ -944,7 +944,7 @@ impl Library {
     /// Cuts the orientation's tangent columns off `traj` (a trajectory of the encoded outputs)
     /// and decodes them into [`Trajectory::orientation`] ([`OrientationCodec::decode`](crate::OrientationCodec::decode): each
     /// view's exponential map, the views multiplied on S³).
-    fn split_orientation(&self, traj: &mut Trajectory, yaw: f64) -> Result<()> {
+    fn split_orientation(&self, traj: &mut Trajectory, yaw: f64, phases: &[f64]) -> Result<()> {
         let Some(codec) = &self.orientation else {
             return Ok(());
         };
@@ -959,7 +959,12 @@ impl Library {
                 Some(c) => c.view((d, d), (m, m)).into_owned(),
                 None => DMatrix::identity(m, m),
             };
-            let (q, c) = codec.decode(&w, &s, yaw)?;
+            let (lo, hi) = self.time_range;
+            let phase = match phases.get(i) {
+                Some(t) if hi > lo => (t - lo) / (hi - lo),
+                _ => 0.0,
+            };
+            let (q, c) = codec.decode(&w, &s, yaw, phase)?;
             quats.push(q.as_array());
             if !traj.cov.is_empty() {
                 covs.push(c);

@@ -862,7 +862,7 @@ impl TrainPlan {
                     },
                 ));
             }
-            orientation_points.extend(orientation.iter().copied());
+            orientation_points.extend(orientation.iter().cloned());
             let expected = *self.dims.get_or_insert(*dims);
             for (what, e, g) in [
                 ("sample columns", expected.dim, dims.dim),

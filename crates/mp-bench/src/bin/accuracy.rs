@@ -66,6 +66,10 @@ fn real_main() -> Result<(), String> {
     } else {
         Vec::new()
     };
+    // The tool's orientation (issue 21): the tilting picks.
+    let orient =
+        mp_bench::orientation::run(opts.scenario.seed.unwrap_or(0)).map_err(|e| e.to_string())?;
+    let orient_checks = orient.checks();
     let wall = t0.elapsed().as_secs_f64();
     std::fs::create_dir_all(&out).map_err(|e| format!("creating {}: {e}", out.display()))?;
     let tables = accuracy::tables(&reports);
@@ -98,7 +102,18 @@ fn real_main() -> Result<(), String> {
             md.push('\n');
         }
     }
+    md.push_str("## Orientation: tilting picks (issue 21)\n\n```text\n");
+    for c in &orient_checks {
+        md.push_str(&c.line());
+        md.push('\n');
+    }
+    md.push_str("```\n\n");
+    md.push_str(&orient.markdown());
     write("accuracy.md", md)?;
+    write(
+        "orientation.json",
+        serde_json::to_string(&orient).map_err(|e| e.to_string())?,
+    )?;
     write(
         "accuracy.json",
         serde_json::to_string(&reports).map_err(|e| e.to_string())?,
@@ -113,6 +128,9 @@ fn real_main() -> Result<(), String> {
         }
     }
     for c in &real_checks {
+        println!("{}", c.line());
+    }
+    for c in &orient_checks {
         println!("{}", c.line());
     }
     println!();

@@ -40,6 +40,7 @@ fn encode_then_decode_is_the_identity_with_one_or_two_views() {
             task_reference: task_view
                 .then(|| (axis_angle([0.0, 0.0, 1.0], -0.3) * down()).as_array()),
             spread: (0.1, task_view.then_some(0.1)),
+            profile: vec![vec![[0.0; 9]; PROFILE_BINS]; if task_view { 2 } else { 1 }],
         };
         codec.check().unwrap();
         let yaw = 0.7;
@@ -48,7 +49,7 @@ fn encode_then_decode_is_the_identity_with_one_or_two_views() {
         let cov = DMatrix::identity(w.ncols(), w.ncols()) * 1e-3;
         for (i, q) in quats.iter().enumerate() {
             let row: Vec<f64> = w.row(i).iter().copied().collect();
-            let (back, c) = codec.decode(&row, &cov, yaw).unwrap();
+            let (back, c) = codec.decode(&row, &cov, yaw, 0.5).unwrap();
             assert!(
                 back.angle_to(q) < 1e-11,
                 "{task_view}: {}",
@@ -73,6 +74,7 @@ fn the_views_and_their_spreads() {
             mean: (yaw_quat(y) * down()).as_array(),
             end: (yaw_quat(y) * down()).as_array(),
             yaw: y,
+            profile: vec![(yaw_quat(y) * down()).as_array(); PROFILE_BINS],
         })
         .collect();
     let c = OrientationCodec::fit(&turned, true).unwrap();
