@@ -75,8 +75,8 @@ pub use frames::{Frame, FrameAssignment, FrameChoice, Orientation, TaskFrameMap,
 pub use library::{BOUND_TOLERANCE, BoundCounts, Library, TrainProgress, TrainReport, TrainStage};
 pub use mp_bcm::{Fused, FusionRule};
 pub use orientation::{
-    ORIENTATION_DIMS, OrientationCodec, OrientationPoints, OrientationTrajectory, fuse_on_manifold,
-    yaw_quat,
+    ORIENTATION_DIMS, OrientationCodec, OrientationPoints, OrientationTrajectory, PROFILE_BINS,
+    fuse_on_manifold, yaw_quat,
 };
 pub use params::{
     CommunicationParams, DEFAULT_PATH_RESIDUAL, FramePolicy, GmrRefit, GpSettings, GpStructure,

@@ -145,9 +145,11 @@ impl NativeYumi {
     }
 
     /// Checks that `arm` can follow the TCP positions `points` (n × 3, metres, `yumi_body`) with
-    /// orientation `quaternion` (`[w, x, y, z]`; None: position only). Returns the
-    /// feasibility report as JSON.
-    #[pyo3(signature = (points, arm, quaternion=None, scene_json=None, check_collisions=true))]
+    /// orientation `quaternion` (`[w, x, y, z]`; None: position only), or one orientation per
+    /// waypoint (`orientations`, n × 4, which takes precedence). Returns the feasibility report
+    /// as JSON.
+    #[pyo3(signature = (points, arm, quaternion=None, scene_json=None, check_collisions=true, orientations=None))]
+    #[allow(clippy::too_many_arguments)]
     fn check(
         &self,
         py: Python<'_>,
@@ -156,9 +158,11 @@ impl NativeYumi {
         quaternion: Option<[f64; 4]>,
         scene_json: Option<String>,
         check_collisions: bool,
+        orientations: Option<PyReadonlyArray2<'_, f64>>,
     ) -> PyResult<String> {
-        let (data, _, d) = rows(&points);
+        let (data, n, d) = rows(&points);
         let data: &[f64] = &data;
+        let per_waypoint = orientations.as_ref().map(rows);
         run(py, Context::Input, || {
             let arm = arm_of(arm)?;
             if d != 3 {
@@ -173,10 +177,30 @@ impl NativeYumi {
                 Some(s) => Scene::from_json_str(s)?,
                 None => Scene::default_cell(),
             };
-            let waypoints: Vec<Waypoint> = data
-                .chunks_exact(3)
-                .map(|p| Waypoint::new(Vector3::new(p[0], p[1], p[2]), orientation))
-                .collect();
+            let waypoints: Vec<Waypoint> = match &per_waypoint {
+                Some((q, m, c)) => {
+                    if *c != 4 || *m != n {
+                        return Err(input(format!(
+                            "orientations must be {n} × 4 (w, x, y, z per waypoint), got {m} × {c}"
+                        )));
+                    }
+                    data.chunks_exact(3)
+                        .zip(q.chunks_exact(4))
+                        .enumerate()
+                        .map(|(i, (p, q))| {
+                            let o = unit_quat(
+                                [q[0], q[1], q[2], q[3]],
+                                &format!("orientation of waypoint {i}"),
+                            )?;
+                            Ok(Waypoint::new(Vector3::new(p[0], p[1], p[2]), Some(o)))
+                        })
+                        .collect::<Res<_>>()?
+                }
+                None => data
+                    .chunks_exact(3)
+                    .map(|p| Waypoint::new(Vector3::new(p[0], p[1], p[2]), orientation))
+                    .collect(),
+            };
             let mut options = CheckOptions::default();
             options.check_collisions = check_collisions;
             let report = self

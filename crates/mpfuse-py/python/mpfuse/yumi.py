@@ -105,9 +105,16 @@ class Yumi:
     ) -> FeasibilityReport:
         """Checks that ``arm`` can follow ``trajectory``: an (n, 2|3) array of TCP positions in
         metres, or a prediction/reproduction (its ``mean``). 2-D points lie in the plane ``z``.
-        The tool points down rotated by ``yaw`` (as ``mpfuse check``), or has ``orientation``
-        ``[w, x, y, z]``, or is free (``position_only``). ``scene``: a work-cell JSON file or
-        string (default: the built-in cell)."""
+        The tool has the prediction's learned orientation per waypoint (its ``orientation``, if
+        any), or ``orientation``: one ``[w, x, y, z]`` or an (n, 4) array, one per waypoint; else
+        it points down rotated by ``yaw`` (as ``mpfuse check``); or it is free
+        (``position_only``). ``scene``: a work-cell JSON file or string (default: the built-in
+        cell)."""
+        learned = None
+        if orientation is None and not isinstance(trajectory, (np.ndarray, list, tuple)):
+            learned = getattr(trajectory, "orientation", None)
+        if orientation is not None and np.ndim(orientation) == 2:
+            learned, orientation = orientation, None
         pts = trajectory if isinstance(trajectory, (np.ndarray, list, tuple)) else trajectory.mean
         pts = as_2d(pts, "trajectory")
         if pts.shape[1] == 2:
@@ -126,7 +133,14 @@ class Yumi:
         if scene is not None:
             s = str(scene)
             scene_json = s if s.lstrip().startswith("{") else Path(s).read_text()
-        raw = json.loads(self._y.check(np.ascontiguousarray(pts), arm, quat, scene_json, check_collisions))
+        per_waypoint = None
+        if learned is not None and not position_only:
+            per_waypoint = np.ascontiguousarray(as_2d(learned, "orientation"))
+        raw = json.loads(
+            self._y.check(
+                np.ascontiguousarray(pts), arm, quat, scene_json, check_collisions, per_waypoint
+            )
+        )
         raw["arm"] = str(raw.get("arm", arm)).lower()
         known = set(FeasibilityReport.__dataclass_fields__)
         return FeasibilityReport(**{k: v for k, v in raw.items() if k in known})
