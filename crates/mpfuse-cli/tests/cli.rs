@@ -1543,6 +1543,23 @@ fn orientation_columns_are_checked_learned_and_predicted() {
             r[0]
         );
     }
+    // An explicit --orientation replaces the learned one, in CSV as in RAPID.
+    let fixed = ok(&[
+        "predict",
+        &model,
+        "--task",
+        "0.35",
+        "--orientation",
+        "1,0,0,0",
+    ])
+    .stdout;
+    assert!(!fixed.lines().next().unwrap().contains("qw"), "{fixed}");
+    // The expert alone carries it too.
+    let alone = ok(&["predict", &model, "--task", "0.35", "--expert", "a"]).stdout;
+    assert!(
+        alone.lines().next().unwrap().contains(",qw,qx,qy,qz"),
+        "{alone}"
+    );
     // A quaternion of norm 0.5 in data row 8 is an input error naming the file and row.
     let o = fails(
         &["train", &manifest("c.csv"), "-k", "2", "-o", &model],

@@ -289,6 +289,11 @@ pub fn predict(a: &PredictArgs, json: bool) -> CliResult<ExitCode> {
         Some(s) => s.predict_trajectory(task, &opts)?,
         None => model.predict_trajectory(task, &opts)?,
     };
+    if a.rapid.orientation.is_some() {
+        // An explicit `--orientation` replaces a learned one.
+        traj.orientations.clear();
+        traj.orientation_std.clear();
+    }
     let yaw = model.yaw_of(task);
     let rapid = rapid_options(
         &a.rapid,
@@ -494,6 +499,10 @@ fn predict_expert(
         format!("expert `{name}` alone for task {task:?}"),
     )?;
     traj.orientation = Some(rapid.orientation);
+    if let (Some(o), None) = (&t.orientation, &a.rapid.orientation) {
+        traj.orientations = o.quats.clone();
+        traj.orientation_std = o.angle_std();
+    }
     let doc = json!({
         "expert": name,
         "task": task,

@@ -162,7 +162,12 @@ pub fn ik(a: &IkArgs, json: bool) -> CliResult<ExitCode> {
 }
 
 pub fn check(a: &CheckArgs, json: bool) -> CliResult<ExitCode> {
-    let traj = mpfuse::io::read_trajectory(&a.trajectory)?;
+    let mut traj = mpfuse::io::read_trajectory(&a.trajectory)?;
+    if a.rapid.orientation.is_some() {
+        // An explicit `--orientation` replaces a learned one.
+        traj.orientations.clear();
+        traj.orientation_std.clear();
+    }
     if traj.columns.len() > 3 {
         return Err(mpfuse::MpfuseError::Trajectory {
             path: a.trajectory.clone(),
