@@ -173,6 +173,11 @@ pub struct OrientationReport {
     pub max_unit_error: f64,
     /// The default, TP-GMM, contextual ProMP.
     pub methods: Vec<Scores>,
+    /// The tangent-space fusion's approximation, per test frame and view: the angle (degrees)
+    /// between the committee's fused end orientation (BCM in the tangent space at the view's
+    /// reference, what the framework does) and the same experts' orientations fused on S³
+    /// with the same per-entry weights (iterated to a fixed point, [`manifold_fusion`]).
+    pub fusion_gap_deg: Vec<f64>,
 }
 
 /// Row names.
@@ -199,6 +204,11 @@ impl OrientationReport {
             s.push_str(&m.line());
             s.push('\n');
         }
+        s.push_str(&format!(
+            "\nTangent-space fusion against fusion on S³ (end orientation, both views, every test frame): mean {:.2e}°, largest {:.2e}°.\n",
+            mean(&self.fusion_gap_deg),
+            worst(&self.fusion_gap_deg)
+        ));
         s
     }
 
@@ -320,6 +330,7 @@ pub fn run(seed: u64) -> Result<OrientationReport, BenchError> {
     let lib = Library::train(&params, &datasets).map_err(|e| fail(e.to_string()))?;
     let train_ms = t0.elapsed().as_secs_f64() * 1e3;
     let mut fw = Scores::new(DEFAULT);
+    let mut fusion_gap_deg = Vec::new();
     let mut max_unit_error: f64 = 0.0;
     let opts = PredictOptions::new(FusionRule::Bcm).with_times(TimeGrid::Given(times.clone()));
     for &(x, y, psi) in &tests {
@@ -332,6 +343,7 @@ pub fn run(seed: u64) -> Result<OrientationReport, BenchError> {
                 [r[0], r[1], r[2]]
             })
             .collect();
+        fusion_gap_deg.extend(fusion_gaps(&lib, &p).map_err(fail)?);
         let o = p
             .trajectory
             .orientation
@@ -421,5 +433,73 @@ pub fn run(seed: u64) -> Result<OrientationReport, BenchError> {
         train_ms,
         max_unit_error,
         methods: vec![fw, tp, pm],
+        fusion_gap_deg,
     })
+}
+
+/// The committee's fusion of the end orientation, in the tangent space (as predicted) and on
+/// S³ ([`manifold_fusion`] with the same weights), per view: the angle between the two, degrees.
+fn fusion_gaps(lib: &Library, p: &mpfuse::framework::Prediction) -> Result<Vec<f64>, String> {
+    let codec = lib.orientation().ok_or("no orientation codec")?;
+    let tc = lib.codec();
+    let (k, dim, block) = (tc.n_components, tc.dim, tc.block_len());
+    let plen = lib.theta_len();
+    let n_views = codec.n_dims() / 3;
+    let refs: Vec<[f64; 4]> = std::iter::once(codec.reference)
+        .chain(codec.task_reference)
+        .collect();
+    let mut out = Vec::new();
+    for (v, r) in refs.iter().enumerate().take(n_views) {
+        let reference = Quat::try_new(*r).map_err(|e| e.to_string())?;
+        // The last component's mean: entries `1 + t, positions…, ω…` of its block.
+        let at = (k - 1) * block + 1 + dim - codec.n_dims() + 3 * v;
+        let omega = |theta: &[f64]| Vector3::new(theta[at], theta[at + 1], theta[at + 2]);
+        let fused = exp_at(&reference, &omega(&p.theta));
+        let mut qs = Vec::new();
+        let mut ws = Vec::new();
+        let mut wsum = Vector3::zeros();
+        for (e, ex) in p.experts.iter().enumerate() {
+            let w = Vector3::from_fn(|j, _| p.fusion.weights[e * plen + at + j]);
+            qs.push(exp_at(&reference, &omega(&ex.theta)));
+            ws.push(w);
+            wsum += w;
+        }
+        // The base (the prior: the trend at Q*), recovered from the fused mean.
+        let wb = Vector3::from_fn(|j, _| p.fusion.base_weight[at + j]);
+        if wb.abs().max() > 1e-12 {
+            let mut m = omega(&p.theta);
+            for (ex, w) in p.experts.iter().zip(&ws) {
+                m -= w.component_mul(&omega(&ex.theta));
+            }
+            qs.push(exp_at(&reference, &m.component_div(&wb)));
+            ws.push(wb);
+        }
+        let on_manifold = manifold_fusion(&qs, &ws, fused)?;
+        out.push(fused.angle_to(&on_manifold).to_degrees());
+    }
+    Ok(out)
+}
+
+fn exp_at(r: &Quat, u: &Vector3<f64>) -> Quat {
+    mpfuse::gmm::manifold::exp_map(r, u)
+}
+
+/// The fixed point `m = exp_m(Σ_i W_i log_m(q_i))` of per-axis weights `W_i` (summing to one per
+/// axis, possibly negative, as BCM's), from `start`: the committee's fusion carried out on S³.
+///
+/// # Errors
+/// When it does not converge in 100 iterations.
+pub fn manifold_fusion(qs: &[Quat], ws: &[Vector3<f64>], start: Quat) -> Result<Quat, String> {
+    let mut m = start;
+    for _ in 0..100 {
+        let mut step = Vector3::zeros();
+        for (q, w) in qs.iter().zip(ws) {
+            step += w.component_mul(&mpfuse::gmm::manifold::log_map(&m, q));
+        }
+        m = exp_at(&m, &step);
+        if step.norm() < 1e-14 {
+            return Ok(m);
+        }
+    }
+    Err("the fusion on S³ did not converge".into())
 }
