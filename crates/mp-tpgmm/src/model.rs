@@ -303,7 +303,7 @@ impl TpGmm {
 }
 
 impl TpGmmParams {
-    fn validate(&self) -> Result<(), TpGmmError> {
+    pub(crate) fn validate(&self) -> Result<(), TpGmmError> {
         let bad = |name, value| Err(TpGmmError::InvalidParam { name, value });
         if self.n_components == 0 {
             return bad("n_components", 0.0);

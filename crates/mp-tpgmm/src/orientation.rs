@@ -40,7 +40,7 @@ use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 
 use crate::model::{kmeans_labels, sample_bin_labels, time_bin_labels};
-use crate::{Frame, TpGmmError, TpGmmInit};
+use crate::{Frame, TpGmmError, TpGmmInit, TpGmmParams};
 
 /// Accepted `max |AᵀA − I|` of a pose frame's spatial block (it must also have `det > 0`).
 pub const ROTATION_TOL: f64 = 1e-6;
@@ -76,24 +76,12 @@ impl PoseDemonstration {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[non_exhaustive]
 pub struct PoseTpGmmParams {
-    /// Number of components K. Default 3.
-    pub n_components: usize,
-    /// Added to every tangent covariance's diagonal after each M-step. Default 1e-8.
-    pub reg_covar: f64,
-    /// Added to the initial tangent covariances' diagonal. Default 1e-4.
-    pub init_reg: f64,
-    /// Stop when the mean log-likelihood per sample rises by less than `tol` (from iteration
-    /// `max(2, min_iter + 1)` on). Default 1e-5.
-    pub tol: f64,
-    /// Iterations that never stop; `min_iter ≥ max_iter` runs exactly `max_iter`. Default 5.
-    pub min_iter: usize,
-    /// Maximum number of EM iterations. Default 100.
-    pub max_iter: usize,
-    /// Initialisation. Default [`TpGmmInit::TimeBins`]. [`TpGmmInit::KMeans`] clusters the
-    /// per-frame `[t, x, q]` with `q` sign-aligned to the frame's first local quaternion.
-    pub init: TpGmmInit,
-    /// Seed of the k-means initialisation. Default 0.
-    pub seed: u64,
+    /// EM's settings, as the Euclidean TP-GMM's ([`TpGmmParams`]: `K`, `reg_covar`, `init_reg`,
+    /// `tol`, `min_iter`, `max_iter`, `init`, `seed`; the same defaults). With
+    /// [`TpGmmInit::KMeans`] the per-frame `[t, x, q]` are clustered with `q` sign-aligned to
+    /// the frame's first local quaternion; the tolerance is tested from iteration
+    /// `max(2, min_iter + 1)` on.
+    pub em: TpGmmParams,
     /// Gauss–Newton settings of the per-frame means (warm-started) and of GMR's output.
     /// Default [`GaussNewton::default`] (100 iterations, step < 1e-12).
     pub gauss_newton: GaussNewton,
@@ -104,14 +92,7 @@ pub struct PoseTpGmmParams {
 impl Default for PoseTpGmmParams {
     fn default() -> Self {
         Self {
-            n_components: 3,
-            reg_covar: 1e-8,
-            init_reg: 1e-4,
-            tol: 1e-5,
-            min_iter: 5,
-            max_iter: 100,
-            init: TpGmmInit::TimeBins,
-            seed: 0,
+            em: TpGmmParams::default(),
             gauss_newton: GaussNewton::default(),
             product: GaussNewton::new(50, 1e-12),
         }
@@ -121,51 +102,50 @@ impl Default for PoseTpGmmParams {
 impl PoseTpGmmParams {
     /// The defaults with `n_components` components.
     pub fn new(n_components: usize) -> Self {
-        Self {
-            n_components,
-            ..Self::default()
-        }
+        let mut p = Self::default();
+        p.em.n_components = n_components;
+        p
     }
 
-    /// Sets [`PoseTpGmmParams::reg_covar`].
+    /// Sets EM's [`TpGmmParams::reg_covar`].
     pub fn reg_covar(mut self, v: f64) -> Self {
-        self.reg_covar = v;
+        self.em.reg_covar = v;
         self
     }
 
-    /// Sets [`PoseTpGmmParams::init_reg`].
+    /// Sets EM's [`TpGmmParams::init_reg`].
     pub fn init_reg(mut self, v: f64) -> Self {
-        self.init_reg = v;
+        self.em.init_reg = v;
         self
     }
 
-    /// Sets [`PoseTpGmmParams::tol`].
+    /// Sets EM's [`TpGmmParams::tol`].
     pub fn tol(mut self, v: f64) -> Self {
-        self.tol = v;
+        self.em.tol = v;
         self
     }
 
-    /// Sets [`PoseTpGmmParams::min_iter`].
+    /// Sets EM's [`TpGmmParams::min_iter`].
     pub fn min_iter(mut self, v: usize) -> Self {
-        self.min_iter = v;
+        self.em.min_iter = v;
         self
     }
 
-    /// Sets [`PoseTpGmmParams::max_iter`].
+    /// Sets EM's [`TpGmmParams::max_iter`].
     pub fn max_iter(mut self, v: usize) -> Self {
-        self.max_iter = v;
+        self.em.max_iter = v;
         self
     }
 
-    /// Sets [`PoseTpGmmParams::init`].
+    /// Sets EM's [`TpGmmParams::init`].
     pub fn init(mut self, v: TpGmmInit) -> Self {
-        self.init = v;
+        self.em.init = v;
         self
     }
 
-    /// Sets [`PoseTpGmmParams::seed`].
+    /// Sets EM's [`TpGmmParams::seed`].
     pub fn seed(mut self, v: u64) -> Self {
-        self.seed = v;
+        self.em.seed = v;
         self
     }
 
@@ -182,22 +162,7 @@ impl PoseTpGmmParams {
     }
 
     fn validate(&self) -> Result<(), TpGmmError> {
-        let bad = |name, value| Err(TpGmmError::InvalidParam { name, value });
-        if self.n_components == 0 {
-            return bad("n_components", 0.0);
-        }
-        if !(self.reg_covar.is_finite() && self.reg_covar >= 0.0) {
-            return bad("reg_covar", self.reg_covar);
-        }
-        if !(self.init_reg.is_finite() && self.init_reg >= 0.0) {
-            return bad("init_reg", self.init_reg);
-        }
-        if !(self.tol.is_finite() && self.tol >= 0.0) {
-            return bad("tol", self.tol);
-        }
-        if self.max_iter == 0 {
-            return bad("max_iter", 0.0);
-        }
+        self.em.validate()?;
         check_gauss_newton(
             &self.gauss_newton,
             "gauss_newton.max_iter",
@@ -226,22 +191,22 @@ impl PoseTpGmmParams {
     pub fn fit(&self, demos: &[PoseDemonstration]) -> Result<PoseTpGmm, TpGmmError> {
         self.validate()?;
         let data = prepare(demos)?;
-        if data.n < self.n_components {
+        if data.n < self.em.n_components {
             return Err(TpGmmError::TooFewSamples {
                 n_samples: data.n,
-                n_components: self.n_components,
+                n_components: self.em.n_components,
             });
         }
         let mut em = PoseEm::init(self, &data)?;
-        let mut trace = Vec::with_capacity(self.max_iter);
+        let mut trace = Vec::with_capacity(self.em.max_iter);
         let mut converged = false;
         let mut n_iter = 0;
-        for it in 1..=self.max_iter {
+        for it in 1..=self.em.max_iter {
             let ll = em.e_step(it)?;
             trace.push(ll);
-            em.m_step(self.reg_covar, it)?;
+            em.m_step(self.em.reg_covar, it)?;
             n_iter = it;
-            if it >= 2 && it > self.min_iter && ll - trace[it - 2] < self.tol {
+            if it >= 2 && it > self.em.min_iter && ll - trace[it - 2] < self.em.tol {
                 converged = true;
                 break;
             }
@@ -252,9 +217,9 @@ impl PoseTpGmmParams {
             converged,
             log_likelihood_trace: trace,
             final_log_likelihood,
-            init: self.init,
-            reg_covar: self.reg_covar,
-            init_reg: self.init_reg,
+            init: self.em.init,
+            reg_covar: self.em.reg_covar,
+            init_reg: self.em.init_reg,
             max_gauss_newton_iter: em.gn_max,
             n_sign_flips: data.n_flipped,
             n_demos: demos.len(),
@@ -906,8 +871,8 @@ impl<'a> PoseEm<'a> {
     /// Hard labels, then per component and frame the Gauss–Newton mean (started at the
     /// label's first sample) and the tangent scatter `/ N_k + init_reg · I`.
     fn init(params: &'a PoseTpGmmParams, data: &'a Prepared) -> Result<Self, TpGmmError> {
-        let (n, k) = (data.n, params.n_components);
-        let labels = match params.init {
+        let (n, k) = (data.n, params.em.n_components);
+        let labels = match params.em.init {
             TpGmmInit::TimeBins => {
                 let time: Vec<f64> = (0..n).map(|i| data.local[0].euclid(i)[0]).collect();
                 time_bin_labels(&time, k)
@@ -915,7 +880,7 @@ impl<'a> PoseEm<'a> {
             TpGmmInit::SampleBins => sample_bin_labels(&data.lengths, k),
             TpGmmInit::KMeans => {
                 let (zs, dz) = kmeans_features(data);
-                kmeans_labels(&zs, dz, k, params.seed)
+                kmeans_labels(&zs, dz, k, params.em.seed)
             }
         };
         let mut em = PoseEm {
@@ -942,7 +907,7 @@ impl<'a> PoseEm<'a> {
                         euclid: DVector::from_column_slice(s.euclid(first)),
                         quat: s.quat(first),
                     };
-                    em.local_gaussian(j, &w, count, &start, params.init_reg, c)
+                    em.local_gaussian(j, &w, count, &start, params.em.init_reg, c)
                 })
                 .collect::<Result<Vec<_>, _>>()?;
             em.weights[c] = count / n as f64;
