@@ -193,12 +193,22 @@ impl NativeShardTrainer {
         shard: usize,
     ) -> PyResult<Self> {
         let names: Vec<String> = datasets.iter().map(|(n, _)| n.clone()).collect();
+        if let Some((n, _)) = datasets
+            .iter()
+            .find(|(_, demos)| demos.iter().any(|d| d.3.is_some()))
+        {
+            return quick(Context::Input, || {
+                Err(input(format!(
+                    "dataset {n:?}: orientations from arrays are not supported in distributed training yet; train from a manifest whose files have qw, qx, qy, qz columns"
+                )))
+            });
+        }
         let arrays = datasets
             .iter()
             .map(|(_, demos)| {
                 demos
                     .iter()
-                    .map(|(a, q, f)| (matrix(a), q.clone(), specs_of(f)))
+                    .map(|(a, q, f, _)| (matrix(a), q.clone(), specs_of(f)))
                     .collect()
             })
             .collect();

@@ -15,15 +15,24 @@ use numpy::{PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyList};
 
-use crate::convert::{array1, array2, from_matrix, matrix, stack};
+use crate::convert::{array1, array2, from_matrix, matrix, rows, stack};
 use crate::errors::{Context, input, quick, run};
 use crate::params::{TrainKwargs, train_options};
 
 /// A frame as Python passes it: the rows of `A` and the origin `b`.
 pub(crate) type PyFrame = (Vec<Vec<f64>>, Vec<f64>);
 
-/// Demonstrations of one dataset as Python passes them: `(samples, task, frames)`.
-pub(crate) type PyDemos<'py> = Vec<(PyReadonlyArray2<'py, f64>, Vec<f64>, Vec<PyFrame>)>;
+/// One demonstration as Python passes it: `(samples, task, frames, orientation)`, the
+/// orientation an `n × 4` array of quaternions `w, x, y, z` or `None`.
+pub(crate) type PyDemo<'py> = (
+    PyReadonlyArray2<'py, f64>,
+    Vec<f64>,
+    Vec<PyFrame>,
+    Option<PyReadonlyArray2<'py, f64>>,
+);
+
+/// Demonstrations of one dataset as Python passes them ([`PyDemo`]).
+pub(crate) type PyDemos<'py> = Vec<PyDemo<'py>>;
 
 /// A trained library with the metadata of a CLI library file.
 #[pyclass(module = "mpfuse._native", name = "NativeLibrary")]
@@ -42,15 +51,16 @@ pub(crate) fn default_columns(dim: usize) -> Vec<String> {
 }
 
 /// The framework's datasets, with the rigid frames kept as a manifest's are
-/// ([`framework_datasets_of`]), so that arrays and a manifest train the same library.
-fn datasets_of(datasets: &[(String, PyDemos<'_>)]) -> Vec<Dataset> {
-    framework_datasets_of(
+/// ([`framework_datasets_of`]), so that arrays and a manifest train the same library, and each
+/// demonstration's orientation (`n × 4`) where it has one.
+fn datasets_of(datasets: &[(String, PyDemos<'_>)]) -> Result<Vec<Dataset>, mpfuse::MpfuseError> {
+    let mut sets = framework_datasets_of(
         datasets
             .iter()
             .map(|(_, demos)| {
                 demos
                     .iter()
-                    .map(|(a, q, frames)| {
+                    .map(|(a, q, frames, _)| {
                         let specs = frames
                             .iter()
                             .map(|(m, b)| FrameSpec::with_matrix(b.clone(), m.clone()))
@@ -60,7 +70,25 @@ fn datasets_of(datasets: &[(String, PyDemos<'_>)]) -> Vec<Dataset> {
                     .collect()
             })
             .collect(),
-    )
+    );
+    for ((name, demos), set) in datasets.iter().zip(&mut sets) {
+        for (j, ((_, _, _, o), demo)) in demos.iter().zip(&mut set.demos).enumerate() {
+            if let Some(o) = o {
+                let (data, n, c) = rows(o);
+                if c != 4 {
+                    return Err(input(format!(
+                        "dataset {name:?}, demonstration {j}: the orientation must be n × 4 (w, x, y, z), got {n} × {c}"
+                    )));
+                }
+                demo.orientation = Some(
+                    data.chunks_exact(4)
+                        .map(|q| [q[0], q[1], q[2], q[3]])
+                        .collect(),
+                );
+            }
+        }
+    }
+    Ok(sets)
 }
 
 /// The fusion rule named `name`.
@@ -402,15 +430,15 @@ impl NativeLibrary {
             (path_residual, task_blend),
         )?;
         let opts = quick(Context::Input, || train_options(&kw))?;
-        let sets: Vec<Dataset> = datasets_of(&datasets);
+        let sets: Vec<Dataset> = quick(Context::Input, || datasets_of(&datasets))?;
         let dim = datasets
             .first()
             .and_then(|(_, d)| d.first())
-            .map_or(0, |(a, _, _)| a.shape()[1]);
+            .map_or(0, |(a, _, _, _)| a.shape()[1]);
         let task_dim = datasets
             .first()
             .and_then(|(_, d)| d.first())
-            .map_or(0, |(_, q, _)| q.len());
+            .map_or(0, |(_, q, _, _)| q.len());
         let meta = LibraryMeta {
             name,
             datasets: datasets.iter().map(|(n, _)| n.clone()).collect(),
@@ -538,7 +566,7 @@ impl NativeLibrary {
 
     /// Adds a dataset as a new expert (the others are not retrained); returns its index.
     fn add_dataset(&mut self, py: Python<'_>, name: String, demos: PyDemos<'_>) -> PyResult<usize> {
-        let set = datasets_of(&[(name.clone(), demos)]).remove(0);
+        let set = quick(Context::Input, || datasets_of(&[(name.clone(), demos)]))?.remove(0);
         let model = &mut self.model;
         run(py, Context::Input, move || {
             let k = model.library.add_dataset(&set)?;

@@ -230,8 +230,11 @@ def test_orientation_columns_are_learned_and_predicted(tmp_path) -> None:
     # that follow the turn, with tangent covariances; a library without them has None.
     rng = np.random.default_rng(4)
     lines = ["format = 1", 'task_names = ["q"]']
+    arrays = []
     for ds, qs in (("a", (0.1, 0.2, 0.3)), ("b", (0.6, 0.7, 0.8))):
         lines += ["[[datasets]]", f'name = "{ds}"']
+        demos = []
+        arrays.append(mpfuse.Dataset(ds, demos))
         for i, q in enumerate(qs):
             t = np.linspace(0.0, 1.0, 25)
             sign = np.where(rng.random(25) < 0.3, -1.0, 1.0)
@@ -242,6 +245,9 @@ def test_orientation_columns_are_learned_and_predicted(tmp_path) -> None:
             np.savetxt(tmp_path / name, rows, delimiter=",", header="t,x,y,qw,qx,qy,qz",
                        comments="")
             lines += ["[[datasets.demos]]", f'file = "{name}"', f"task = [{q}]"]
+            arrays[-1].demos.append(
+                mpfuse.Demonstration(rows[:, :3], [q], orientation=rows[:, 3:])
+            )
     manifest = tmp_path / "library.toml"
     manifest.write_text("\n".join(lines) + "\n")
     lib = mpfuse.Library.from_manifest(manifest, n_components=2)
@@ -252,6 +258,14 @@ def test_orientation_columns_are_learned_and_predicted(tmp_path) -> None:
     assert np.max(np.abs(half - 0.3 * p.times)) < 0.01
     assert p.orientation_cov.shape == (len(p.times), 3, 3)
     assert p.band is not None and p.band.orientation_cov.shape == (len(p.times), 3, 3)
+    # The same demonstrations as arrays train the same library (every door, one default).
+    from_arrays = mpfuse.Library.train(arrays, n_components=2).predict([0.45], band=True)
+    np.testing.assert_allclose(from_arrays.orientation, p.orientation, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(from_arrays.mean, p.mean, rtol=0, atol=1e-12)
+    with pytest.raises(mpfuse.InputError, match="n × 4"):
+        bad = mpfuse.Dataset("a", [mpfuse.Demonstration(d.samples, d.task, orientation=d.orientation[:, :3])
+                                   for d in arrays[0].demos])
+        mpfuse.Library.train([bad, arrays[1]], n_components=2)
     plain = mpfuse.Library.train(
         [mpfuse.Dataset("a", [(quadratic_demo(q), [q]) for q in (0.1, 0.2, 0.3)])]
     )

@@ -199,7 +199,7 @@ def train(
             None if task_names is None else list(task_names),
             name, **common,
         )
-        rigid = _native.rigid_mask([[frames for _, _, frames in demos] for _, demos in native])
+        rigid = _native.rigid_mask([[d[2] for d in demos] for _, demos in native])
         sizes = _sizes(len(names), _n_shards(client, n_shards, len(names)))
         starts = np.cumsum([0] + sizes[:-1]).tolist()
         states = [

@@ -19,17 +19,22 @@ FUSION_RULES = ("bcm", "rbcm", "gpoe", "poe", "grbcm")
 
 @dataclass
 class Demonstration:
-    """One demonstration: samples ``[t, x...]`` (n_samples × D), its task parameters Q and,
-    for the TP-GMM baseline, the task frames it was observed in."""
+    """One demonstration: samples ``[t, x...]`` (n_samples × D), its task parameters Q,
+    for the TP-GMM baseline the task frames it was observed in, and optionally the tool's
+    orientation per sample (n_samples × 4 quaternions ``w, x, y, z``; all or none of a
+    library's demonstrations), which the library then learns and predicts."""
 
     samples: np.ndarray
     task: np.ndarray
     frames: list[Frame] = field(default_factory=list)
+    orientation: Optional[np.ndarray] = None
 
     def __post_init__(self) -> None:
         self.samples = as_2d(self.samples, "samples")
         self.task = np.asarray(as_1d(self.task, "task"), dtype=np.float64)
         self.frames = [as_frame(f) for f in self.frames]
+        if self.orientation is not None:
+            self.orientation = as_2d(self.orientation, "orientation")
 
 
 DemoLike = Union[Demonstration, Sequence[Any]]
@@ -63,10 +68,13 @@ class Dataset:
     def __len__(self) -> int:
         return len(self.demos)
 
-    def _native(self) -> tuple[str, list[tuple[np.ndarray, list[float], list[Any]]]]:
+    def _native(self) -> tuple[str, list[tuple[np.ndarray, list[float], list[Any], Any]]]:
         return (
             self.name,
-            [(d.samples, d.task.tolist(), [f._native() for f in d.frames]) for d in self.demos],
+            [
+                (d.samples, d.task.tolist(), [f._native() for f in d.frames], d.orientation)
+                for d in self.demos
+            ],
         )
 
 
