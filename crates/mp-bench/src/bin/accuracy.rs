@@ -66,10 +66,10 @@ fn real_main() -> Result<(), String> {
     } else {
         Vec::new()
     };
-    // The tool's orientation (issue 21): the tilting picks.
-    let orient =
-        mp_bench::orientation::run(opts.scenario.seed.unwrap_or(0)).map_err(|e| e.to_string())?;
-    let orient_checks = orient.checks();
+    // The tool's orientation (issue 21): four picking geometries.
+    let orient = mp_bench::orientation::run_all(opts.scenario.seed.unwrap_or(0))
+        .map_err(|e| e.to_string())?;
+    let orient_checks: Vec<_> = orient.iter().flat_map(|r| r.checks()).collect();
     let wall = t0.elapsed().as_secs_f64();
     std::fs::create_dir_all(&out).map_err(|e| format!("creating {}: {e}", out.display()))?;
     let tables = accuracy::tables(&reports);
@@ -102,13 +102,21 @@ fn real_main() -> Result<(), String> {
             md.push('\n');
         }
     }
-    md.push_str("## Orientation: tilting picks (issue 21)\n\n```text\n");
+    md.push_str(
+        "## Orientation: tilting picks, rivets, nutplates, clustered 3-D (issue 21)\n\n```text\n",
+    );
     for c in &orient_checks {
         md.push_str(&c.line());
         md.push('\n');
     }
     md.push_str("```\n\n");
-    md.push_str(&orient.markdown());
+    for r in &orient {
+        md.push_str(&r.markdown());
+        md.push('\n');
+    }
+    md.push_str("![angular error over the phase](orientation.svg)\n\n");
+    mp_bench::orientation::plot_phase_errors(&orient, &out.join("orientation.svg"))
+        .map_err(|e| e.to_string())?;
     write("accuracy.md", md)?;
     write(
         "orientation.json",
