@@ -145,7 +145,7 @@ pub struct GmmFitArgs {
     /// RNG seed (k-means++).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Columns to use, comma-separated (default: all).
+    /// Columns to use, comma-separated (default: all but the orientation columns qw, qx, qy, qz).
     #[arg(long, value_delimiter = ',')]
     pub columns: Option<Vec<String>>,
     /// Maximum number of EM iterations.
@@ -220,7 +220,8 @@ pub enum NormalizeArg {
 pub struct GpFitArgs {
     /// Data file (CSV with a header row, or .npy).
     pub data: PathBuf,
-    /// Number of input columns D (the rest are outputs).
+    /// Number of input columns D (the rest are outputs; orientation columns qw, qx, qy, qz are
+    /// left out).
     #[arg(long)]
     pub inputs: usize,
     /// Kernel.

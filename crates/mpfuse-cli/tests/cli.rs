@@ -142,20 +142,26 @@ fn train_predict_check_export() {
         &rapid,
     ]);
     let text = std::fs::read_to_string(&csv).unwrap();
-    assert!(text.starts_with("t,x,y,z,cov_x_x,cov_x_y,cov_x_z,cov_y_y,cov_y_z,cov_z_z\n"));
+    // The example's demonstrations carry the tool orientation: learned, written per waypoint.
+    assert!(text.starts_with(
+        "t,x,y,z,cov_x_x,cov_x_y,cov_x_z,cov_y_y,cov_y_z,cov_z_z,qw,qx,qy,qz,angle_std\n"
+    ));
     assert_eq!(text.lines().count(), 21);
     let j: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert_eq!(j["columns"], serde_json::json!(["x", "y", "z"]));
+    assert_eq!(j["orientations"].as_array().unwrap().len(), 20);
     let m = std::fs::read_to_string(&rapid).unwrap();
     assert!(m.starts_with("MODULE MpfuseTrajectory"));
     assert!(m.contains("PERS tooldata tMpfuseFingers := [TRUE,[[0,0,114.2],[1,0,0,0]]"));
     assert_eq!(m.matches("CONST robtarget").count(), 20);
     assert_eq!(m.matches("MoveL ").count(), 19);
     assert!(m.trim_end().ends_with("ENDMODULE"));
-    // Quaternions are unit and carry the task frame's yaw (atan2(0.2, 0.98) about z, tool pointing down).
+    // Quaternions are unit, and the learned orientation arrives turned to the task frame's yaw
+    // (atan2(0.2, 0.98) about z, tool pointing down, as the demonstrations do; measured within
+    // 0.2° of it).
     let line = m
         .lines()
-        .find(|l| l.contains("CONST robtarget p1:="))
+        .find(|l| l.contains("CONST robtarget p20:="))
         .unwrap();
     let quat: Vec<f64> = line
         .split("],[")
@@ -167,7 +173,7 @@ fn train_predict_check_export() {
     let norm = quat.iter().map(|v| v * v).sum::<f64>().sqrt();
     assert!((norm - 1.0).abs() < 1e-5, "{quat:?}");
     assert!(
-        (quat[2].atan2(quat[1]) - 0.2f64.atan2(0.98) / 2.0).abs() < 1e-5,
+        (quat[2].atan2(quat[1]) - 0.2f64.atan2(0.98) / 2.0).abs() < 1f64.to_radians(),
         "{quat:?}"
     );
 
@@ -184,6 +190,58 @@ fn train_predict_check_export() {
         assert_eq!(
             r["n_reached"], 20,
             "every waypoint of the example is reachable"
+        );
+    }
+}
+
+/// Issue 21: `mpfuse check` with the orientations the example's demonstrations teach (the tool
+/// tilting on the way and turning to the part): feasible for the right arm at demonstrated and
+/// new pick frames, every waypoint reached with its full pose, joint steps within the limit.
+#[test]
+fn check_with_learned_orientations_is_feasible_on_the_example() {
+    let dir = tmp();
+    let model = p(&dir, "m.mpf");
+    ok(&["train", &manifest(), "-o", &model]);
+    let tasks = [
+        "0.34,-0.3,0.980067,0.198669",   // near, demonstrated
+        "0.46,-0.26,1,0",                // far, demonstrated
+        "0.4,-0.12,0.955336,-0.295520",  // inner, demonstrated
+        "0.38,-0.22,1,0",                // between the datasets
+        "0.44,-0.28,0.980067,-0.198669", // new, in far
+        "0.38,-0.14,0.955336,0.295520",  // new, in inner
+    ];
+    for task in tasks {
+        let csv = p(&dir, "t.csv");
+        // `predict`'s default 100 steps. At 30 the far picks pass the near-singular posture
+        // with axes 1 and 7 aligned (tool down) in one step of 42°, which `check` rightly
+        // calls a branch switch (limit 28.6°): resample finer.
+        ok(&["predict", &model, "--task", task, "-o", &csv]);
+        let o = run(&["check", &csv, "--json"]);
+        let r = o.json();
+        assert_eq!(r["feasible"], true, "{task}: {}", o.stderr);
+        assert_eq!(r["n_reached"], 100, "{task}");
+        // The learned orientation, not the default one: mid-way the tool's axis leans away from
+        // the vertical as the demonstrations' do (1 rad per metre of move: ≥ 5.7° here).
+        let text = std::fs::read_to_string(&csv).unwrap();
+        let row: Vec<f64> = text
+            .lines()
+            .nth(51)
+            .unwrap()
+            .split(',')
+            .map(|v| v.parse().unwrap())
+            .collect();
+        let (x, y) = (row[11], row[12]);
+        // The tool's z axis in the base frame has z component 1 − 2(x² + y²).
+        let tool_z_down = -(1.0 - 2.0 * (x * x + y * y));
+        let lean = tool_z_down.clamp(-1.0, 1.0).acos().to_degrees();
+        assert!(lean > 3.0, "{task}: mid-way the tool leans {lean:.2}°");
+        let step = r["max_joint_step_rad"].as_f64().unwrap();
+        let limit = r["joint_step_threshold_rad"].as_f64().unwrap();
+        // Measured ≤ 16.8° per step; the limit is 28.6°.
+        assert!(step <= limit, "{task}: joint step {step} > {limit}");
+        assert!(
+            r["max_rotation_error_rad"].as_f64().unwrap() < 1e-3,
+            "{task}: the full pose is solved: {r}"
         );
     }
 }
@@ -218,7 +276,24 @@ fn gmm_fit_and_regress() {
         assert!(v.get(key).is_some(), "missing key {key}");
     }
     assert_eq!(v["weights"].as_array().unwrap().len(), 3);
+    // t, x, y, z: the example's orientation columns are left out, and the user is told.
     assert_eq!(v["covariances"][0].as_array().unwrap().len(), 4);
+    assert_eq!(v["columns"], serde_json::json!(["t", "x", "y", "z"]));
+    let o = ok(&["gmm", "fit", &demo(), "-k", "2", "--json"]);
+    assert!(o.stderr.contains("orientation columns"), "{}", o.stderr);
+    // … unless they are named.
+    let all = ok(&[
+        "gmm",
+        "fit",
+        &demo(),
+        "-k",
+        "2",
+        "--columns",
+        "t,x,qw,qx,qy,qz",
+        "--json",
+    ])
+    .json();
+    assert_eq!(all["covariances"][0].as_array().unwrap().len(), 6);
     // Components are ordered by time with time-bin initialisation.
     let t: Vec<f64> = v["means"]
         .as_array()
@@ -880,15 +955,21 @@ fn band_adds_the_committees_uncertainty() {
             );
         }
     }
-    // The committee's share (band − GMR) grows away from the data: 0.2 m from the nearest
-    // dataset it is > 3× what it is at the README's task (measured 6.3×; 0.11 m away).
-    let far = "0.6,0,1,0";
-    let (far_plain, far_band) = (predict(far, &["--no-band"]), predict(far, &[]));
-    let extra_near = trace(&band) - trace(&plain);
-    let extra_far = trace(&far_band) - trace(&far_plain);
+    // The committee's share (band − GMR) grows away from the data: from a demonstrated task,
+    // to the README's (0.11 m from the nearest dataset), to 0.2 m away. Measured with the
+    // example's orientation columns: 3.0e-5, 3.2e-5, 6.1e-5 (the GMR covariance itself grows
+    // 10× to the far task); on the position-only example it was 7.9e-5, 1.6e-4, 4.4e-4: the Θ
+    // now holds 378 entries instead of 105, and the pooled prior is fitted over all of them
+    // (not analysed further; docs/results.md, issue 21).
+    let share = |task: &str| trace(&predict(task, &[])) - trace(&predict(task, &["--no-band"]));
+    let (at_demo, extra_near, extra_far) = (
+        share("0.3,-0.3,1,0"),
+        trace(&band) - trace(&plain),
+        share("0.6,0,1,0"),
+    );
     assert!(
-        extra_far > 3.0 * extra_near,
-        "committee's share {extra_far:.3e} far vs {extra_near:.3e} near"
+        at_demo < extra_near && extra_near < extra_far && extra_far > 1.5 * at_demo,
+        "committee's share {at_demo:.3e} at a demonstration, {extra_near:.3e} near, {extra_far:.3e} far"
     );
 }
 
@@ -1211,9 +1292,10 @@ fn train_reports_hyperparameters_at_a_bound() {
         h["noise_at_floor"].as_u64().unwrap() as usize,
         b.n_noise_at_floor
     );
-    // The example library: 45 mixture entries + 3 × 20 path-residual weights = 105 Θ entries
-    // × 4 task dimensions, most length scales on a bound, and the warning says so.
-    assert_eq!(b.n_length_scales, 420);
+    // The example library (positions and two 3-D orientation views: 9 outputs): 3 × 66
+    // mixture entries + 9 × 20 path-residual weights = 378 Θ entries × 4 task dimensions, most
+    // length scales on a bound, and the warning says so.
+    assert_eq!(b.n_length_scales, 1512);
     assert_eq!(h["mostly_at_bound"], b.mostly_at_bound());
     assert!(b.mostly_at_bound());
     assert!(o.stderr.contains("sit on a bound"), "{}", o.stderr);
@@ -1257,12 +1339,12 @@ fn suggest_scores_are_shares_of_the_prior_variance_on_the_example() {
             .contains("1 = knows no more than the prior")
     );
     let lib: mpfuse::models::LibraryModel = mpfuse::io::load_model(&model).unwrap();
-    // At a demonstration what is left is the experts' noise around the library trend (0.13;
-    // 0.07 before the pooled prior, which gives the experts the library's noise level instead
-    // of each entry's own, often at its floor).
+    // At a demonstration what is left is the experts' noise around the library trend (0.20
+    // with the orientation columns, 0.13 without; 0.07 before the pooled prior, which gives the
+    // experts the library's noise level instead of each entry's own, often at its floor).
     let at_demo = lib.library.suggest_score(&[0.3, -0.3, 1.0, 0.0]).unwrap();
     assert!(
-        (0.0..0.2).contains(&at_demo),
+        (0.0..0.3).contains(&at_demo),
         "at a demonstration: {at_demo}"
     );
 }

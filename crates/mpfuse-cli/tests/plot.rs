@@ -107,6 +107,17 @@ fn predict_plot_draws_experts_demos_band_and_frame() {
     assert!(svg.contains("x′") && svg.contains("z′"));
     assert!(svg.contains("x [m]") && svg.contains("y [m]") && svg.contains("z [m]"));
     assert!(svg.contains("task frame at Q*"));
+    // The example teaches the tool's orientation: its frame is drawn at 8 waypoints, each
+    // axis an arrow (shaft + head) in its colour, plus a legend arrow per axis; the tool's x
+    // axis (horizontal, along ±x mostly) shows in both panels.
+    for name in ["x", "y", "z"] {
+        assert!(
+            svg.contains(&format!("tool {name} axis (learned orientation)")),
+            "{name}"
+        );
+    }
+    let red = count(&svg, "polyline", &["#EB0000"]);
+    assert!(red >= 2 * 8 + 2, "tool x arrows: {red} polylines");
 
     // Without the manifest no demonstrations are drawn (the model file keeps none).
     let bare = p(&dir, "bare.svg");

@@ -98,9 +98,18 @@ def _example_as_arrays(manifest: Path):
         demos = []
         for d in ds["demos"]:
             path = manifest.parent / d["file"]
-            columns = path.read_text().splitlines()[0].split(",")
+            header = path.read_text().splitlines()[0].split(",")
             samples = np.loadtxt(path, delimiter=",", skiprows=1)
-            demos.append(mpfuse.Demonstration(samples, d["task"], d.get("frames", [])))
+            # The example's demonstrations carry the tool orientation (qw, qx, qy, qz): arrays
+            # pass it as `orientation`, the other columns as samples.
+            q = [header.index(c) for c in ("qw", "qx", "qy", "qz")]
+            keep = [i for i in range(len(header)) if i not in q]
+            columns = [header[i] for i in keep]
+            demos.append(
+                mpfuse.Demonstration(
+                    samples[:, keep], d["task"], d.get("frames", []), orientation=samples[:, q]
+                )
+            )
         datasets.append(mpfuse.Dataset(ds["name"], demos))
     return datasets, columns, m["task_frame"], m["task_names"], m["name"]
 

@@ -6,9 +6,13 @@
 //! Every demonstration moves the TCP from a fixed start above the table, (0.25, −0.20, 0.12) m,
 //! to a pick point on a plane 8 cm above the table (z = −0.02 m in `yumi_body`), along a
 //! minimum-jerk profile with a dataset-specific sideways bow and a lift in the middle, plus a
-//! small deterministic wobble (±1 mm) standing in for demonstration noise. The task parameters
-//! are the pick frame `[x, y, cos yaw, sin yaw]`; the two TP-GMM frames are the start frame and
-//! the pick frame. Each dataset covers its own region of task space.
+//! small deterministic wobble (±1 mm) standing in for demonstration noise. The TCP orientation
+//! (`qw, qx, qy, qz`, as a lead-through recording writes it) starts pointing down, tilts on the
+//! way about the tool's −y axis by up to `TILT_PER_M` × the move's length (≈ 6–12°) and arrives
+//! turned to the pick frame's yaw, with a ±0.2° deterministic wobble; every other demonstration
+//! is written with the opposite quaternion sign (the same rotations), as recorders do. The task
+//! parameters are the pick frame `[x, y, cos yaw, sin yaw]`; the two TP-GMM frames are the start
+//! frame and the pick frame. Each dataset covers its own region of task space.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -16,6 +20,8 @@ use std::path::Path;
 const START: [f64; 3] = [0.25, -0.20, 0.12];
 const PICK_Z: f64 = -0.02;
 const N_SAMPLES: usize = 30;
+/// Largest tilt on the way per metre of move (rad/m).
+const TILT_PER_M: f64 = 1.0;
 
 struct DatasetDef {
     name: &'static str,
@@ -67,12 +73,30 @@ fn min_jerk(s: f64) -> f64 {
     s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
 }
 
+/// Hamilton product `a b` of `[w, x, y, z]` quaternions.
+fn qmul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
+    [
+        a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
+    ]
+}
+
+/// The rotation by `angle` about the unit `axis`.
+fn axis_angle(axis: [f64; 3], angle: f64) -> [f64; 4] {
+    let (s, c) = (0.5 * angle).sin_cos();
+    [c, s * axis[0], s * axis[1], s * axis[2]]
+}
+
 fn demo_csv(goal: (f64, f64, f64), def: &DatasetDef, seed: f64) -> String {
-    let (gx, gy, _) = goal;
+    let (gx, gy, yaw) = goal;
     let (dx, dy) = (gx - START[0], gy - START[1]);
     let len = (dx * dx + dy * dy).sqrt();
     let (nx, ny) = (-dy / len, dx / len);
-    let mut out = String::from("t,x,y,z\n");
+    // Every other demonstration with the opposite sign.
+    let sign = if seed as usize % 2 == 1 { -1.0 } else { 1.0 };
+    let mut out = String::from("t,x,y,z,qw,qx,qy,qz\n");
     for i in 0..N_SAMPLES {
         let t = i as f64 / (N_SAMPLES - 1) as f64;
         let s = min_jerk(t);
@@ -81,7 +105,24 @@ fn demo_csv(goal: (f64, f64, f64), def: &DatasetDef, seed: f64) -> String {
         let x = START[0] + dx * s + def.bow * bump * nx + wobble(1.0);
         let y = START[1] + dy * s + def.bow * bump * ny + wobble(2.0);
         let z = START[2] + (PICK_Z - START[2]) * s + def.lift * bump + wobble(3.0);
-        let _ = writeln!(out, "{t:.6},{x:.6},{y:.6},{z:.6}");
+        // Gripper down (180° about x), turned by the yaw so far, tilted about the tool's −y
+        // (the other sense brings the right arm's links 2 and 4 within a millimetre of each
+        // other on the inner picks: `mpfuse check` calls that a collision).
+        let tilt = TILT_PER_M * len * bump;
+        let down = [0.0, 1.0, 0.0, 0.0];
+        let q = qmul(
+            qmul(axis_angle([0.0, 0.0, 1.0], yaw * s), down),
+            axis_angle([0.0, -1.0, 0.0], tilt),
+        );
+        let w = 0.2f64.to_radians() * (23.0 * t + seed).sin() * bump;
+        let q = qmul(q, axis_angle([1.0, 0.0, 0.0], w));
+        let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let q = q.map(|v| sign * v / n + 0.0);
+        let _ = writeln!(
+            out,
+            "{t:.6},{x:.6},{y:.6},{z:.6},{:.9},{:.9},{:.9},{:.9}",
+            q[0], q[1], q[2], q[3]
+        );
     }
     out
 }

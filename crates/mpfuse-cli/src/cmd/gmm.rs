@@ -15,6 +15,12 @@ pub fn fit(a: &GmmFitArgs, json: bool) -> CliResult<ExitCode> {
     if let Some(cols) = &a.columns {
         let names: Vec<&str> = cols.iter().map(String::as_str).collect();
         table = table.select(&names)?;
+    } else if let Some(t) = table.without_orientation()? {
+        eprintln!(
+            "note: {}: the orientation columns qw, qx, qy, qz are left out (a GMM over them as plain numbers would treat q and -q as two rotations; `mpfuse train` learns them on S3); name them with --columns to fit them anyway",
+            a.data.display()
+        );
+        table = t;
     }
     let data = table_matrix(&table);
     let init = match a.init {

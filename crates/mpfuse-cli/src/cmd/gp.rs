@@ -10,7 +10,14 @@ use crate::cli::{GpFitArgs, KernelArg, NormalizeArg};
 use crate::out::{CliError, CliResult, print_json, save_model};
 
 pub fn fit(a: &GpFitArgs, json: bool) -> CliResult<ExitCode> {
-    let table = mpfuse::io::read_table(&a.data, None)?;
+    let mut table = mpfuse::io::read_table(&a.data, None)?;
+    if let Some(t) = table.without_orientation()? {
+        eprintln!(
+            "note: {}: the orientation columns qw, qx, qy, qz are left out of the outputs (`mpfuse train` learns them on S3)",
+            a.data.display()
+        );
+        table = t;
+    }
     let d = a.inputs;
     if d == 0 || d >= table.n_cols() {
         return Err(CliError::Usage(format!(

@@ -29,6 +29,15 @@ pub fn fit(a: &TpgmmFitArgs, json: bool) -> CliResult<ExitCode> {
             a.manifest.display()
         )));
     }
+    if datasets
+        .iter()
+        .any(|d| d.demos.iter().any(|m| m.orientation.is_some()))
+    {
+        eprintln!(
+            "note: {}: the demonstrations' orientation columns are not used: `tpgmm fit` is the position TP-GMM (the pose TP-GMM, frames rotating the quaternions, is `mpfuse::tpgmm::PoseTpGmm` in the library)",
+            a.manifest.display()
+        );
+    }
     let mut demos = Vec::new();
     let mut range = [f64::INFINITY, f64::NEG_INFINITY];
     let mut columns = Vec::new();

@@ -41,6 +41,44 @@ impl Table {
         self.columns.iter().position(|c| c == name)
     }
 
+    /// The table without its orientation columns ([`ORIENTATION_COLUMNS`]), or `None` if it
+    /// has none of them: what the Euclidean tools (`gmm fit`, `gp fit`) read by default, since
+    /// quaternion components are not points of a vector space (`q` and `−q` are one rotation).
+    ///
+    /// # Errors
+    /// [`MpfuseError::Columns`] if only some of the four are present, or if nothing but them is.
+    pub fn without_orientation(&self) -> Result<Option<Table>> {
+        let present = ORIENTATION_COLUMNS
+            .iter()
+            .filter(|n| self.column_index(n).is_some())
+            .count();
+        match present {
+            0 => Ok(None),
+            4 => {
+                let keep: Vec<&str> = self
+                    .columns
+                    .iter()
+                    .map(String::as_str)
+                    .filter(|c| !ORIENTATION_COLUMNS.contains(c))
+                    .collect();
+                if keep.is_empty() {
+                    return Err(MpfuseError::Columns {
+                        path: self.path.clone(),
+                        message: "the table has only orientation columns (qw, qx, qy, qz)".into(),
+                    });
+                }
+                self.select(&keep).map(Some)
+            }
+            _ => Err(MpfuseError::Columns {
+                path: self.path.clone(),
+                message: format!(
+                    "orientation columns {} are incomplete ({present} of 4 present)",
+                    ORIENTATION_COLUMNS.join(", ")
+                ),
+            }),
+        }
+    }
+
     /// A new table with only the named columns, in the order given.
     ///
     /// # Errors
@@ -105,9 +143,11 @@ impl Table {
 /// first (`w, x, y, z`), as a lead-through recording of the TCP pose writes it.
 pub const ORIENTATION_COLUMNS: [&str; 4] = ["qw", "qx", "qy", "qz"];
 
-/// A demonstration's tool orientation, one unit quaternion `[w, x, y, z]` per row: checked
-/// (`|‖q‖ − 1| ≤` [`mp_gmm::manifold::UNIT_NORM_TOL`]), normalised and made sign-continuous
-/// along the demonstration (`q` and `−q` are one rotation: a flip is not a spike).
+/// A demonstration's tool orientation, one quaternion `[w, x, y, z]` per row: checked
+/// (`|‖q‖ − 1| ≤` [`mp_gmm::manifold::UNIT_NORM_TOL`]) and made sign-continuous along the
+/// demonstration (`q` and `−q` are one rotation: a flip is not a spike). The values are the
+/// file's, sign flips aside: the framework normalises them when it learns them, once, so that a
+/// manifest and the same numbers given as arrays train bit-identical models.
 #[derive(Debug, Clone, PartialEq)]
 #[non_exhaustive]
 pub struct Orientations {
@@ -160,7 +200,7 @@ impl Table {
             })
             .collect();
         let tol = mp_gmm::manifold::UNIT_NORM_TOL;
-        let mut quats = mp_gmm::manifold::normalize_quats(&rows, tol).map_err(|e| {
+        let quats = mp_gmm::manifold::normalize_quats(&rows, tol).map_err(|e| {
             let row = match &e {
                 mp_gmm::GmmError::NotUnitQuaternion { index, .. } => *index,
                 _ => 0,
@@ -174,11 +214,16 @@ impl Table {
                 ),
             }
         })?;
-        let n_flipped = mp_gmm::manifold::make_continuous(&mut quats);
-        Ok(Some(Orientations {
-            quats: quats.iter().map(|q| q.as_array()).collect(),
-            n_flipped,
-        }))
+        // The sign flips that make the normalised sequence continuous, applied to the rows
+        // (a negation is exact, so normalising afterwards gives the same quaternions).
+        let mut continuous = quats.clone();
+        let n_flipped = mp_gmm::manifold::make_continuous(&mut continuous);
+        let quats = rows
+            .iter()
+            .zip(quats.iter().zip(&continuous))
+            .map(|(r, (q, c))| if q == c { *r } else { r.map(|v| -v) })
+            .collect();
+        Ok(Some(Orientations { quats, n_flipped }))
     }
 }
 

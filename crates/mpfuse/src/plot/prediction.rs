@@ -24,6 +24,16 @@ pub(crate) const BAND_ALPHA: f64 = 0.18;
 pub(crate) const FUSED: RGBColor = BLACK;
 /// Half-width of the band in standard deviations.
 const BAND_SIGMAS: f64 = 2.0;
+/// Tool frames drawn along a fused trajectory with a learned orientation (evenly spaced, the
+/// first and the last waypoint included).
+pub const TOOL_FRAMES: usize = 8;
+/// Colours of a tool frame's x, y and z axes (the usual red, green, blue; saturated, so that
+/// none is a colour of the dataset palette).
+pub(crate) const TOOL_AXIS_COLOURS: [RGBColor; 3] = [
+    RGBColor(235, 0, 0),
+    RGBColor(0, 175, 0),
+    RGBColor(0, 0, 235),
+];
 
 /// A trajectory with covariances: rows `[t, x, y…]` and per row the `d × d` covariance of the
 /// outputs, row-major (empty: no band).
@@ -90,6 +100,9 @@ pub struct PredictionPlot {
     pub experts: Vec<ExpertCurve>,
     /// The task frame at `Q*`, if the library declares one.
     pub task_frame: Option<FramePlot>,
+    /// The tool's frame at waypoints of the fused trajectory (its learned orientation: axes x,
+    /// y, z in red, green, blue), empty without an orientation.
+    pub tool_frames: Vec<FramePlot>,
     /// Demonstrations of the datasets that contribute most.
     pub demos: Vec<DemoGroup>,
 }
@@ -173,6 +186,10 @@ impl PredictionPlot {
             None => Vec::new(),
             Some(loaded) => demo_groups(model, &experts, loaded)?,
         };
+        let tool_frames = match &traj.orientation {
+            Some(o) if n_out == 3 => tool_frames(&traj.mean, &o.quats),
+            _ => Vec::new(),
+        };
         Ok(PredictionPlot {
             title: format!(
                 "{} fusion of {} experts for Q* = [{}]",
@@ -193,9 +210,38 @@ impl PredictionPlot {
             band_label: band_label.to_string(),
             experts,
             task_frame,
+            tool_frames,
             demos,
         })
     }
+}
+
+/// [`TOOL_FRAMES`] tool frames along `mean` (rows of 3-D positions) from the per-row unit
+/// quaternions `quats` (`[w, x, y, z]`): origin the position, axes the rotation's columns.
+fn tool_frames(mean: &nalgebra::DMatrix<f64>, quats: &[[f64; 4]]) -> Vec<FramePlot> {
+    let n = mean.nrows().min(quats.len());
+    if n == 0 {
+        return Vec::new();
+    }
+    let m = TOOL_FRAMES.min(n);
+    let mut idx: Vec<usize> = (0..m)
+        .map(|i| if m == 1 { 0 } else { i * (n - 1) / (m - 1) })
+        .collect();
+    idx.dedup();
+    idx.into_iter()
+        .map(|i| {
+            let [w, x, y, z] = quats[i];
+            let r =
+                nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z))
+                    .to_rotation_matrix();
+            FramePlot {
+                origin: mean.row(i).iter().copied().collect(),
+                axes: (0..3)
+                    .map(|j| r.matrix().column(j).iter().copied().collect())
+                    .collect(),
+            }
+        })
+        .collect()
 }
 
 /// The experts whose demonstrations are drawn: the two largest coefficients, plus the third if
@@ -341,6 +387,24 @@ impl PredictionPlot {
         {
             return bad(format!("plot: the task frame needs {d} coordinates"));
         }
+        for f in &self.tool_frames {
+            let finite = f
+                .origin
+                .iter()
+                .chain(f.axes.iter().flatten())
+                .all(|v| v.is_finite());
+            if d != 3
+                || f.origin.len() != 3
+                || f.axes.len() != 3
+                || f.axes.iter().any(|a| a.len() != 3)
+                || !finite
+            {
+                return bad(
+                    "plot: a tool frame needs a finite 3-D origin and three 3-D axes (3-D positions only)"
+                        .into(),
+                );
+            }
+        }
         Ok(dim)
     }
 }
@@ -417,6 +481,10 @@ fn panel(
     if let Some(f) = frame {
         pts.push((f.origin[ax.0 - 1], f.origin[ax.1 - 1]));
     }
+    let tools: &[FramePlot] = if spatial { &p.tool_frames } else { &[] };
+    for f in tools {
+        pts.push((f.origin[ax.0 - 1], f.origin[ax.1 - 1]));
+    }
     let (x0, x1, y0, y1) = bounds(pts.into_iter(), 0.08, if spatial { aspect } else { 0.0 });
     let caption = if spatial {
         let view = if ax.1 == 2 { "top view" } else { "side view" };
@@ -468,6 +536,20 @@ fn panel(
         false,
         None,
     )?;
+    // The tool frames: each axis projected on the panel, an arrow in its own colour.
+    let tool_len = 0.05 * (x1 - x0).max(y1 - y0);
+    for f in tools {
+        let o = (f.origin[ax.0 - 1], f.origin[ax.1 - 1]);
+        for (a, colour) in f.axes.iter().zip(TOOL_AXIS_COLOURS) {
+            draw_axes(
+                &mut chart,
+                o,
+                &[((a[ax.0 - 1], a[ax.1 - 1]), "")],
+                tool_len,
+                colour,
+            )?;
+        }
+    }
     if let Some(&(sx, sy)) = pairs(&p.fused.points, ax).first() {
         chart.draw_series(std::iter::once(Circle::new((sx, sy), 4, BLACK.filled())))?;
     }
@@ -538,6 +620,14 @@ pub fn prediction_string(p: &PredictionPlot) -> Result<String> {
         if p.task_frame.is_some() && dim >= 3 {
             entries.push((Swatch::Arrow(GREEN), "task frame at Q* (x′ y′ z′)".into()));
         }
+        if !p.tool_frames.is_empty() {
+            for (c, name) in TOOL_AXIS_COLOURS.iter().zip(["x", "y", "z"]) {
+                entries.push((
+                    Swatch::Arrow(*c),
+                    format!("tool {name} axis (learned orientation)"),
+                ));
+            }
+        }
         entries.push((Swatch::Dot(BLACK), "start of the fused trajectory".into()));
         legend(&side, &entries)
     })
@@ -545,7 +635,8 @@ pub fn prediction_string(p: &PredictionPlot) -> Result<String> {
 
 /// Writes the picture of a prediction: the fused trajectory (black) with its ±2σ band (grey),
 /// each expert's own retrieval faint in its dataset's colour, the task frame's axes at `Q*`
-/// (green arrows, as the paper draws task frames) and the demonstrations of the datasets that contribute most (fainter), with a
+/// (green arrows, as the paper draws task frames), the tool's frame at [`TOOL_FRAMES`] waypoints
+/// when the library learned the orientation (red, green, blue arrows for the tool's x, y, z) and the demonstrations of the datasets that contribute most (fainter), with a
 /// legend beside the panels (see [`PredictionPlot`] for the panels).
 ///
 /// # Errors

@@ -165,6 +165,7 @@ fn plot_3d() -> PredictionPlot {
                 vec![0.0, 0.0, 1.0],
             ],
         }),
+        tool_frames: Vec::new(),
         demos: vec![DemoGroup {
             dataset: "e1".into(),
             index: 1,
@@ -236,4 +237,49 @@ fn an_unwritable_path_is_an_io_error() {
     let p = plot_3d();
     let e = prediction_svg("/nonexistent-dir-mpfuse/x.svg", &p).unwrap_err();
     assert!(matches!(e, MpfuseError::Io { .. }), "{e}");
+}
+
+#[test]
+fn tool_frames_are_drawn_along_the_path_axis_by_axis() {
+    use super::prediction::TOOL_AXIS_COLOURS;
+    let mut p = plot_3d();
+    // Two tool frames pointing along the base axes: in the top view (x–y) the tool's z axis is
+    // normal to the panel and not drawn, in the side view (x–z) its y axis is not.
+    let identity = vec![
+        vec![1.0, 0.0, 0.0],
+        vec![0.0, 1.0, 0.0],
+        vec![0.0, 0.0, 1.0],
+    ];
+    p.tool_frames = vec![
+        FramePlot {
+            origin: vec![0.0, 0.0, 0.2],
+            axes: identity.clone(),
+        },
+        FramePlot {
+            origin: vec![1.0, 0.1, 0.0],
+            axes: identity,
+        },
+    ];
+    let svg = prediction_string(&p).unwrap();
+    let n = |c: RGBColor| count(&svg, "polyline", &[&hex(c)]);
+    let (x, y, z) = (
+        n(TOOL_AXIS_COLOURS[0]),
+        n(TOOL_AXIS_COLOURS[1]),
+        n(TOOL_AXIS_COLOURS[2]),
+    );
+    // Legend: one arrow (shaft + head) per axis colour.
+    let legend = 2;
+    assert_eq!(x - legend, 2 * (y - legend), "x {x}, y {y}, z {z}");
+    assert_eq!(y, z, "x {x}, y {y}, z {z}");
+    assert!(y > legend, "the tool's y axis is drawn in the top view");
+    assert!(svg.contains("tool z axis (learned orientation)"));
+    // Without tool frames nothing of theirs is drawn.
+    let plain = prediction_string(&plot_3d()).unwrap();
+    assert_eq!(count(&plain, "polyline", &[&hex(TOOL_AXIS_COLOURS[2])]), 0);
+    // A tool frame on a 2-D trajectory or with a non-finite axis is an input error.
+    p.tool_frames[0].axes[1][2] = f64::NAN;
+    assert!(matches!(
+        prediction_string(&p),
+        Err(MpfuseError::Invalid { .. })
+    ));
 }

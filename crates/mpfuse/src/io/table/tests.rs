@@ -152,10 +152,11 @@ fn npy_shape_overflow_is_rejected_before_npyz() {
 }
 
 #[test]
-fn orientation_columns_are_checked_normalised_and_made_continuous() {
+fn orientation_columns_are_checked_and_made_continuous() {
     let d = Dir::new("quat");
     // Row 2 is the same rotation as row 1 with the opposite sign; row 3 is written with 4
-    // decimals (norm 1 - 2e-5); the sequence must come out continuous and unit.
+    // decimals (norm 1 - 2e-5); the sequence must come out continuous, with the file's values
+    // (the framework normalises them once, whichever door they come through).
     let h = 0.5_f64.sqrt();
     let p = d.write(
         "q.csv",
@@ -168,11 +169,8 @@ fn orientation_columns_are_checked_normalised_and_made_continuous() {
     assert_eq!(o.quats.len(), 3);
     assert_eq!(o.n_flipped, 1);
     assert!(o.quats[1][0] > 0.0 && o.quats[2][0] > 0.0, "{:?}", o.quats);
-    for q in &o.quats {
-        let n: f64 = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-        assert!((n - 1.0).abs() < 1e-15);
-    }
-    assert!((o.quats[2][1] - h).abs() < 1e-15);
+    assert_eq!(o.quats[1], [h, h, 0.0, 0.0], "row 2 negated exactly");
+    assert_eq!(o.quats[2], [0.7071, 0.7071, 0.0, 0.0], "row 3 as written");
     // No orientation columns: none.
     let p = d.write("plain.csv", "t,x,y\n0,0,0\n1,1,1\n");
     assert_eq!(read_csv(&p).unwrap().orientation(None).unwrap(), None);
