@@ -170,7 +170,8 @@ fn orientation_columns_are_checked_and_made_continuous() {
     assert_eq!(o.n_flipped, 1);
     assert!(o.quats[1][0] > 0.0 && o.quats[2][0] > 0.0, "{:?}", o.quats);
     assert_eq!(o.quats[1], [h, h, 0.0, 0.0], "row 2 negated exactly");
-    assert_eq!(o.quats[2], [0.7071, 0.7071, 0.0, 0.0], "row 3 as written");
+    let written: f64 = "0.7071".parse().unwrap();
+    assert_eq!(o.quats[2], [written, written, 0.0, 0.0], "row 3 as written");
     // No orientation columns: none.
     let p = d.write("plain.csv", "t,x,y\n0,0,0\n1,1,1\n");
     assert_eq!(read_csv(&p).unwrap().orientation(None).unwrap(), None);
