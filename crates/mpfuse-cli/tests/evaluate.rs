@@ -138,7 +138,7 @@ fn csv_has_one_row_per_demo_and_method_and_seeds_are_reproducible() {
     let mut lines = text.lines();
     assert_eq!(
         lines.next().unwrap(),
-        "fold,dataset,demo,file,x,y,cos_yaw,sin_yaw,method,status,rms,end,path,n_fallback,message"
+        "fold,dataset,demo,file,x,y,cos_yaw,sin_yaw,method,status,rms,end,path,n_fallback,message,angle_rms_deg,angle_end_deg"
     );
     // 12 demonstrations × (bcm + the 2 experts other than the held-out dataset's + ProMP + the
     // 2 sanity baselines).

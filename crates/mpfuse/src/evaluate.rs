@@ -455,6 +455,10 @@ pub enum Outcome {
         /// Θ entries where the fusion rule fell back to its fallback rule (0 for a single
         /// expert and TP-GMM).
         n_fallback: usize,
+        /// The tool orientation's errors, for a library that learned it (the framework's
+        /// rules and experts; `None` for the position baselines).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        orientation: Option<AngleScore>,
     },
     /// Training or prediction failed.
     Failed {
@@ -466,6 +470,50 @@ pub enum Outcome {
         /// Why.
         reason: String,
     },
+}
+
+/// The orientation errors of one prediction against a held-out demonstration's recorded
+/// orientations, degrees (the rotation angle between the two, `q` and `−q` alike).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+pub struct AngleScore {
+    /// RMS over the demonstration's time stamps.
+    pub rms_deg: f64,
+    /// At the last time stamp.
+    pub end_deg: f64,
+}
+
+/// `outcome` with the orientation errors of `pred` (per-step quaternions) against `truth`
+/// (the demonstration's), when both exist and have one quaternion per step.
+fn with_angles(
+    (mut outcome, trajectory): (Outcome, Option<Vec<Vec<f64>>>),
+    pred: Option<&mp_framework::OrientationTrajectory>,
+    truth: Option<&[[f64; 4]]>,
+) -> (Outcome, Option<Vec<Vec<f64>>>) {
+    if let (Outcome::Ok { orientation, .. }, Some(p), Some(t)) = (&mut outcome, pred, truth)
+        && p.quats.len() == t.len()
+        && !t.is_empty()
+    {
+        let angles: Option<Vec<f64>> = p
+            .quats
+            .iter()
+            .zip(t)
+            .map(|(a, b)| {
+                let (a, b) = (
+                    mp_gmm::manifold::Quat::try_new(*a).ok()?,
+                    mp_gmm::manifold::Quat::try_new(*b).ok()?,
+                );
+                Some(a.angle_to(&b).to_degrees())
+            })
+            .collect();
+        if let Some(a) = angles.filter(|a| a.iter().all(|v| v.is_finite())) {
+            let n = a.len() as f64;
+            *orientation = Some(AngleScore {
+                rms_deg: (a.iter().map(|v| v * v).sum::<f64>() / n).sqrt(),
+                end_deg: a[a.len() - 1],
+            });
+        }
+    }
+    (outcome, trajectory)
 }
 
 /// One method's result on one held-out demonstration.
@@ -607,6 +655,13 @@ pub struct MethodSummary {
     pub path: Option<Stats>,
     /// Θ entries that fell back to the fallback rule, summed over the scored demonstrations.
     pub n_fallback: usize,
+    /// Orientation RMS over time, degrees (`None` unless the library learned the orientation
+    /// and the method predicts it; see [`AngleScore`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub angle_rms_deg: Option<Stats>,
+    /// Orientation error at the end, degrees (as [`MethodSummary::angle_rms_deg`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub angle_end_deg: Option<Stats>,
 }
 
 /// The result of [`evaluate`]: every fold with its held-out demonstrations' scores per method,
@@ -689,6 +744,8 @@ impl Evaluation {
                 "path",
                 "n_fallback",
                 "message",
+                "angle_rms_deg",
+                "angle_end_deg",
             ]
             .iter()
             .map(|s| s.to_string()),
@@ -713,6 +770,7 @@ impl Evaluation {
                         end,
                         path,
                         n_fallback,
+                        orientation,
                     } => row.extend([
                         "ok".into(),
                         rms.to_string(),
@@ -720,6 +778,8 @@ impl Evaluation {
                         path.to_string(),
                         n_fallback.to_string(),
                         String::new(),
+                        orientation.map_or(String::new(), |a| a.rms_deg.to_string()),
+                        orientation.map_or(String::new(), |a| a.end_deg.to_string()),
                     ]),
                     Outcome::Failed { message } => row.extend([
                         "failed".into(),
@@ -728,6 +788,8 @@ impl Evaluation {
                         String::new(),
                         String::new(),
                         message.clone(),
+                        String::new(),
+                        String::new(),
                     ]),
                     Outcome::Skipped { reason } => row.extend([
                         "skipped".into(),
@@ -736,6 +798,8 @@ impl Evaluation {
                         String::new(),
                         String::new(),
                         reason.clone(),
+                        String::new(),
+                        String::new(),
                     ]),
                 }
                 w.write_record(&row).map_err(err)?;
@@ -1343,7 +1407,11 @@ impl Ctx<'_> {
                                     information_share: e.information_share,
                                 })
                                 .collect();
-                            compare(&p.trajectory.mean, &truth, p.fusion.n_fallback(), keep)
+                            with_angles(
+                                compare(&p.trajectory.mean, &truth, p.fusion.n_fallback(), keep),
+                                p.trajectory.orientation.as_ref(),
+                                d.demo.orientation.as_deref(),
+                            )
                         }
                         Err(e) => (
                             Outcome::Failed {
@@ -1372,7 +1440,11 @@ impl Ctx<'_> {
                                 &d.demo.task,
                                 &TimeGrid::Given(times.clone()),
                             ) {
-                                Ok((_, t)) => compare(&t.mean, &truth, 0, keep),
+                                Ok((_, t)) => with_angles(
+                                    compare(&t.mean, &truth, 0, keep),
+                                    t.orientation.as_ref(),
+                                    d.demo.orientation.as_deref(),
+                                ),
                                 Err(err) => (
                                     Outcome::Failed {
                                         message: format!("prediction: {err}"),
@@ -1534,6 +1606,7 @@ fn compare(
             end,
             path,
             n_fallback,
+            orientation: None,
         },
         trajectory,
     )
@@ -1609,6 +1682,7 @@ fn summarise(method: &str, folds: &[Fold]) -> MethodSummary {
     let mut rms = Vec::new();
     let mut end = Vec::new();
     let mut path = Vec::new();
+    let (mut angle_rms, mut angle_end) = (Vec::new(), Vec::new());
     let (mut n_failed, mut n_skipped, mut n_fallback) = (0, 0, 0);
     let mut first_failure = None;
     for f in folds {
@@ -1620,7 +1694,12 @@ fn summarise(method: &str, folds: &[Fold]) -> MethodSummary {
                     end: e,
                     path: pe,
                     n_fallback: nf,
+                    orientation,
                 }) => {
+                    if let Some(a) = orientation {
+                        angle_rms.push((a.rms_deg, at.clone()));
+                        angle_end.push((a.end_deg, at.clone()));
+                    }
                     rms.push((*r, at.clone()));
                     path.push((*pe, at.clone()));
                     end.push((*e, at));
@@ -1645,6 +1724,8 @@ fn summarise(method: &str, folds: &[Fold]) -> MethodSummary {
         end: stats(&end),
         path: stats(&path),
         n_fallback,
+        angle_rms_deg: stats(&angle_rms),
+        angle_end_deg: stats(&angle_end),
     }
 }
 

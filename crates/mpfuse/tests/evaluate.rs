@@ -346,12 +346,48 @@ fn the_example_manifest_runs_tpgmm_on_its_frames_and_writes_csv() {
     let mut lines = csv.lines();
     assert_eq!(
         lines.next().unwrap(),
-        "fold,dataset,demo,file,x,y,cos_yaw,sin_yaw,method,status,rms,end,path,n_fallback,message"
+        "fold,dataset,demo,file,x,y,cos_yaw,sin_yaw,method,status,rms,end,path,n_fallback,message,angle_rms_deg,angle_end_deg"
     );
     assert_eq!(lines.count(), 12 * 8);
     let json = serde_json::to_value(&ev).unwrap();
     assert_eq!(json["folds"][0]["held_out"][0]["scores"][0]["status"], "ok");
     assert!(json["summary"][0]["rms"]["median"].is_f64());
+    // The example teaches the tool's orientation: the framework's rows score it (measured: BCM
+    // 0.90° RMS, 0.003° at the end, mean over the folds), the position baselines do not.
+    for m in ["bcm", "expert:near"] {
+        let s = ev.method(m).unwrap();
+        let (rms, end) = (
+            s.angle_rms_deg.as_ref().unwrap(),
+            s.angle_end_deg.as_ref().unwrap(),
+        );
+        assert!(rms.mean > 0.0 && rms.mean < 2.0, "{m}: {rms:?}");
+        assert!(end.mean < 0.1 && end.worst < 0.5, "{m}: {end:?}");
+    }
+    for m in ["tpgmm", "promp", "average"] {
+        assert!(ev.method(m).unwrap().angle_rms_deg.is_none(), "{m}");
+    }
+    // The summary aggregates the held-out scores.
+    let per_demo: Vec<f64> = ev
+        .held_out()
+        .map(|(_, h)| match &h.scores[0].outcome {
+            Outcome::Ok {
+                orientation: Some(a),
+                ..
+            } => a.rms_deg,
+            other => panic!("bcm has an orientation score: {other:?}"),
+        })
+        .collect();
+    let mean = per_demo.iter().sum::<f64>() / per_demo.len() as f64;
+    let got = ev
+        .method("bcm")
+        .unwrap()
+        .angle_rms_deg
+        .as_ref()
+        .unwrap()
+        .mean;
+    assert!((got - mean).abs() < 1e-12, "{got} vs {mean}");
+    assert!(json["summary"][0]["angle_rms_deg"]["mean"].is_f64());
+    assert!(json["summary"][4].get("angle_rms_deg").is_none(), "tpgmm");
 }
 
 #[test]

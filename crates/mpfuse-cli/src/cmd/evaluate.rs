@@ -190,6 +190,41 @@ fn print_table(ev: &Evaluation, a: &EvaluateArgs, n_demos: usize) {
             cells(&s.path)
         );
     }
+    // The tool orientation, for the methods that predict it (a library that learned it).
+    if ev.summary.iter().any(|s| s.angle_rms_deg.is_some()) {
+        outln!(
+            "tool orientation, degrees (rotation angle to the held-out demonstration's; the framework's rules and experts; the baselines are position-only):"
+        );
+        let cells = |s: &Option<mpfuse::evaluate::Stats>| match s {
+            Some(s) => format!(
+                "{:>8.3} {:>8.3} {:>8.3} {:>8.3}",
+                s.median, s.mean, s.p95, s.worst
+            ),
+            None => format!("{:>8} {:>8} {:>8} {:>8}", "-", "-", "-", "-"),
+        };
+        outln!(
+            "{:<name_w$} {:>3} | {:>8} {:>8} {:>8} {:>8} | {:>8} {:>8} {:>8} {:>8}",
+            "method",
+            "n",
+            "ang. med",
+            "mean",
+            "p95",
+            "worst",
+            "end med",
+            "mean",
+            "p95",
+            "worst"
+        );
+        for s in ev.summary.iter().filter(|s| s.angle_rms_deg.is_some()) {
+            outln!(
+                "{:<name_w$} {:>3} | {} | {}",
+                s.method,
+                s.angle_rms_deg.as_ref().map_or(0, |_| s.n),
+                cells(&s.angle_rms_deg),
+                cells(&s.angle_end_deg)
+            );
+        }
+    }
     // The verdict: which method is best on each mean (single experts aside, they are not
     // alternatives to the library).
     let best = |f: &dyn Fn(&MethodSummary) -> Option<f64>| {
