@@ -486,15 +486,14 @@ pub struct AngleScore {
 /// (the demonstration's), when both exist and have one quaternion per step.
 fn with_angles(
     (mut outcome, trajectory): (Outcome, Option<Vec<Vec<f64>>>),
-    pred: Option<&mp_framework::OrientationTrajectory>,
+    pred: Option<&[[f64; 4]]>,
     truth: Option<&[[f64; 4]]>,
 ) -> (Outcome, Option<Vec<Vec<f64>>>) {
     if let (Outcome::Ok { orientation, .. }, Some(p), Some(t)) = (&mut outcome, pred, truth)
-        && p.quats.len() == t.len()
+        && p.len() == t.len()
         && !t.is_empty()
     {
         let angles: Option<Vec<f64>> = p
-            .quats
             .iter()
             .zip(t)
             .map(|(a, b)| {
@@ -1409,7 +1408,10 @@ impl Ctx<'_> {
                                 .collect();
                             with_angles(
                                 compare(&p.trajectory.mean, &truth, p.fusion.n_fallback(), keep),
-                                p.trajectory.orientation.as_ref(),
+                                p.trajectory
+                                    .orientation
+                                    .as_ref()
+                                    .map(|o| o.quats.as_slice()),
                                 d.demo.orientation.as_deref(),
                             )
                         }
@@ -1442,7 +1444,7 @@ impl Ctx<'_> {
                             ) {
                                 Ok((_, t)) => with_angles(
                                     compare(&t.mean, &truth, 0, keep),
-                                    t.orientation.as_ref(),
+                                    t.orientation.as_ref().map(|o| o.quats.as_slice()),
                                     d.demo.orientation.as_deref(),
                                 ),
                                 Err(err) => (
@@ -1815,6 +1817,46 @@ mod tests {
     }
 
     #[test]
+    fn angles_are_rotation_angles_whatever_the_sign() {
+        // Truth: identity twice. Prediction: 10° about z, then the identity written as −q.
+        let (s, c) = 5f64.to_radians().sin_cos();
+        let pred = [[c, 0.0, 0.0, s], [-1.0, 0.0, 0.0, 0.0]];
+        let truth = [[1.0, 0.0, 0.0, 0.0]; 2];
+        let m = DMatrix::from_row_slice(2, 1, &[0.0, 0.0]);
+        let (o, _) = with_angles(compare(&m, &m, 0, false), Some(&pred[..]), Some(&truth[..]));
+        let Outcome::Ok {
+            orientation: Some(a),
+            ..
+        } = o
+        else {
+            panic!("{o:?}");
+        };
+        assert!((a.rms_deg - (100.0f64 / 2.0).sqrt()).abs() < 1e-9, "{a:?}");
+        assert!(a.end_deg.abs() < 1e-9, "{a:?}");
+        // A count mismatch or no truth: no score, never a wrong one.
+        let (o, _) = with_angles(
+            compare(&m, &m, 0, false),
+            Some(&pred[..]),
+            Some(&truth[..1]),
+        );
+        assert!(matches!(
+            o,
+            Outcome::Ok {
+                orientation: None,
+                ..
+            }
+        ));
+        let (o, _) = with_angles(compare(&m, &m, 0, false), Some(&pred[..]), None);
+        assert!(matches!(
+            o,
+            Outcome::Ok {
+                orientation: None,
+                ..
+            }
+        ));
+    }
+
+    #[test]
     fn compare_is_rms_over_time_and_end_distance() {
         let truth = DMatrix::from_row_slice(2, 2, &[0.0, 0.0, 0.0, 0.0]);
         let pred = DMatrix::from_row_slice(2, 2, &[3.0, 4.0, 0.0, 1.0]);
@@ -1828,7 +1870,8 @@ mod tests {
                 // Prediction to the truth (a point): 5 and 1; the truth to the segment
                 // (3,4)–(0,1): 1 at its end (the foot of the perpendicular is off the segment).
                 path: 0.5 * (3.0 + 1.0),
-                n_fallback: 0
+                n_fallback: 0,
+                orientation: None,
             }
         );
         let bad = DMatrix::from_row_slice(2, 2, &[f64::NAN, 0.0, 0.0, 0.0]);
