@@ -164,6 +164,8 @@ pub enum TrajFormat {
     Json,
     /// ABB RAPID module (robtargets + MoveL) for the YuMi.
     Rapid,
+    /// NumPy `.npy` (float64, one row per step, the CSV's columns in order; needs `-o`).
+    Npy,
 }
 
 #[derive(Args, Debug)]

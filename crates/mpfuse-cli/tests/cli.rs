@@ -1650,3 +1650,121 @@ fn orientation_columns_are_checked_learned_and_predicted() {
     );
     assert!(o.stderr.contains("data row 8"), "{}", o.stderr);
 }
+
+/// `predict -o traj.npy`: the CSV's numbers and columns (orientation included) as float64, bit
+/// for bit; NPY to stdout is a usage error.
+#[test]
+fn predict_writes_npy_with_the_csv_columns() {
+    let dir = tmp();
+    let model = p(&dir, "m.mpf");
+    ok(&["train", &manifest(), "-o", &model]);
+    let (csv, npy) = (p(&dir, "t.csv"), p(&dir, "t.npy"));
+    let q = ["--task", "0.38,-0.24,1,0", "--steps", "12"];
+    ok(&[
+        &["predict", model.as_str()][..],
+        &q[..],
+        &["-o", csv.as_str()],
+    ]
+    .concat());
+    let o = ok(&[
+        &["predict", model.as_str()][..],
+        &q[..],
+        &["-o", npy.as_str()],
+    ]
+    .concat());
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let header: Vec<String> = text
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .map(String::from)
+        .collect();
+    assert!(header.contains(&"qw".to_string()), "{header:?}");
+    assert!(o.stderr.contains(&header.join(", ")), "{}", o.stderr);
+    let table = mpfuse::io::read_npy(&npy, Some(&header)).unwrap();
+    assert_eq!(table.columns, header);
+    assert_eq!(table.n_rows(), 12);
+    for (i, line) in text.lines().skip(1).enumerate() {
+        let want: Vec<f64> = line.split(',').map(|v| v.parse().unwrap()).collect();
+        assert_eq!(table.row(i), &want[..], "row {i}");
+    }
+    fails(
+        &[
+            &["predict", model.as_str()][..],
+            &q[..],
+            &["--format", "npy"],
+        ]
+        .concat(),
+        2,
+        "-o FILE.npy",
+    );
+}
+
+/// A little-endian float64 `.npy` (version 1.0) of `rows`.
+fn npy_bytes(rows: &[Vec<f64>]) -> Vec<u8> {
+    let (n, d) = (rows.len(), rows[0].len());
+    let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({n}, {d}), }}");
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut out = b"\x93NUMPY\x01\x00".to_vec();
+    out.extend((header.len() as u16).to_le_bytes());
+    out.extend(header.as_bytes());
+    for r in rows {
+        for v in r {
+            out.extend(v.to_le_bytes());
+        }
+    }
+    out
+}
+
+/// Issue 21 item 1: orientation columns from `.npy` demonstrations, named by the manifest's
+/// `npy_columns`, train the same model as the CSV files with the same numbers.
+#[test]
+fn npy_demonstrations_carry_the_orientation_like_csv() {
+    let dir = tmp();
+    let src = std::fs::read_to_string(manifest()).unwrap();
+    let mut text = String::from(
+        "npy_columns = [\"t\", \"x\", \"y\", \"z\", \"qw\", \"qx\", \"qy\", \"qz\"]\n",
+    );
+    for line in src.lines() {
+        if let Some(file) = line
+            .strip_prefix("file = \"")
+            .and_then(|l| l.strip_suffix(".csv\""))
+        {
+            let csv =
+                std::fs::read_to_string(common::assets().join(format!("{file}.csv"))).unwrap();
+            let rows: Vec<Vec<f64>> = csv
+                .lines()
+                .skip(1)
+                .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+                .collect();
+            let name = file.replace('/', "-") + ".npy";
+            std::fs::write(p(&dir, &name), npy_bytes(&rows)).unwrap();
+            text.push_str(&format!("file = \"{name}\"\n"));
+        } else {
+            text.push_str(line);
+            text.push('\n');
+        }
+    }
+    let npy_manifest = p(&dir, "library.toml");
+    std::fs::write(&npy_manifest, text).unwrap();
+    let (a, b) = (p(&dir, "csv.mpf"), p(&dir, "npy.mpf"));
+    ok(&["train", &manifest(), "-o", &a]);
+    let o = ok(&["train", &npy_manifest, "-o", &b]);
+    assert!(
+        o.stderr.contains("carry the tool orientation"),
+        "{}",
+        o.stderr
+    );
+    let q = ["--task", "0.4,-0.2,0.98,0.2", "--steps", "9", "--json"];
+    let pa = ok(&[&["predict", a.as_str()][..], &q[..]].concat()).json();
+    let pb = ok(&[&["predict", b.as_str()][..], &q[..]].concat()).json();
+    assert_eq!(pa["trajectory"], pb["trajectory"]);
+    assert_eq!(
+        pa["trajectory"]["orientations"].as_array().unwrap().len(),
+        9
+    );
+}

@@ -206,6 +206,17 @@ impl Trajectory {
         self.validate().map_err(|e| MpfuseError::Invalid {
             message: format!("trajectory: {e}"),
         })?;
+        let mut out = self.table_columns().join(",");
+        out.push('\n');
+        for row in self.table_rows() {
+            out.push_str(&row.iter().map(f64::to_string).collect::<Vec<_>>().join(","));
+            out.push('\n');
+        }
+        Ok(out)
+    }
+
+    /// The columns of [`Trajectory::to_csv`] and [`Trajectory::to_npy`], in order.
+    pub fn table_columns(&self) -> Vec<String> {
         let d = self.columns.len();
         let mut header = vec!["t".to_string()];
         header.extend(self.columns.iter().cloned());
@@ -226,23 +237,57 @@ impl Trajectory {
                 .iter()
                 .map(|c| c.to_string()),
         );
-        let mut out = header.join(",");
-        out.push('\n');
-        for (s, t) in self.t.iter().enumerate() {
-            let mut row = vec![t.to_string()];
-            row.extend(self.mean[s].iter().map(f64::to_string));
-            if let Some(c) = self.covariance.get(s) {
-                row.extend(upper(d).map(|(i, j)| c[i][j].to_string()));
-            }
-            if let Some(q) = self.orientations.get(s) {
-                row.extend(q.iter().map(f64::to_string));
-            }
-            if let Some(a) = self.orientation_std.get(s) {
-                row.push(a.to_string());
-            }
-            out.push_str(&row.join(","));
-            out.push('\n');
-        }
+        header
+    }
+
+    /// The rows of [`Trajectory::to_csv`] as numbers.
+    fn table_rows(&self) -> Vec<Vec<f64>> {
+        let d = self.columns.len();
+        self.t
+            .iter()
+            .enumerate()
+            .map(|(s, t)| {
+                let mut row = vec![*t];
+                row.extend(self.mean[s].iter().copied());
+                if let Some(c) = self.covariance.get(s) {
+                    row.extend(upper(d).map(|(i, j)| c[i][j]));
+                }
+                if let Some(q) = self.orientations.get(s) {
+                    row.extend(q.iter().copied());
+                }
+                if let Some(a) = self.orientation_std.get(s) {
+                    row.push(*a);
+                }
+                row
+            })
+            .collect()
+    }
+
+    /// NumPy `.npy` bytes (version 1.0, little-endian `float64`, C order): one row per step
+    /// with the columns of [`Trajectory::table_columns`] (the CSV's header, which the format
+    /// cannot carry).
+    ///
+    /// # Errors
+    /// As [`Trajectory::to_csv`].
+    pub fn to_npy(&self) -> Result<Vec<u8>> {
+        self.validate().map_err(|e| MpfuseError::Invalid {
+            message: format!("trajectory: {e}"),
+        })?;
+        let rows = self.table_rows();
+        let d = self.table_columns().len();
+        let mut out = Vec::new();
+        let io = |e: std::io::Error| MpfuseError::Invalid {
+            message: format!("npy: {e}"),
+        };
+        use npyz::WriterBuilder as _;
+        let mut w = npyz::WriteOptions::<f64>::new()
+            .default_dtype()
+            .shape(&[rows.len() as u64, d as u64])
+            .writer(&mut out)
+            .begin_nd()
+            .map_err(io)?;
+        w.extend(rows.into_iter().flatten()).map_err(io)?;
+        w.finish().map_err(io)?;
         Ok(out)
     }
 
