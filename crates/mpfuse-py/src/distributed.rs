@@ -193,16 +193,6 @@ impl NativeShardTrainer {
         shard: usize,
     ) -> PyResult<Self> {
         let names: Vec<String> = datasets.iter().map(|(n, _)| n.clone()).collect();
-        if let Some((n, _)) = datasets
-            .iter()
-            .find(|(_, demos)| demos.iter().any(|d| d.3.is_some()))
-        {
-            return quick(Context::Input, || {
-                Err(input(format!(
-                    "dataset {n:?}: orientations from arrays are not supported in distributed training yet; train from a manifest whose files have qw, qx, qy, qz columns"
-                )))
-            });
-        }
         let arrays = datasets
             .iter()
             .map(|(_, demos)| {
@@ -212,10 +202,14 @@ impl NativeShardTrainer {
                     .collect()
             })
             .collect();
+        let mut sets = mpfuse::models::framework_datasets_masked(arrays, &rigid);
+        quick(Context::Input, || {
+            crate::library::set_orientations(&datasets, &mut sets)
+        })?;
         run(py, Context::Input, move || {
             let params = decode(MessageKind::Params, &params)?;
             Ok(Self {
-                inner: ShardTrainer::new(&params, names, arrays, &rigid, first, shard)?,
+                inner: ShardTrainer::from_datasets(&params, names, sets, first, shard)?,
             })
         })
     }

@@ -71,7 +71,17 @@ fn datasets_of(datasets: &[(String, PyDemos<'_>)]) -> Result<Vec<Dataset>, mpfus
             })
             .collect(),
     );
-    for ((name, demos), set) in datasets.iter().zip(&mut sets) {
+    set_orientations(datasets, &mut sets)?;
+    Ok(sets)
+}
+
+/// Each demonstration's orientation (`n × 4`) of `datasets` into the framework's `sets` (built
+/// from them, in order).
+pub(crate) fn set_orientations(
+    datasets: &[(String, PyDemos<'_>)],
+    sets: &mut [Dataset],
+) -> Result<(), mpfuse::MpfuseError> {
+    for ((name, demos), set) in datasets.iter().zip(sets) {
         for (j, ((_, _, _, o), demo)) in demos.iter().zip(&mut set.demos).enumerate() {
             if let Some(o) = o {
                 let (data, n, c) = rows(o);
@@ -88,7 +98,7 @@ fn datasets_of(datasets: &[(String, PyDemos<'_>)]) -> Result<Vec<Dataset>, mpfus
             }
         }
     }
-    Ok(sets)
+    Ok(())
 }
 
 /// The fusion rule named `name`.

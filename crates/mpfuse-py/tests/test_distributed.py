@@ -106,6 +106,31 @@ def test_arrays_on_the_cluster_train_the_arrays_library(client):
     )
 
 
+def test_arrays_with_orientations_on_the_cluster_train_the_arrays_library(client):
+    """Issue 21: demonstrations with the tool orientation (n × 4 quaternions, some written with
+    the opposite sign) train on the cluster the library they train on one machine."""
+    rng = np.random.default_rng(5)
+    sets = []
+    for m in range(4):
+        demos = []
+        for j in range(3):
+            q = np.array([0.4 * m + rng.uniform(-0.2, 0.2), rng.uniform(-0.5, 0.5)])
+            samples = wave(q, 1.0)
+            half = 0.5 * (0.3 + q[0]) * np.linspace(0.0, 1.0, len(samples))
+            quats = np.column_stack([np.cos(half), 0 * half, 0 * half, np.sin(half)])
+            if j == 1:
+                quats = -quats
+            demos.append(mpfuse.Demonstration(samples, q, orientation=quats))
+        sets.append(mpfuse.Dataset(f"set{m}", demos))
+    kw = dict(task_frame=FRAME, seed=7)
+    one = mpfuse.Library.train(sets, 3, **kw)
+    lib = mpd.train(client, sets, 2, 3, **kw)
+    assert bytes(lib.to_library()._lib.to_bytes()) == bytes(one._lib.to_bytes())
+    p = lib.predict([0.5, 0.1], steps=15)
+    assert p.orientation is not None and p.orientation.shape == (15, 4)
+    np.testing.assert_array_equal(p.orientation, one.predict([0.5, 0.1], steps=15).orientation)
+
+
 def kill_holder(client, futures) -> int:
     """SIGKILLs the worker process holding the first of ``futures`` (its nanny starts a new
     one); returns its pid."""

@@ -172,8 +172,34 @@ impl ShardTrainer {
             });
         }
         let sets: Vec<Dataset> = framework_datasets_masked(datasets, rigid);
+        Self::from_datasets(params, names, sets, first, shard)
+    }
+
+    /// Shard `shard` holding the library's datasets `first..first + datasets.len()`, named
+    /// `names`, given as the framework's datasets (explicit frames already masked with
+    /// [`rigid_frames`] as [`ShardTrainer::new`] does; orientations where the demonstrations
+    /// have them).
+    ///
+    /// # Errors
+    /// As [`ShardTrainer::new`].
+    pub fn from_datasets(
+        params: &LibraryParams,
+        names: Vec<String>,
+        datasets: Vec<Dataset>,
+        first: usize,
+        shard: usize,
+    ) -> Result<Self> {
+        if names.len() != datasets.len() {
+            return Err(MpfuseError::Invalid {
+                message: format!(
+                    "shard {shard}: {} dataset names for {} datasets",
+                    names.len(),
+                    datasets.len()
+                ),
+            });
+        }
         Ok(Self {
-            training: ShardTraining::new(params, sets, first, shard)?,
+            training: ShardTraining::new(params, datasets, first, shard)?,
             names,
             columns: None,
         })
