@@ -160,23 +160,22 @@ fn emit_trajectory(
     json_doc: serde_json::Value,
 ) -> CliResult<()> {
     let fmt = traj_format(format, output);
-    if fmt == TrajFormat::Npy {
-        let path = output.filter(|p| p.as_os_str() != "-").ok_or_else(|| {
-            CliError::Usage("NPY is binary: give the output file with -o FILE.npy".to_string())
-        })?;
-        mpfuse::io::write_atomic(path, &traj.to_npy()?).map_err(CliError::Output)?;
-        eprintln!(
-            "wrote {} (columns {})",
-            path.display(),
-            traj.table_columns().join(", ")
-        );
-        if json {
-            print_json(&json_doc);
-        }
-        return Ok(());
-    }
     let text = match fmt {
-        TrajFormat::Npy => unreachable!("written above"),
+        TrajFormat::Npy => {
+            let path = output.filter(|p| p.as_os_str() != "-").ok_or_else(|| {
+                CliError::Usage("NPY is binary: give the output file with -o FILE.npy".to_string())
+            })?;
+            mpfuse::io::write_atomic(path, &traj.to_npy()?).map_err(CliError::Output)?;
+            eprintln!(
+                "wrote {} (columns {})",
+                path.display(),
+                traj.table_columns().join(", ")
+            );
+            if json {
+                print_json(&json_doc);
+            }
+            return Ok(());
+        }
         TrajFormat::Csv => traj.to_csv()?,
         TrajFormat::Json => traj.to_json() + "\n",
         TrajFormat::Rapid => {
