@@ -1,8 +1,11 @@
 //! mp-gp benchmarks: LML+gradient and fit time over n (d = 3, p = 1 and 30), a library of 1,000
 //! small experts (n = 4, the paper's size), shared-hyperparameter fits (Eq. (14)) with and without
-//! the linear basis, and prediction throughput.
+//! the linear basis, and prediction throughput; and the roofline of one evaluation (module
+//! `roofline`): faer's DGEMM, Cholesky, triangular inverse and `L⁻ᵀL⁻¹` product on one thread
+//! at n = 1024, each with its flop count as the divan counter (items/s = flop/s).
 //!
-//! Run: `cargo bench -p mp-bench --bench gp`.
+//! Run: `cargo bench -p mp-bench --bench gp` (one thread: `RAYON_NUM_THREADS=1`; the roofline
+//! kernels run with `Par::Seq` regardless).
 #![allow(missing_docs)]
 
 #[path = "common/sizes.rs"]
@@ -50,14 +53,20 @@ fn hyp() -> Hyperparameters {
     }
 }
 
-/// One LML + analytic gradient evaluation (one Cholesky, one inverse, O(n² (d + p)) contraction).
+/// One LML + analytic gradient evaluation (one Cholesky, one symmetric inverse, one
+/// O(n² (d + p)) sweep), counted as n³ flops (Cholesky n³/3 + triangular inverse n³/3 + `L⁻ᵀL⁻¹`
+/// n³/3): items/s is the evaluation's rate to compare with `roofline::dgemm_n1024`. From
+/// n = 256 it runs on rayon's global pool (`RAYON_NUM_THREADS=1` for one thread).
 #[divan::bench(consts = [1, 30], args = GP_LML_N, max_time = 5)]
 fn lml_grad<const P: usize>(bencher: divan::Bencher, n: usize) {
     let (x, y) = data(n, P, 7);
     let h = hyp();
-    bencher.bench(|| {
-        log_marginal_likelihood_and_gradient(Kernel::SquaredExponential, &h, &x, &y).unwrap()
-    });
+    let flops = (n as f64).powi(3) as u64;
+    bencher
+        .counter(divan::counter::ItemsCount::new(flops))
+        .bench(|| {
+            log_marginal_likelihood_and_gradient(Kernel::SquaredExponential, &h, &x, &y).unwrap()
+        });
 }
 
 /// A full fit without restarts (the scikit-learn comparison: `n_restarts_optimizer = 0`).
@@ -142,4 +151,111 @@ fn predict_1000(bencher: divan::Bencher, n: usize) {
         .unwrap();
     let (q, _) = data(GP_N_QUERIES, 1, 99);
     bencher.bench(|| gp.predict_batch(&q).unwrap());
+}
+
+/// The dense kernels of one LML + gradient evaluation at n = 1024 on one thread (`Par::Seq`),
+/// each counted in flops, beside faer's DGEMM on the same core (the roofline).
+///
+/// Flops: DGEMM 2n³; Cholesky n³/3; triangular inverse n³/3; the lower half of `L⁻ᵀL⁻¹` n³/3
+/// (faer's `llt::inverse::inverse` = the last two, 2n³/3). One evaluation does the Cholesky and
+/// the inverse (n³ in all) plus O(n² d) for the kernel fill and the gradient sweep.
+mod roofline {
+    use divan::counter::ItemsCount;
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::cholesky::llt;
+    use faer::{Accum, Mat, Par};
+
+    const N: usize = 1024;
+
+    fn cube() -> f64 {
+        (N as f64).powi(3)
+    }
+
+    /// A well-conditioned SPD matrix: the SE kernel of a 1-D grid plus 0.01 I.
+    fn spd() -> Mat<f64> {
+        Mat::from_fn(N, N, |i, j| {
+            let d = (i as f64 - j as f64) / N as f64;
+            (-0.5 * d * d / 0.01).exp() + if i == j { 0.01 } else { 0.0 }
+        })
+    }
+
+    fn factor(a: &Mat<f64>) -> Mat<f64> {
+        let mut l = a.clone();
+        let req = llt::factor::cholesky_in_place_scratch::<f64>(N, Par::Seq, Default::default());
+        let mut mem = MemBuffer::new(req);
+        llt::factor::cholesky_in_place(
+            l.as_mut(),
+            Default::default(),
+            Par::Seq,
+            MemStack::new(&mut mem),
+            Default::default(),
+        )
+        .expect("SPD");
+        l
+    }
+
+    /// C = A B, 2n³ flops: the single-core DGEMM rate the others are measured against.
+    #[divan::bench(sample_count = 10)]
+    fn dgemm_n1024(bencher: divan::Bencher) {
+        let a = Mat::<f64>::from_fn(N, N, |i, j| ((i * 7 + j * 3) % 11) as f64 - 5.0);
+        let b = Mat::<f64>::from_fn(N, N, |i, j| ((i * 5 + j) % 13) as f64 - 6.0);
+        let mut c = Mat::<f64>::zeros(N, N);
+        bencher
+            .counter(ItemsCount::new((2.0 * cube()) as u64))
+            .bench_local(|| {
+                faer::linalg::matmul::matmul(c.as_mut(), Accum::Replace, &a, &b, 1.0, Par::Seq)
+            });
+    }
+
+    /// Cholesky factor in place, n³/3 flops.
+    #[divan::bench(sample_count = 10)]
+    fn cholesky_n1024(bencher: divan::Bencher) {
+        let a = spd();
+        let req = llt::factor::cholesky_in_place_scratch::<f64>(N, Par::Seq, Default::default());
+        let mut mem = MemBuffer::new(req);
+        let mut l = a.clone();
+        bencher
+            .counter(ItemsCount::new((cube() / 3.0) as u64))
+            .bench_local(|| {
+                l.copy_from(&a);
+                llt::factor::cholesky_in_place(
+                    l.as_mut(),
+                    Default::default(),
+                    Par::Seq,
+                    MemStack::new(&mut mem),
+                    Default::default(),
+                )
+                .expect("SPD")
+            });
+    }
+
+    /// L⁻¹ of a lower-triangular factor, n³/3 flops.
+    #[divan::bench(sample_count = 10)]
+    fn triangular_inverse_n1024(bencher: divan::Bencher) {
+        let l = factor(&spd());
+        let mut out = Mat::<f64>::zeros(N, N);
+        bencher
+            .counter(ItemsCount::new((cube() / 3.0) as u64))
+            .bench_local(|| {
+                faer::linalg::triangular_inverse::invert_lower_triangular(
+                    out.as_mut(),
+                    l.as_ref(),
+                    Par::Seq,
+                )
+            });
+    }
+
+    /// Lower half of K⁻¹ = L⁻ᵀL⁻¹ from L (potri: triangular inverse + triangular product),
+    /// 2n³/3 flops.
+    #[divan::bench(sample_count = 10)]
+    fn llt_inverse_n1024(bencher: divan::Bencher) {
+        let l = factor(&spd());
+        let mut out = Mat::<f64>::zeros(N, N);
+        let mut mem = MemBuffer::new(llt::inverse::inverse_scratch::<f64>(N, Par::Seq));
+        bencher
+            .counter(ItemsCount::new((2.0 * cube() / 3.0) as u64))
+            .bench_local(|| {
+                llt::inverse::inverse(out.as_mut(), l.as_ref(), Par::Seq, MemStack::new(&mut mem))
+            });
+    }
 }

@@ -21,12 +21,18 @@
 //!
 //! Deliberately left out: sparse/approximate GPs, non-zero prior means of the basis coefficients
 //! (b̄ ≠ 0) and vague (infinite-variance) basis priors, other mean functions, per-output kernels,
-//! kernel algebra, parallelism (callers parallelise over experts).
+//! kernel algebra.
 //!
-//! Costs: one LML + gradient evaluation is O(n³) (Cholesky + inverse) plus O(n² (d + p)), the
-//! basis adds O(n² d); up to 12 rows a hand-written unblocked Cholesky
-//! and inverse avoid faer's fixed overhead (measured crossover ≈ 8-16 rows), above it faer does the
-//! dense work sequentially (no rayon). Predictions cost O(n (d + p)) for the mean and O(n²) for the
+//! Costs: one LML + gradient evaluation is n³ flops (Cholesky n³/3, then the lower triangle of
+//! `K⁻¹` from the factor as LAPACK's potri does: triangular inverse n³/3 and `L⁻ᵀL⁻¹` n³/3) plus
+//! one O(n² (d + p)) sweep over the lower triangle that yields every gradient entry; the basis
+//! adds O(n² d). Up to 12 rows a hand-written unblocked Cholesky and inverse avoid faer's fixed
+//! overhead (measured crossover ≈ 8-16 rows); above it a blocked Cholesky and inverse on faer's
+//! sequential kernels do the dense work (near the single-core DGEMM rate at n = 1024). Parallelism:
+//! callers parallelise over experts; a GP with at least 256 rows fitted from a thread that is not
+//! a rayon worker uses rayon's global pool for its fill, factorisation, inverse and sweep (one
+//! pool, no nesting; faer's own `rayon` feature stays off), with results bit-identical to the
+//! sequential ones (fixed block grid, reductions in column order). Predictions cost O(n (d + p)) for the mean and O(n²) for the
 //! variance; [`Gp::predict_batch`] / [`Gp::predict_batch_into`] solve blocks of queries at once.
 //! Measured (release, one thread): LML + gradient 1.1 ms at n = 256 and 0.29 s at n = 2048; a fit
 //! of 1,000 experts with n = 4, p = 30 and 3 starts ≈ 0.2-0.4 s.
@@ -34,6 +40,7 @@
 //! (2.41)-(2.42) for the basis), central finite differences, and reference values from
 //! scikit-learn's `GaussianProcessRegressor`.
 
+mod dense;
 mod error;
 mod kernel;
 mod lml;

@@ -4,7 +4,22 @@
 //! n = 4 allocates nothing. Up to [`SMALL_N`] rows a plain unblocked Cholesky and inverse are used
 //! (faer's blocked kernels carry a fixed overhead that dominates at n ≈ 4; measured crossover
 //! between 8 and 16 rows); above it faer's
-//! `cholesky_in_place`, `solve_in_place` and `inverse` do the O(n³) work.
+//! `cholesky_in_place`, `solve_in_place` and `llt::inverse::inverse` do the O(n³) work.
+//!
+//! Flops of one large evaluation: Cholesky n³/3, the lower triangle of `K⁻¹ = L⁻ᵀL⁻¹` from the
+//! factor (LAPACK's potri: triangular inverse n³/3, then the triangular product `L⁻ᵀL⁻¹` with
+//! only the lower half computed, n³/3), the solve 2n²p, and one sweep over the lower triangle
+//! that gives every gradient entry at once, O(n² (d + p)): n³ + O(n² (d + p)) in all, against
+//! 4n³/3 for a Cholesky plus a general solve `K⁻¹ = L⁻ᵀ(L⁻¹ I)` as scikit-learn does.
+//!
+//! Parallelism ([`parallel_eval`]): from [`PAR_MIN_N`] rows, when the caller is not itself
+//! running on a rayon worker thread (experts trained in parallel by mp-framework are, so each of
+//! their GPs stays sequential: one pool, no nesting), the kernel fill, the blocked Cholesky and
+//! inverse ([`crate::dense`]) and the gradient sweep use rayon's global pool. All of them work on
+//! a fixed grid of columns or column blocks with faer's sequential kernels, and every reduction
+//! is done per column and then summed in column order, so the result does not depend on the
+//! number of threads (tested: sequential, 1 and 2 threads bit-identical). faer's own `rayon`
+//! feature stays off (its kernels re-block with the thread count and would nest).
 
 // Index loops mirror the textbook column-oriented formulas of the dense kernels below.
 #![allow(clippy::needless_range_loop)]
@@ -13,12 +28,30 @@ use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt;
 use faer::{MatMut, MatRef, Par};
 use nalgebra::DMatrix;
+use rayon::prelude::*;
 
+use crate::dense;
 use crate::error::{DataKind, GpError};
 use crate::kernel::{Hyperparameters, Kernel};
 
 /// Rows at and below which the hand-written small-matrix path is used.
 pub(crate) const SMALL_N: usize = 12;
+
+/// Rows from which one evaluation may run on rayon's pool ([`parallel_eval`]).
+pub(crate) const PAR_MIN_N: usize = 256;
+
+/// Whether one evaluation with `n` rows runs on rayon's global pool: from [`PAR_MIN_N`] rows,
+/// when the calling thread is not a rayon worker and the pool has more than one thread.
+/// Callers that parallelise over experts (rayon's `par_iter`) therefore get sequential GPs, and
+/// a single large GP fitted from the main thread gets the whole pool (`RAYON_NUM_THREADS` sets
+/// its size). The choice changes the speed only, never the result.
+pub(crate) fn parallel_eval(n: usize) -> bool {
+    n >= PAR_MIN_N && rayon::current_thread_index().is_none() && rayon::current_num_threads() > 1
+}
+
+/// Per-column partial sums of the gradient sweep: `[Σ w k, w_jj, Σ w, Σ w xᵀx', w_jj x_jᵀx_j]`
+/// followed by the d length-scale sums.
+const SWEEP_HEAD: usize = 5;
 
 const LN_2PI: f64 = 1.837_877_066_409_345_5;
 
@@ -110,20 +143,28 @@ pub(crate) struct Workspace {
     kf: Vec<f64>,
     /// Lower triangle of K⁻¹ (column-major).
     kinv: Vec<f64>,
-    /// L⁻¹ scratch of the small path.
+    /// L⁻¹ scratch.
     linv: Vec<f64>,
+    /// Per-column partial sums of the large path's gradient sweep, n × ([`SWEEP_HEAD`] + d).
+    partial: Vec<f64>,
+    /// Whether the large path runs on rayon's pool ([`parallel_eval`]), fixed when the
+    /// workspace is made.
+    parallel: bool,
     mem: Option<MemBuffer>,
 }
 
 impl Workspace {
     pub(crate) fn new(n: usize, d: usize, p: usize) -> Self {
+        Self::with_parallel(n, d, p, parallel_eval(n))
+    }
+
+    /// A workspace whose large path runs on rayon's pool if `parallel` (tests compare both).
+    pub(crate) fn with_parallel(n: usize, d: usize, p: usize, parallel: bool) -> Self {
+        let parallel = parallel && n > SMALL_N;
         let mem = (n > SMALL_N).then(|| {
             let req = StackReq::or(
-                llt::factor::cholesky_in_place_scratch::<f64>(n, Par::Seq, Default::default()),
-                StackReq::or(
-                    llt::inverse::inverse_scratch::<f64>(n, Par::Seq),
-                    llt::solve::solve_in_place_scratch::<f64>(n, p, Par::Seq),
-                ),
+                dense::cholesky_scratch(),
+                llt::solve::solve_in_place_scratch::<f64>(n, p, Par::Seq),
             );
             MemBuffer::new(req)
         });
@@ -137,11 +178,13 @@ impl Workspace {
             alpha_rows: vec![0.0; n * p],
             kf: vec![0.0; n * n],
             kinv: vec![0.0; n * n],
-            linv: if n <= SMALL_N {
-                vec![0.0; n * n]
+            linv: vec![0.0; n * n],
+            partial: if n > SMALL_N {
+                vec![0.0; n * (SWEEP_HEAD + d)]
             } else {
                 Vec::new()
             },
+            parallel,
             mem,
         }
     }
@@ -187,6 +230,9 @@ impl Workspace {
         self.scale_inputs(hyp, x_rows);
         let sf2 = hyp.signal_variance;
         let diag = sf2 + hyp.noise_variance + jitter;
+        if n > SMALL_N {
+            return self.factor_large(kernel, hyp, x_rows, diag);
+        }
         if hyp.has_basis() {
             let (sb2, sl2) = (hyp.bias_variance, hyp.slope_variance);
             for j in 0..n {
@@ -217,23 +263,42 @@ impl Workspace {
                 }
             }
         }
-        if n <= SMALL_N {
-            small_cholesky(&mut self.l, n)
+        small_cholesky(&mut self.l, n)
+    }
+
+    /// The large path of [`Workspace::factor`]: the lower triangle filled column by column
+    /// (on rayon's pool with [`parallel_eval`]; every entry is computed independently, so the
+    /// fill does not depend on the thread count), then the blocked Cholesky of [`dense`].
+    fn factor_large(
+        &mut self,
+        kernel: Kernel,
+        hyp: &Hyperparameters,
+        x_rows: &[f64],
+        diag: f64,
+    ) -> Result<(), usize> {
+        let (n, d) = (self.n, self.d);
+        let xs = &self.xs;
+        let fill = |(j, (col, kf_col)): (usize, (&mut [f64], &mut [f64]))| {
+            // Per column (≈ 0.1 µs against ≈ 4 µs of work), since any rayon task may start here.
+            dense::clean_upper_state();
+            fill_column(kernel, hyp, xs, x_rows, d, diag, j, col, kf_col);
+        };
+        if self.parallel {
+            self.l
+                .par_chunks_exact_mut(n)
+                .zip(self.kf.par_chunks_exact_mut(n))
+                .enumerate()
+                .with_min_len(16)
+                .for_each(fill);
         } else {
-            let stack = faer_stack(&mut self.mem);
-            let a = MatMut::from_column_major_slice_mut(&mut self.l, n, n);
-            llt::factor::cholesky_in_place(
-                a,
-                Default::default(),
-                Par::Seq,
-                stack,
-                Default::default(),
-            )
-            .map(|_| ())
-            .map_err(|e| match e {
-                llt::factor::LltError::NonPositivePivot { index } => index,
-            })
+            self.l
+                .chunks_exact_mut(n)
+                .zip(self.kf.chunks_exact_mut(n))
+                .enumerate()
+                .for_each(fill);
         }
+        let stack = faer_stack(&mut self.mem);
+        dense::cholesky(&mut self.l, n, self.parallel, stack)
     }
 
     /// After [`Workspace::factor`]: α = K⁻¹ y and the LML of Eq. (12), summed over the p outputs.
@@ -331,16 +396,108 @@ impl Workspace {
         }
     }
 
+    /// The large path of the gradient (the same quantities as [`Workspace::gradient_n`]): after
+    /// the lower triangle of K⁻¹, one sweep over the lower triangle of `W = α αᵀ − p K⁻¹` that
+    /// accumulates every entry at once, since all `∂K/∂θ` are elementwise products of the stored
+    /// unit kernel values with the pairwise distances (ARD SE: `∂K/∂ln l_k = K ∘ Δ_k²/l_k²`).
+    /// Each column's sums go to `partial`, on rayon's pool with [`parallel_eval`], and are then
+    /// added in column order: the result does not depend on the number of threads.
+    fn gradient_large(
+        &mut self,
+        kernel: Kernel,
+        hyp: &Hyperparameters,
+        x_rows: &[f64],
+        grad: &mut [f64],
+    ) {
+        let (n, d, p) = (self.n, self.d, self.p);
+        let basis = grad.len() == d + 4;
+        debug_assert!(basis || grad.len() == d + 2);
+        self.inverse_n(n);
+        for i in 0..n {
+            for c in 0..p {
+                self.alpha_rows[i * p + c] = self.alpha[c * n + i];
+            }
+        }
+        let m = SWEEP_HEAD + d;
+        let pf = p as f64;
+        let (alpha_rows, xs, kinv, kf) = (&self.alpha_rows, &self.xs, &self.kinv, &self.kf);
+        let column = |(j, out): (usize, &mut [f64])| {
+            // Per column (≈ 0.1 µs against ≈ 4 µs of work), since any rayon task may start here.
+            dense::clean_upper_state();
+            let aj = &alpha_rows[j * p..(j + 1) * p];
+            let xj = &xs[j * d..(j + 1) * d];
+            let kinv_col = &kinv[j * n..(j + 1) * n];
+            let kf_col = &kf[j * n..(j + 1) * n];
+            let (head, gl) = out.split_at_mut(SWEEP_HEAD);
+            gl.iter_mut().for_each(|g| *g = 0.0);
+            let w_jj = dot(aj, aj) - pf * kinv_col[j];
+            let (mut g_sf, mut w_lower, mut wxx_lower, mut wxx_diag) = (0.0, 0.0, 0.0, 0.0);
+            let rj = if basis {
+                let rj = &x_rows[j * d..(j + 1) * d];
+                wxx_diag = w_jj * dot(rj, rj);
+                rj
+            } else {
+                &[]
+            };
+            for i in j + 1..n {
+                let ai = &alpha_rows[i * p..(i + 1) * p];
+                let xi = &xs[i * d..(i + 1) * d];
+                let w = dot(ai, aj) - pf * kinv_col[i];
+                let k = kf_col[i];
+                let g = kernel.slope_from_unit(k, sq_dist(xi, xj));
+                g_sf += w * k;
+                let wg = w * g;
+                for ((gl, &a), &b) in gl.iter_mut().zip(xi).zip(xj) {
+                    let diff = a - b;
+                    *gl += wg * diff * diff;
+                }
+                if basis {
+                    w_lower += w;
+                    wxx_lower += w * dot(&x_rows[i * d..(i + 1) * d], rj);
+                }
+            }
+            head.copy_from_slice(&[g_sf, w_jj, w_lower, wxx_lower, wxx_diag]);
+        };
+        if self.parallel {
+            self.partial
+                .par_chunks_exact_mut(m)
+                .enumerate()
+                .with_min_len(16)
+                .for_each(column);
+        } else {
+            self.partial
+                .chunks_exact_mut(m)
+                .enumerate()
+                .for_each(column);
+        }
+        let mut sums = [0.0; SWEEP_HEAD];
+        grad.iter_mut().for_each(|g| *g = 0.0);
+        for col in self.partial.chunks_exact(m) {
+            for (s, v) in sums.iter_mut().zip(&col[..SWEEP_HEAD]) {
+                *s += v;
+            }
+            for (g, v) in grad[1..=d].iter_mut().zip(&col[SWEEP_HEAD..]) {
+                *g += v;
+            }
+        }
+        let [g_sf, trace_w, w_lower, wxx_lower, wxx_diag] = sums;
+        let sf2 = hyp.signal_variance;
+        grad[0] = sf2 * (g_sf + 0.5 * trace_w);
+        grad[1..=d].iter_mut().for_each(|g| *g *= sf2);
+        grad[d + 1] = 0.5 * hyp.noise_variance * trace_w;
+        if basis {
+            grad[d + 2] = hyp.bias_variance * (w_lower + 0.5 * trace_w);
+            grad[d + 3] = hyp.slope_variance * (wxx_lower + 0.5 * wxx_diag);
+        }
+    }
+
     /// Lower triangle of K⁻¹ from the Cholesky factor in `self.l`.
     #[inline(always)]
     fn inverse_n(&mut self, n: usize) {
         if n <= SMALL_N {
             small_inverse(&self.l, n, &mut self.linv, &mut self.kinv);
         } else {
-            let stack = faer_stack(&mut self.mem);
-            let l = MatRef::from_column_major_slice(&self.l, n, n);
-            let out = MatMut::from_column_major_slice_mut(&mut self.kinv, n, n);
-            llt::inverse::inverse(out, l, Par::Seq, stack);
+            dense::inverse_lower(&self.l, n, &mut self.linv, &mut self.kinv, self.parallel);
         }
     }
 
@@ -378,9 +535,78 @@ impl Workspace {
         self.factor_n(n, kernel, hyp, &data.x_rows, 0.0)?;
         let lml = self.solve_and_lml_n(n, &data.y);
         if let Some(g) = grad {
-            self.gradient_n(n, kernel, hyp, &data.x_rows, g);
+            if n > SMALL_N {
+                self.gradient_large(kernel, hyp, &data.x_rows, g);
+            } else {
+                self.gradient_n(n, kernel, hyp, &data.x_rows, g);
+            }
         }
         Ok(lml)
+    }
+
+    /// [`Workspace::evaluate`] with the previous gradient code at every size (one running sum
+    /// over the lower triangle, as the small path still does): the reference the large path's
+    /// column sweep is tested against.
+    #[cfg(test)]
+    pub(crate) fn evaluate_reference(
+        &mut self,
+        kernel: Kernel,
+        hyp: &Hyperparameters,
+        data: &Data,
+        grad: &mut [f64],
+    ) -> Result<f64, usize> {
+        let n = self.n;
+        self.factor_n(n, kernel, hyp, &data.x_rows, 0.0)?;
+        let lml = self.solve_and_lml_n(n, &data.y);
+        self.gradient_n(n, kernel, hyp, &data.x_rows, grad);
+        Ok(lml)
+    }
+
+    /// The lower triangle of K⁻¹ after an evaluation with a gradient (column-major n × n).
+    #[cfg(test)]
+    pub(crate) fn kinv_lower(&self) -> &[f64] {
+        &self.kinv
+    }
+}
+
+/// Column `j` of the lower triangle of `K + diag·I` into `col` (rows `j..n`) and the unit kernel
+/// values below the diagonal into `kf_col`: the large path's fill, the same operations in the
+/// same order as the small path's loop in [`Workspace::factor`].
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn fill_column(
+    kernel: Kernel,
+    hyp: &Hyperparameters,
+    xs: &[f64],
+    x_rows: &[f64],
+    d: usize,
+    diag: f64,
+    j: usize,
+    col: &mut [f64],
+    kf_col: &mut [f64],
+) {
+    let n = col.len();
+    let sf2 = hyp.signal_variance;
+    let xj = &xs[j * d..(j + 1) * d];
+    if hyp.has_basis() {
+        let (sb2, sl2) = (hyp.bias_variance, hyp.slope_variance);
+        let rj = &x_rows[j * d..(j + 1) * d];
+        col[j] = diag + (sb2 + sl2 * dot(rj, rj));
+        for i in j + 1..n {
+            let xi = &xs[i * d..(i + 1) * d];
+            let ri = &x_rows[i * d..(i + 1) * d];
+            let k = kernel.unit(sq_dist(xi, xj));
+            kf_col[i] = k;
+            col[i] = sf2 * k + (sb2 + sl2 * dot(ri, rj));
+        }
+    } else {
+        col[j] = diag;
+        for i in j + 1..n {
+            let xi = &xs[i * d..(i + 1) * d];
+            let k = kernel.unit(sq_dist(xi, xj));
+            kf_col[i] = k;
+            col[i] = sf2 * k;
+        }
     }
 }
 

@@ -3,7 +3,8 @@
 use std::cell::RefCell;
 
 use argmin::core::{
-    CostFunction, Error as ArgminError, Executor, Gradient, TerminationReason, TerminationStatus,
+    CostFunction, Error as ArgminError, Executor, Gradient, IterState, KV, LineSearch, Problem,
+    Solver, TerminationReason, TerminationStatus,
 };
 use argmin::solver::linesearch::MoreThuenteLineSearch;
 use argmin::solver::quasinewton::LBFGS;
@@ -612,6 +613,9 @@ impl GpParams {
             ..FitReport::default()
         };
         let mut best: Option<(f64, Vec<f64>, f64, bool)> = None; // (cost, v_free, grad norm, converged)
+        // Large problems take L-BFGS-B's first step; small ones keep the unit first step that
+        // the library's figures were produced with (see `FirstStep`).
+        let scale_first = data.iter().any(|dt| dt.n > lml::SMALL_N);
         for start in 0..=self.n_restarts {
             let v0: Vec<f64> = free
                 .iter()
@@ -628,7 +632,12 @@ impl GpParams {
                 .collect();
             let u0 = problem.to_u(&v0);
             problem.begin_start();
-            let solver = LBFGS::new(MoreThuenteLineSearch::new(), self.lbfgs_memory)
+            let line_search = FirstStep {
+                inner: MoreThuenteLineSearch::new(),
+                scale_first,
+                first: true,
+            };
+            let solver = LBFGS::new(line_search, self.lbfgs_memory)
                 .with_tolerance_grad(self.tol_grad)
                 .and_then(|s| s.with_tolerance_cost(self.tol_cost))
                 .expect("tolerances are validated");
@@ -675,6 +684,71 @@ impl GpParams {
             v[i] = vi;
         }
         Ok((v, report))
+    }
+}
+
+/// argmin's More–Thuente line search; with `scale_first` the first line search of a start tries
+/// the step `min(1, 1/‖d‖)` before any other, as L-BFGS-B does (Byrd, Lu, Nocedal & Zhu 1995;
+/// scipy's `lbfgsb` sets `stp = 1/‖d‖` at iteration 0), instead of 1: the first direction is the
+/// bare negative gradient, whose length has no relation to a good step, and a step of 1 along
+/// it overshoots into a region the line search then has to bracket back from. Later line
+/// searches start at 1, the natural step of a quasi-Newton direction.
+#[derive(Clone)]
+struct FirstStep {
+    inner: MoreThuenteLineSearch<Vec<f64>, Vec<f64>, f64>,
+    scale_first: bool,
+    first: bool,
+}
+
+impl LineSearch<Vec<f64>, f64> for FirstStep {
+    fn search_direction(&mut self, direction: Vec<f64>) {
+        if self.scale_first {
+            let norm = direction.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let step = if self.first && norm > 1.0 && norm.is_finite() {
+                1.0 / norm
+            } else {
+                1.0
+            };
+            // `step` is positive, the only condition `initial_step_length` checks.
+            let _ = self.inner.initial_step_length(step);
+        }
+        self.first = false;
+        self.inner.search_direction(direction);
+    }
+
+    fn initial_step_length(&mut self, step_length: f64) -> Result<(), ArgminError> {
+        self.inner.initial_step_length(step_length)
+    }
+}
+
+type LineState = IterState<Vec<f64>, Vec<f64>, (), (), (), f64>;
+
+impl<O> Solver<O, LineState> for FirstStep
+where
+    MoreThuenteLineSearch<Vec<f64>, Vec<f64>, f64>: Solver<O, LineState>,
+{
+    fn name(&self) -> &str {
+        "More-Thuente line search (L-BFGS-B first step)"
+    }
+
+    fn init(
+        &mut self,
+        problem: &mut Problem<O>,
+        state: LineState,
+    ) -> Result<(LineState, Option<KV>), ArgminError> {
+        self.inner.init(problem, state)
+    }
+
+    fn next_iter(
+        &mut self,
+        problem: &mut Problem<O>,
+        state: LineState,
+    ) -> Result<(LineState, Option<KV>), ArgminError> {
+        self.inner.next_iter(problem, state)
+    }
+
+    fn terminate(&mut self, state: &LineState) -> TerminationStatus {
+        self.inner.terminate(state)
     }
 }
 

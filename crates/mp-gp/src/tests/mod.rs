@@ -6,6 +6,7 @@ mod errors;
 mod fit;
 mod gradient;
 mod hyper_prior;
+mod large;
 mod properties;
 mod sklearn;
 

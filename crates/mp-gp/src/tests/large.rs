@@ -1,0 +1,226 @@
+//! The large-n path (n > SMALL_N): the fused column sweep against the previous gradient code and
+//! finite differences, the potri-style inverse against a solve, and thread-count independence.
+
+use chacha20::ChaCha8Rng;
+use nalgebra::DMatrix;
+use rand::{RngExt, SeedableRng};
+
+use super::KERNELS;
+use crate::lml::{Data, SMALL_N, Workspace};
+use crate::{Hyperparameters, Kernel, log_marginal_likelihood_and_gradient};
+
+/// Random inputs in [−1, 1]^d (a few rows repeated: coincident inputs), smooth outputs + noise.
+fn problem(n: usize, d: usize, p: usize, seed: u64) -> (DMatrix<f64>, DMatrix<f64>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut x = DMatrix::from_fn(n, d, |_, _| rng.random_range(-1.0..1.0));
+    if n > 3 {
+        let src = x.row(0).into_owned();
+        x.row_mut(n - 1).copy_from(&src);
+    }
+    let y = DMatrix::from_fn(n, p, |i, c| {
+        let s: f64 = (0..d).map(|k| ((k + c + 1) as f64 * x[(i, k)]).sin()).sum();
+        s + 0.1 * rng.random_range(-1.0..1.0)
+    });
+    (x, y)
+}
+
+fn random_hyp(d: usize, basis: bool, rng: &mut ChaCha8Rng) -> Hyperparameters {
+    Hyperparameters {
+        signal_variance: rng.random_range(0.3..3.0),
+        length_scales: (0..d).map(|_| rng.random_range(0.2..2.0)).collect(),
+        noise_variance: rng.random_range(0.01..0.3),
+        bias_variance: if basis {
+            rng.random_range(0.1..2.0)
+        } else {
+            0.0
+        },
+        slope_variance: if basis {
+            rng.random_range(0.1..2.0)
+        } else {
+            0.0
+        },
+    }
+}
+
+/// (LML, gradient) of the current code and of the previous gradient code (one running sum).
+fn both(
+    kernel: Kernel,
+    h: &Hyperparameters,
+    x: &DMatrix<f64>,
+    y: &DMatrix<f64>,
+    parallel: bool,
+) -> ((f64, Vec<f64>), (f64, Vec<f64>)) {
+    let data = Data::new(x, y);
+    let mut work = Workspace::with_parallel(data.n, data.d, data.p, parallel);
+    let mut g_new = vec![0.0; h.n_packed()];
+    let l_new = work.evaluate(kernel, h, &data, Some(&mut g_new)).unwrap();
+    let mut g_old = vec![0.0; h.n_packed()];
+    let l_old = work
+        .evaluate_reference(kernel, h, &data, &mut g_old)
+        .unwrap();
+    ((l_new, g_new), (l_old, g_old))
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / a.abs().max(b.abs()).max(1.0)
+}
+
+/// The fused sweep against the previous implementation on random problems, every kernel, with
+/// and without the basis, one and several outputs, small and large n. Measured: ≤ 3e-15.
+#[test]
+fn column_sweep_matches_previous_gradient() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut worst: f64 = 0.0;
+    for (case, &(n, d, p)) in [
+        (1, 1, 1),
+        (2, 3, 1),
+        (SMALL_N + 1, 2, 1),
+        (40, 3, 2),
+        (150, 4, 1),
+        (300, 3, 3),
+    ]
+    .iter()
+    .enumerate()
+    {
+        let (x, y) = problem(n, d, p, case as u64);
+        for kernel in KERNELS {
+            for basis in [false, true] {
+                let h = random_hyp(d, basis, &mut rng);
+                let ((l_new, g_new), (l_old, g_old)) = both(kernel, &h, &x, &y, false);
+                assert_eq!(l_new, l_old, "the LML is computed as before");
+                for (i, (a, b)) in g_new.iter().zip(&g_old).enumerate() {
+                    let e = rel(*a, *b);
+                    assert!(
+                        e < 1e-10,
+                        "n={n} {kernel:?} basis={basis} entry {i}: {a} vs {b}"
+                    );
+                    worst = worst.max(e);
+                }
+            }
+        }
+    }
+    assert!(worst < 1e-10);
+}
+
+/// Central differences (step 1e-5 in log space) on the large path, one point, two points and a
+/// noise-dominated problem (σ_f² at its lower bound), relative error below 1e-6.
+#[test]
+fn large_path_gradient_matches_central_differences() {
+    let cases: [(usize, f64); 4] = [(1, 1.0), (2, 1.0), (80, 1.0), (80, 1e-5)];
+    for (n, sf2) in cases {
+        let (x, y) = problem(n, 2, 1, 40 + n as u64);
+        for kernel in KERNELS {
+            let h = Hyperparameters {
+                signal_variance: sf2,
+                length_scales: vec![0.7, 0.4],
+                noise_variance: 0.05,
+                bias_variance: 0.0,
+                slope_variance: 0.0,
+            };
+            let (_, g) = log_marginal_likelihood_and_gradient(kernel, &h, &x, &y).unwrap();
+            let v = h.to_log();
+            for i in 0..v.len() {
+                let at = |delta: f64| {
+                    let mut w = v.clone();
+                    w[i] += delta;
+                    let h = Hyperparameters::from_log(&w);
+                    log_marginal_likelihood_and_gradient(kernel, &h, &x, &y)
+                        .unwrap()
+                        .0
+                };
+                let fd = (at(1e-5) - at(-1e-5)) / 2e-5;
+                let err = (g[i] - fd).abs() / g[i].abs().max(1.0);
+                assert!(
+                    err < 1e-6,
+                    "n={n} σ_f²={sf2} {kernel:?} entry {i}: {} vs {fd}",
+                    g[i]
+                );
+            }
+        }
+    }
+}
+
+/// The lower triangle of K⁻¹ (triangular inverse + `L⁻ᵀL⁻¹`) against a Cholesky solve of
+/// `K X = I`, to faer's tolerance `eps · 8 · n` times the condition estimate `‖K‖ ‖X‖`.
+#[test]
+fn symmetric_inverse_matches_solve() {
+    for (n, seed) in [(SMALL_N + 3, 1), (200, 2)] {
+        let (x, y) = problem(n, 3, 1, seed);
+        let h = Hyperparameters::new(1.2, vec![0.6, 0.8, 1.1], 0.05);
+        let data = Data::new(&x, &y);
+        let mut work = Workspace::with_parallel(n, 3, 1, false);
+        let mut g = vec![0.0; h.n_packed()];
+        work.evaluate(Kernel::SquaredExponential, &h, &data, Some(&mut g))
+            .unwrap();
+        let k = DMatrix::from_fn(n, n, |i, j| {
+            let r2: f64 = (0..3)
+                .map(|c| ((x[(i, c)] - x[(j, c)]) / h.length_scales[c]).powi(2))
+                .sum();
+            h.signal_variance * (-0.5 * r2).exp() + if i == j { h.noise_variance } else { 0.0 }
+        });
+        let solved = k
+            .clone()
+            .cholesky()
+            .expect("SPD")
+            .solve(&DMatrix::identity(n, n));
+        let tol = f64::EPSILON * 8.0 * n as f64 * k.norm() * solved.norm();
+        let lower = work.kinv_lower();
+        for j in 0..n {
+            for i in j..n {
+                let e = (lower[j * n + i] - solved[(i, j)]).abs();
+                assert!(
+                    e <= tol,
+                    "n={n} ({i}, {j}): {} vs {} (tol {tol:e})",
+                    lower[j * n + i],
+                    solved[(i, j)]
+                );
+            }
+        }
+    }
+}
+
+/// The fill, the blocked Cholesky and inverse and the sweep on rayon's pool give the same bits
+/// as the sequential code, with one and with two threads (n = 400: four column blocks).
+#[test]
+fn one_and_two_threads_identical() {
+    let (x, y) = problem(400, 3, 2, 9);
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    for kernel in KERNELS {
+        let h = random_hyp(3, kernel == Kernel::Matern52, &mut rng);
+        let (seq, _) = both(kernel, &h, &x, &y, false);
+        for threads in [1, 2] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("a thread pool");
+            let (par, _) = pool.install(|| both(kernel, &h, &x, &y, true));
+            assert_eq!(
+                seq.0.to_bits(),
+                par.0.to_bits(),
+                "{kernel:?} {threads} threads: LML"
+            );
+            for (a, b) in seq.1.iter().zip(&par.1) {
+                assert_eq!(
+                    a.to_bits(),
+                    b.to_bits(),
+                    "{kernel:?} {threads} threads: gradient"
+                );
+            }
+        }
+    }
+}
+
+/// A whole fit at n > PAR_MIN_N from a plain thread (rayon's global pool) and from inside a
+/// two-thread pool (sequential GPs) gives the same model.
+#[test]
+fn fit_is_the_same_inside_and_outside_a_pool() {
+    let (x, y) = problem(300, 2, 1, 21);
+    let params = crate::GpParams::default().n_restarts(1);
+    let outside = params.fit(&x, &y).unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .expect("a thread pool");
+    let inside = pool.install(|| params.fit(&x, &y).unwrap());
+    assert_eq!(outside, inside);
+}
