@@ -71,8 +71,25 @@ pub(crate) fn cholesky(
             .map_err(|e| match e {
                 llt::factor::LltError::NonPositivePivot { index } => k0 + index,
             })?;
-            // L_rk = A_rk L_kk⁻ᵀ, i.e. L_kk L_rkᵀ = A_rkᵀ.
-            solve_lower_triangular_in_place(diag.rb(), below.rb_mut().transpose_mut(), Par::Seq);
+            // L_rk = A_rk L_kk⁻ᵀ, i.e. L_kk L_rkᵀ = A_rkᵀ, by blocks of rows (the same split
+            // with or without threads).
+            let diag = diag.rb();
+            let mut parts = Vec::with_capacity((n - k1).div_ceil(BLOCK));
+            let mut rest = below.rb_mut();
+            while rest.nrows() > 0 {
+                let rows = BLOCK.min(rest.nrows());
+                let (part, tail) = rest.split_at_row_mut(rows);
+                parts.push(part);
+                rest = tail;
+            }
+            let solve = |part: MatMut<'_, f64>| {
+                solve_lower_triangular_in_place(diag, part.transpose_mut(), Par::Seq);
+            };
+            if parallel {
+                parts.into_par_iter().for_each(solve);
+            } else {
+                parts.into_iter().for_each(solve);
+            }
         }
         if k1 < n {
             let lk = MatRef::from_column_major_slice(&left[k0 * n..], n, kb);

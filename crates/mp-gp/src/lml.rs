@@ -421,42 +421,28 @@ impl Workspace {
         let m = SWEEP_HEAD + d;
         let pf = p as f64;
         let (alpha_rows, xs, kinv, kf) = (&self.alpha_rows, &self.xs, &self.kinv, &self.kf);
-        let column = |(j, out): (usize, &mut [f64])| {
-            // Per column (≈ 0.1 µs against ≈ 4 µs of work), since any rayon task may start here.
-            dense::clean_upper_state();
-            let aj = &alpha_rows[j * p..(j + 1) * p];
-            let xj = &xs[j * d..(j + 1) * d];
-            let kinv_col = &kinv[j * n..(j + 1) * n];
-            let kf_col = &kf[j * n..(j + 1) * n];
-            let (head, gl) = out.split_at_mut(SWEEP_HEAD);
-            gl.iter_mut().for_each(|g| *g = 0.0);
-            let w_jj = dot(aj, aj) - pf * kinv_col[j];
-            let (mut g_sf, mut w_lower, mut wxx_lower, mut wxx_diag) = (0.0, 0.0, 0.0, 0.0);
-            let rj = if basis {
-                let rj = &x_rows[j * d..(j + 1) * d];
-                wxx_diag = w_jj * dot(rj, rj);
-                rj
-            } else {
-                &[]
-            };
-            for i in j + 1..n {
-                let ai = &alpha_rows[i * p..(i + 1) * p];
-                let xi = &xs[i * d..(i + 1) * d];
-                let w = dot(ai, aj) - pf * kinv_col[i];
-                let k = kf_col[i];
-                let g = kernel.slope_from_unit(k, sq_dist(xi, xj));
-                g_sf += w * k;
-                let wg = w * g;
-                for ((gl, &a), &b) in gl.iter_mut().zip(xi).zip(xj) {
-                    let diff = a - b;
-                    *gl += wg * diff * diff;
-                }
-                if basis {
-                    w_lower += w;
-                    wxx_lower += w * dot(&x_rows[i * d..(i + 1) * d], rj);
-                }
-            }
-            head.copy_from_slice(&[g_sf, w_jj, w_lower, wxx_lower, wxx_diag]);
+        let sweep = Sweep {
+            n,
+            d,
+            p,
+            pf,
+            kernel,
+            basis,
+            alpha_rows,
+            xs,
+            x_rows,
+            kinv,
+            kf,
+        };
+        // Input dimensions up to 6 get their own copy with the length-scale sums in registers.
+        let column = |(j, out): (usize, &mut [f64])| match d {
+            1 => sweep.column::<1>(j, out),
+            2 => sweep.column::<2>(j, out),
+            3 => sweep.column::<3>(j, out),
+            4 => sweep.column::<4>(j, out),
+            5 => sweep.column::<5>(j, out),
+            6 => sweep.column::<6>(j, out),
+            _ => sweep.column::<0>(j, out),
         };
         if self.parallel {
             self.partial
@@ -566,6 +552,72 @@ impl Workspace {
     #[cfg(test)]
     pub(crate) fn kinv_lower(&self) -> &[f64] {
         &self.kinv
+    }
+}
+
+/// The inputs of the large path's gradient sweep ([`Workspace::gradient_large`]).
+struct Sweep<'a> {
+    n: usize,
+    d: usize,
+    p: usize,
+    pf: f64,
+    kernel: Kernel,
+    basis: bool,
+    alpha_rows: &'a [f64],
+    xs: &'a [f64],
+    x_rows: &'a [f64],
+    kinv: &'a [f64],
+    kf: &'a [f64],
+}
+
+impl Sweep<'_> {
+    /// Column `j` of the sweep into `out` (`[Σ w k, w_jj, Σ w, Σ w xᵀx', w_jj x_jᵀx_j]`, then the
+    /// d length-scale sums): `D` is the input dimension known at compile time, or 0 for any.
+    #[inline(always)]
+    fn column<const D: usize>(&self, j: usize, out: &mut [f64]) {
+        // Per column (≈ 0.1 µs against ≈ 4 µs of work), since any rayon task may start here.
+        dense::clean_upper_state();
+        let (n, p, pf) = (self.n, self.p, self.pf);
+        let d = if D > 0 { D } else { self.d };
+        let (alpha_rows, xs, x_rows) = (self.alpha_rows, self.xs, self.x_rows);
+        let aj = &alpha_rows[j * p..(j + 1) * p];
+        let xj = &xs[j * d..(j + 1) * d];
+        let kinv_col = &self.kinv[j * n..(j + 1) * n];
+        let kf_col = &self.kf[j * n..(j + 1) * n];
+        let (head, gl_out) = out.split_at_mut(SWEEP_HEAD);
+        let mut acc = [0.0; D];
+        let gl: &mut [f64] = if D > 0 { &mut acc } else { &mut *gl_out };
+        gl.iter_mut().for_each(|g| *g = 0.0);
+        let w_jj = dot(aj, aj) - pf * kinv_col[j];
+        let (mut g_sf, mut w_lower, mut wxx_lower, mut wxx_diag) = (0.0, 0.0, 0.0, 0.0);
+        let rj = if self.basis {
+            let rj = &x_rows[j * d..(j + 1) * d];
+            wxx_diag = w_jj * dot(rj, rj);
+            rj
+        } else {
+            &[]
+        };
+        for i in j + 1..n {
+            let ai = &alpha_rows[i * p..(i + 1) * p];
+            let xi = &xs[i * d..(i + 1) * d];
+            let w = dot(ai, aj) - pf * kinv_col[i];
+            let k = kf_col[i];
+            let g = self.kernel.slope_from_unit(k, sq_dist(xi, xj));
+            g_sf += w * k;
+            let wg = w * g;
+            for ((gl, &a), &b) in gl.iter_mut().zip(xi).zip(xj) {
+                let diff = a - b;
+                *gl += wg * diff * diff;
+            }
+            if self.basis {
+                w_lower += w;
+                wxx_lower += w * dot(&x_rows[i * d..(i + 1) * d], rj);
+            }
+        }
+        if D > 0 {
+            gl_out.copy_from_slice(&acc);
+        }
+        head.copy_from_slice(&[g_sf, w_jj, w_lower, wxx_lower, wxx_diag]);
     }
 }
 
