@@ -1,7 +1,9 @@
 //! One GP evidence maximisation on the issue-23 comparison problem, for whole-process timing
 //! against scikit-learn (`crates/mpfuse-py/bench/compare_gp_fit.py` runs both).
 //!
-//! Run: `cargo run --release -p mp-gp --example gp_fit_problem -- [n] [--seed S] [--csv PATH]`.
+//! Run: `cargo run --release -p mp-gp --example gp_fit_problem -- [n] [--seed S] [--csv PATH]`
+//! or `... -- --input PATH` to fit a CSV written elsewhere (a header line, then rows of d inputs
+//! and one output).
 //! The problem is the benches' `data(n, d = 3, p = 1, seed = 7)` (or seed S): inputs uniform in [0, 1]³,
 //! `y = Σ_k sin((k + 1) x_k) + 0.05 U(−1, 1)`; ARD squared exponential + white noise,
 //! standardised outputs, no restarts. `--csv PATH` also writes the data (columns x0, x1, x2, y,
@@ -31,15 +33,38 @@ fn data(n: usize, d: usize, p: usize, seed: u64) -> (DMatrix<f64>, DMatrix<f64>)
     (x, y)
 }
 
+/// Rows of `x_0, …, x_{d−1}, y` after one header line.
+fn read_csv(path: &str) -> (DMatrix<f64>, DMatrix<f64>) {
+    let text = std::fs::read_to_string(path).expect("read the CSV");
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .skip(1)
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            l.split(',')
+                .map(|v| v.trim().parse().expect("a number"))
+                .collect()
+        })
+        .collect();
+    let d = rows[0].len() - 1;
+    let x = DMatrix::from_fn(rows.len(), d, |i, k| rows[i][k]);
+    let y = DMatrix::from_fn(rows.len(), 1, |i, _| rows[i][d]);
+    (x, y)
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mut n = 1024;
     let mut csv = None;
     let mut seed = 7;
+    let mut input = None;
     let mut i = 0;
     while i < args.len() {
         if args[i] == "--csv" {
             csv = args.get(i + 1).cloned();
+            i += 2;
+        } else if args[i] == "--input" {
+            input = args.get(i + 1).cloned();
             i += 2;
         } else if args[i] == "--seed" {
             seed = args[i + 1].parse().expect("seed must be an integer");
@@ -49,7 +74,11 @@ fn main() {
             i += 1;
         }
     }
-    let (x, y) = data(n, 3, 1, seed);
+    let (x, y) = match &input {
+        Some(path) => read_csv(path),
+        None => data(n, 3, 1, seed),
+    };
+    let n = x.nrows();
     if let Some(path) = csv {
         let mut s = String::from("x0,x1,x2,y\n");
         for r in 0..n {

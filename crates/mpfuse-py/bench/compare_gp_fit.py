@@ -1,7 +1,8 @@
 """Issue 23: one GP evidence maximisation, mpfuse vs scikit-learn, as whole processes.
 
-The problem (n = 1,024, d = 3, one output) is written by the Rust example, so both sides fit
-the same numbers: ARD squared exponential (RBF) x constant + white noise, normalised outputs,
+The problem (n = 1,024, d = 3, one output) is written by the Rust example (or, with `--numpy`,
+by numpy as `compare_sklearn.py` draws its GP data, with d = 3), so both sides fit the same
+numbers: ARD squared exponential (RBF) x constant + white noise, normalised outputs,
 bounds 1e-5 .. 1e5, no restarts, each library from its own initial guess with its own
 optimiser (mpfuse: L-BFGS in log space; scikit-learn: scipy's L-BFGS-B).
 
@@ -33,8 +34,8 @@ import numpy as np
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 data = np.loadtxt(sys.argv[1], delimiter=",", skiprows=1)
-x, y = data[:, :3], data[:, 3]
-kern = ConstantKernel(1.0, (1e-5, 1e5)) * RBF([1.0, 1.0, 1.0], (1e-5, 1e5)) \
+x, y = data[:, :-1], data[:, -1]
+kern = ConstantKernel(1.0, (1e-5, 1e5)) * RBF([1.0] * x.shape[1], (1e-5, 1e5)) \
     + WhiteKernel(0.1, (1e-5, 1e5))
 gpr = GaussianProcessRegressor(kern, alpha=0.0, normalize_y=True, n_restarts_optimizer=0,
                                random_state=0)
@@ -84,19 +85,33 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--n", type=int, default=1024)
+    ap.add_argument("--numpy", action="store_true",
+                    help="x ~ U(-3, 3)^3, y = sin(x0) cos(x1) + N(0, 0.1^2), default_rng(1)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         csv = os.path.join(tmp, "gp_problem.csv")
-        subprocess.run([args.bin, str(args.n), "--csv", csv], check=True, capture_output=True)
+        if args.numpy:
+            import numpy as np
+            rng = np.random.default_rng(1)
+            x = rng.uniform(-3, 3, (args.n, 3))
+            y = np.sin(x[:, 0]) * np.cos(x[:, 1]) + rng.normal(0, 0.1, args.n)
+            np.savetxt(csv, np.column_stack([x, y]), delimiter=",", fmt="%.17e",
+                       header="x0,x1,x2,y", comments="")
+            rust_cmd = [args.bin, "--input", csv]
+        else:
+            subprocess.run([args.bin, str(args.n), "--csv", csv], check=True,
+                           capture_output=True)
+            rust_cmd = [args.bin, str(args.n)]
         child = os.path.join(tmp, "sk_child.py")
         with open(child, "w") as f:
             f.write(SKLEARN_COUNTING)
         for threads in args.threads:
             rows = {"mpfuse": [], "sklearn": []}
             for _ in range(args.runs):
-                rows["mpfuse"].append(run([args.bin, str(args.n)], threads))
+                rows["mpfuse"].append(run(rust_cmd, threads))
                 rows["sklearn"].append(run([sys.executable, child, csv], threads))
-            summary = {"threads": threads, "runs": args.runs, "n": args.n}
+            summary = {"threads": threads, "runs": args.runs, "n": args.n,
+                       "problem": "numpy" if args.numpy else "rust-seed-7"}
             for side, rs in rows.items():
                 summary[side] = {
                     "fit_s_median": statistics.median(r["fit_s"] for r, _ in rs),
