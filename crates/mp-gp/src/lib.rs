@@ -35,7 +35,9 @@
 //! sequential ones (fixed block grid, reductions in column order). Predictions cost O(n (d + p)) for the mean and O(n²) for the
 //! variance; [`Gp::predict_batch`] / [`Gp::predict_batch_into`] solve blocks of queries at once.
 //! Measured (release, one thread): LML + gradient 1.1 ms at n = 256 and 0.29 s at n = 2048; a fit
-//! of 1,000 experts with n = 4, p = 30 and 3 starts ≈ 0.2-0.4 s.
+//! of 1,000 experts with n = 4, p = 30 and 3 starts ≈ 0.2-0.4 s; inside a fit at n = 1024,
+//! d = 3 one evaluation takes ≈ 31-38 ms (≈ 35 GFlop/s against faer's 42-58 GFlop/s DGEMM on the
+//! same core; crates/mpfuse-py/bench/RESULTS.md has the comparison with scikit-learn).
 //! Cross-checked in the tests against closed forms, a dense nalgebra formula (also R&W eqs.
 //! (2.41)-(2.42) for the basis), central finite differences, and reference values from
 //! scikit-learn's `GaussianProcessRegressor`.
