@@ -830,7 +830,7 @@ fn kmeans_labels(
     }
     let mut labels = vec![usize::MAX; n];
     for it in 0..=iters {
-        let parts = kernel::map_chunks(rows, d, parallel, |first, chunk| {
+        let parts = kernel::map_chunks(rows, d, parallel, |_, first, chunk| {
             let mut sums = vec![0.0; k * d];
             let mut counts = vec![0usize; k];
             let lab: Vec<usize> = chunk

@@ -6,6 +6,18 @@
 //! count; each chunk produces its own partial sums, and the partial sums are added in chunk
 //! order. The result is therefore bit-identical for 1, 2 or any number of rayon threads, and
 //! identical between the serial and the parallel path.
+//!
+//! Speed: each chunk is transposed to columns (structure of arrays) and every loop runs over
+//! the chunk's samples; `D = 1..4` have fixed-size kernels (const generics), other `D` a
+//! generic one with the same operations. The chunk kernel is compiled twice: for the build's
+//! baseline and, through `pulp`'s run-time CPU detection, for AVX2 + FMA, where the
+//! exponential ([`exp_nonpos`], table-free, ≤ 2 ulp) and the loops vectorise 4-wide. Both
+//! builds perform the same IEEE operations in the same order (the only fused multiply-adds
+//! are explicit `mul_add`s, exactly rounded everywhere), so they agree to the last bit; the
+//! tests check the fast path against the baseline, the fixed-`D` kernels against the generic
+//! one and the log-likelihood against a naive `f64::exp` log-sum-exp, all to 1e-12.
+//! Measured per EM iteration at N = 200,000, D = 3, K = 7 (mp-bench `gmm` bench, module
+//! `estep`): see the bench's output for ns per sample-component and the roofline beside it.
 
 use rayon::prelude::*;
 
@@ -167,14 +179,239 @@ fn dot4(a: &[f64], b: &[f64]) -> f64 {
     t
 }
 
+/// Per-chunk work buffers, reused from chunk to chunk (one set per rayon job).
+#[derive(Default)]
+pub(crate) struct Scratch {
+    /// `D×n` columns of the chunk.
+    xt: Vec<f64>,
+    /// `K×n`: `ln π_c N(x_i)`, then `exp(· − max)`, then `r_ci`.
+    lp: Vec<f64>,
+    /// `n` maxima over the components.
+    mx: Vec<f64>,
+    /// `n` sums of `exp(· − max)`, then their reciprocals.
+    s: Vec<f64>,
+    /// `D×n` centred columns `x − μ_c`.
+    dc: Vec<f64>,
+    /// `D×n` weighted centred columns `r_c (x − μ_c)`.
+    w: Vec<f64>,
+    /// Whitening scratch for `D >` [`MAX_STACK_D`].
+    y: Vec<f64>,
+}
+
+/// Sets `v` to `len` zeros, reusing its allocation.
+fn zeroed(v: &mut Vec<f64>, len: usize) -> &mut [f64] {
+    v.clear();
+    v.resize(len, 0.0);
+    v
+}
+
+/// Which instruction set the passes may use.
+///
+/// Both paths run the same operations in the same order (Rust never contracts `a·b + c` into
+/// a fused multiply-add, and the wider loops keep every reduction's order), so their results
+/// are identical to the last bit; [`Simd::Auto`] is only faster. Tested in `kernel::tests`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Simd {
+    /// The widest level the CPU has at run time (AVX2 + FMA on x86-64 via `pulp`, else the
+    /// build's baseline).
+    Auto,
+    /// The build's baseline instruction set only (SSE2 on x86-64): the reference.
+    #[cfg_attr(not(test), allow(dead_code))]
+    Scalar,
+}
+
+/// `ln π_c N(x_i; μ_c, Σ_c)` for the `n` samples of one chunk stored as columns `xt`
+/// (`D×n`), component `c`: `ln c_c − ½ |L⁻¹(x − μ)|²` by forward substitution, the same
+/// operations in the same order as [`linalg::whitened_sq`], with the factor held in registers.
+#[inline(always)]
+fn log_dens_fixed<const D: usize>(p: &Packed, c: usize, xt: &[f64], out: &mut [f64]) {
+    let nr = out.len();
+    let cols: [&[f64]; D] = std::array::from_fn(|a| &xt[a * nr..(a + 1) * nr]);
+    let mu: [f64; D] = std::array::from_fn(|a| p.means[c * D + a]);
+    let inv: [f64; D] = std::array::from_fn(|a| p.inv_diag[c * D + a]);
+    let l: [[f64; D]; D] =
+        std::array::from_fn(|a| std::array::from_fn(|b| p.chol[c * D * D + a * D + b]));
+    let lc = p.log_c[c];
+    for (i, o) in out.iter_mut().enumerate() {
+        let mut y = [0.0; D];
+        let mut m = 0.0;
+        for a in 0..D {
+            let mut t = cols[a][i] - mu[a];
+            for b in 0..a {
+                t -= l[a][b] * y[b];
+            }
+            let ya = t * inv[a];
+            y[a] = ya;
+            m += ya * ya;
+        }
+        *o = lc - 0.5 * m;
+    }
+}
+
+/// As [`log_dens_fixed`] for any `D`.
+#[inline(always)]
+fn log_dens_any(p: &Packed, c: usize, xt: &[f64], out: &mut [f64], y_heap: &mut [f64]) {
+    let d = p.d;
+    let nr = out.len();
+    let mu = &p.means[c * d..c * d + d];
+    let l = &p.chol[c * d * d..(c + 1) * d * d];
+    let inv = &p.inv_diag[c * d..c * d + d];
+    let lc = p.log_c[c];
+    for (i, o) in out.iter_mut().enumerate() {
+        let x = |a: usize| xt[a * nr + i];
+        let m = if d <= MAX_STACK_D {
+            let mut y = [0.0; MAX_STACK_D];
+            linalg::whitened_sq(d, x, mu, l, inv, &mut y)
+        } else {
+            linalg::whitened_sq(d, x, mu, l, inv, y_heap)
+        };
+        *o = lc - 0.5 * m;
+    }
+}
+
+/// One component's M-step sums over a chunk for a fixed `D`, in one pass: `N_c += Σ r_i`,
+/// `s1_a += Σ r_i v_ia` and `s2_ab += Σ (r_i v_ia) v_ib` (`b ≥ a`), `v_i = x_i − μ_c`. Each
+/// sum is accumulated exactly as [`sum4`] / [`dot4`] do (four interleaved lanes, combined as
+/// `(l0 + l1) + (l2 + l3)`, then the remainder in order), so the result is bit-identical to
+/// the generic path, without storing `v` and `r v`.
+#[inline(always)]
+fn stats_fixed<const D: usize, S: pulp::Simd>(
+    simd: S,
+    r: &[f64],
+    cols: &[&[f64]; D],
+    mu: &[f64; D],
+    nk: &mut f64,
+    s1: &mut [f64],
+    s2: &mut [f64],
+) {
+    let (r4, r_tail) = r.as_chunks::<4>();
+    let full = r4.len() * 4;
+    let c4: [&[[f64; 4]]; D] = std::array::from_fn(|a| &cols[a].as_chunks::<4>().0[..r4.len()]);
+    let (mut tn, mut t1, mut t2) = if S::F64_LANES == 4 {
+        // One hardware vector per four lanes (AVX2): the same operations as below.
+        // Plain 32-byte moves (the sizes match in this branch; pulp's partial loads are
+        // masked and slower).
+        let load = |x: &[f64; 4]| bytemuck::pod_read_unaligned::<S::f64s>(bytemuck::bytes_of(x));
+        let fold = |v: S::f64s| {
+            let l: [f64; 4] = bytemuck::pod_read_unaligned(bytemuck::bytes_of(&v));
+            (l[0] + l[1]) + (l[2] + l[3])
+        };
+        let zero = simd.splat_f64s(0.0);
+        let mus: [S::f64s; D] = std::array::from_fn(|a| simd.splat_f64s(mu[a]));
+        let mut acc_n = zero;
+        let mut acc1 = [zero; D];
+        let mut acc2 = [[zero; D]; D];
+        for (j, rv) in r4.iter().enumerate() {
+            let rv = load(rv);
+            acc_n = simd.add_f64s(acc_n, rv);
+            let mut v = [zero; D];
+            let mut w = [zero; D];
+            for a in 0..D {
+                v[a] = simd.sub_f64s(load(&c4[a][j]), mus[a]);
+                w[a] = simd.mul_f64s(rv, v[a]);
+                acc1[a] = simd.add_f64s(acc1[a], w[a]);
+            }
+            for a in 0..D {
+                for b in a..D {
+                    acc2[a][b] = simd.add_f64s(acc2[a][b], simd.mul_f64s(w[a], v[b]));
+                }
+            }
+        }
+        let t1: [f64; D] = std::array::from_fn(|a| fold(acc1[a]));
+        let t2: [[f64; D]; D] = std::array::from_fn(|a| std::array::from_fn(|b| fold(acc2[a][b])));
+        (fold(acc_n), t1, t2)
+    } else {
+        let mut acc_n = L4::ZERO;
+        let mut acc1 = [L4::ZERO; D];
+        let mut acc2 = [[L4::ZERO; D]; D];
+        for (j, rv) in r4.iter().enumerate() {
+            let rv = L4::load(rv);
+            acc_n = acc_n.add(rv);
+            let mut v = [L4::ZERO; D];
+            let mut w = [L4::ZERO; D];
+            for a in 0..D {
+                v[a] = L4::load(&c4[a][j]).sub_scalar(mu[a]);
+                w[a] = rv.mul(v[a]);
+                acc1[a] = acc1[a].add(w[a]);
+            }
+            for a in 0..D {
+                for b in a..D {
+                    acc2[a][b] = acc2[a][b].add(w[a].mul(v[b]));
+                }
+            }
+        }
+        let t1: [f64; D] = std::array::from_fn(|a| acc1[a].fold());
+        let t2: [[f64; D]; D] = std::array::from_fn(|a| std::array::from_fn(|b| acc2[a][b].fold()));
+        (acc_n.fold(), t1, t2)
+    };
+    for (jj, rj) in r_tail.iter().enumerate() {
+        let j = full + jj;
+        tn += rj;
+        let v: [f64; D] = std::array::from_fn(|a| cols[a][j] - mu[a]);
+        let w: [f64; D] = std::array::from_fn(|a| rj * v[a]);
+        for a in 0..D {
+            t1[a] += w[a];
+            for b in a..D {
+                t2[a][b] += w[a] * v[b];
+            }
+        }
+    }
+    *nk += tn;
+    for a in 0..D {
+        s1[a] += t1[a];
+        for b in a..D {
+            s2[a * D + b] += t2[a][b];
+        }
+    }
+}
+
+/// Four lanes as four scalars (not an array, so they stay in registers and the compiler packs
+/// each operation into one 4-wide instruction). Lane `l` accumulates samples `4j + l`.
+#[derive(Clone, Copy)]
+struct L4(f64, f64, f64, f64);
+
+impl L4 {
+    const ZERO: L4 = L4(0.0, 0.0, 0.0, 0.0);
+
+    #[inline(always)]
+    fn load(x: &[f64; 4]) -> L4 {
+        L4(x[0], x[1], x[2], x[3])
+    }
+
+    #[inline(always)]
+    fn add(self, o: L4) -> L4 {
+        L4(self.0 + o.0, self.1 + o.1, self.2 + o.2, self.3 + o.3)
+    }
+
+    #[inline(always)]
+    fn mul(self, o: L4) -> L4 {
+        L4(self.0 * o.0, self.1 * o.1, self.2 * o.2, self.3 * o.3)
+    }
+
+    #[inline(always)]
+    fn sub_scalar(self, m: f64) -> L4 {
+        L4(self.0 - m, self.1 - m, self.2 - m, self.3 - m)
+    }
+
+    /// `(l0 + l1) + (l2 + l3)`, the combination of [`sum4`] and [`dot4`].
+    #[inline(always)]
+    fn fold(self) -> f64 {
+        (self.0 + self.1) + (self.2 + self.3)
+    }
+}
+
 /// The chunk kernel, column-wise: the chunk is transposed so that every loop runs over the
-/// samples of the chunk (contiguous, vectorisable), component after component.
-fn chunk_pass<const DC: usize>(
+/// samples of the chunk (contiguous, vectorisable), component after component. `DC > 0`
+/// fixes the dimension at compile time (`DC = 0`: any `D`).
+#[inline(always)]
+fn chunk_pass<const DC: usize, S: pulp::Simd>(
+    simd: S,
     p: &Packed,
     rows: &[f64],
     first_row: usize,
     mode: Mode,
     resp: Option<&mut [f64]>,
+    sc: &mut Scratch,
 ) -> ChunkStats {
     let d = if DC > 0 { DC } else { p.d };
     let k = p.k;
@@ -185,52 +422,48 @@ fn chunk_pass<const DC: usize>(
         ChunkStats::zeros(0, 0)
     };
     // xt[a][i]: column a of the chunk.
-    let mut xt = vec![0.0; d * nr];
-    for (i, x) in rows.chunks_exact(d).enumerate() {
-        for a in 0..d {
-            xt[a * nr + i] = x[a];
+    let xt = zeroed(&mut sc.xt, d * nr);
+    if DC > 0 {
+        for (i, x) in rows.chunks_exact(DC).enumerate() {
+            for a in 0..DC {
+                xt[a * nr + i] = x[a];
+            }
+        }
+    } else {
+        for (i, x) in rows.chunks_exact(d).enumerate() {
+            for a in 0..d {
+                xt[a * nr + i] = x[a];
+            }
         }
     }
+    let xt = &*xt;
     // lp[c][i] = ln π_c + ln N(x_i; μ_c, Σ_c), later exp(lp − max) and then r_ci.
-    let mut lp = vec![0.0; k * nr];
-    let mut y_heap = vec![0.0; if d > MAX_STACK_D { d } else { 0 }];
-    for c in 0..k {
-        let mu = &p.means[c * d..c * d + d];
-        let l = &p.chol[c * d * d..(c + 1) * d * d];
-        let inv = &p.inv_diag[c * d..c * d + d];
-        let lc = p.log_c[c];
-        let out = &mut lp[c * nr..(c + 1) * nr];
-        for (i, o) in out.iter_mut().enumerate() {
-            let x = |a: usize| xt[a * nr + i];
-            let m = if d <= MAX_STACK_D {
-                let mut y = [0.0; MAX_STACK_D];
-                linalg::whitened_sq(d, x, mu, l, inv, &mut y)
-            } else {
-                linalg::whitened_sq(d, x, mu, l, inv, &mut y_heap)
-            };
-            *o = lc - 0.5 * m;
+    let lp = zeroed(&mut sc.lp, k * nr);
+    let y_heap = zeroed(&mut sc.y, if d > MAX_STACK_D { d } else { 0 });
+    for (c, out) in lp.chunks_exact_mut(nr).enumerate() {
+        if DC > 0 {
+            log_dens_fixed::<DC>(p, c, xt, out);
+        } else {
+            log_dens_any(p, c, xt, out, y_heap);
         }
     }
-    let mut mx = vec![f64::NEG_INFINITY; nr];
-    for c in 0..k {
-        for (m, v) in mx.iter_mut().zip(&lp[c * nr..(c + 1) * nr]) {
+    let mx = zeroed(&mut sc.mx, nr);
+    mx.fill(f64::NEG_INFINITY);
+    for lpc in lp.chunks_exact(nr) {
+        for (m, v) in mx.iter_mut().zip(lpc) {
             *m = m.max(*v);
         }
     }
-    let mut s = vec![0.0; nr];
-    for c in 0..k {
-        for ((e, m), si) in lp[c * nr..(c + 1) * nr]
-            .iter_mut()
-            .zip(&mx)
-            .zip(s.iter_mut())
-        {
+    let s = zeroed(&mut sc.s, nr);
+    for lpc in lp.chunks_exact_mut(nr) {
+        for ((e, m), si) in lpc.iter_mut().zip(&*mx).zip(s.iter_mut()) {
             *e = exp_nonpos(*e - m);
             *si += *e;
         }
     }
     // Σ_i ln p(x_i) = Σ_i max_i + Σ_i ln s_i, with s_i ∈ [1, K]: one logarithm per group of
     // LN_GROUP samples, of the product of their s_i (≤ K^8, no overflow for K < 10^38).
-    st.ll += sum4(&mx)
+    st.ll += sum4(mx)
         + s.chunks(LN_GROUP)
             .map(|g| g.iter().product::<f64>().ln())
             .sum::<f64>();
@@ -242,40 +475,56 @@ fn chunk_pass<const DC: usize>(
     for v in s.iter_mut() {
         *v = 1.0 / *v;
     }
-    for c in 0..k {
-        for (r, inv_s) in lp[c * nr..(c + 1) * nr].iter_mut().zip(&s) {
+    for lpc in lp.chunks_exact_mut(nr) {
+        for (r, inv_s) in lpc.iter_mut().zip(&*s) {
             *r *= inv_s;
         }
     }
     if let Some(out) = resp {
-        for c in 0..k {
-            for i in 0..nr {
-                out[i * k + c] = lp[c * nr + i];
+        for (c, lpc) in lp.chunks_exact(nr).enumerate() {
+            for (i, r) in lpc.iter().enumerate() {
+                out[i * k + c] = *r;
             }
         }
     }
     if mode == Mode::Stats {
-        let mut dc = vec![0.0; d * nr];
-        let mut w = vec![0.0; d * nr];
-        for c in 0..k {
-            let r = &lp[c * nr..(c + 1) * nr];
-            st.nk[c] += sum4(r);
-            let mu = &p.means[c * d..c * d + d];
-            for a in 0..d {
-                let xa = &xt[a * nr..(a + 1) * nr];
-                let da = &mut dc[a * nr..(a + 1) * nr];
-                let wa = &mut w[a * nr..(a + 1) * nr];
-                for i in 0..nr {
-                    let v = xa[i] - mu[a];
-                    da[i] = v;
-                    wa[i] = r[i] * v;
-                }
-                st.s1[c * d + a] += sum4(wa);
+        if DC > 0 {
+            let cols: [&[f64]; DC] = std::array::from_fn(|a| &xt[a * nr..(a + 1) * nr]);
+            for (c, r) in lp.chunks_exact(nr).enumerate() {
+                let mu: [f64; DC] = std::array::from_fn(|a| p.means[c * DC + a]);
+                stats_fixed::<DC, S>(
+                    simd,
+                    r,
+                    &cols,
+                    &mu,
+                    &mut st.nk[c],
+                    &mut st.s1[c * DC..(c + 1) * DC],
+                    &mut st.s2[c * DC * DC..(c + 1) * DC * DC],
+                );
             }
-            for a in 0..d {
-                for b in a..d {
-                    st.s2[c * d * d + a * d + b] +=
-                        dot4(&w[a * nr..(a + 1) * nr], &dc[b * nr..(b + 1) * nr]);
+        } else {
+            let dc = zeroed(&mut sc.dc, d * nr);
+            let w = zeroed(&mut sc.w, d * nr);
+            for (c, r) in lp.chunks_exact(nr).enumerate() {
+                st.nk[c] += sum4(r);
+                let mu = &p.means[c * d..c * d + d];
+                for a in 0..d {
+                    let xa = &xt[a * nr..(a + 1) * nr];
+                    let da = &mut dc[a * nr..(a + 1) * nr];
+                    let wa = &mut w[a * nr..(a + 1) * nr];
+                    let mua = mu[a];
+                    for (((dv, wv), xv), rv) in da.iter_mut().zip(wa.iter_mut()).zip(xa).zip(r) {
+                        let v = xv - mua;
+                        *dv = v;
+                        *wv = rv * v;
+                    }
+                    st.s1[c * d + a] += sum4(wa);
+                }
+                for a in 0..d {
+                    for b in a..d {
+                        st.s2[c * d * d + a * d + b] +=
+                            dot4(&w[a * nr..(a + 1) * nr], &dc[b * nr..(b + 1) * nr]);
+                    }
                 }
             }
         }
@@ -283,48 +532,109 @@ fn chunk_pass<const DC: usize>(
     st
 }
 
-/// Dispatches on the dimension so that small `D` get fully unrolled loops.
+/// One chunk's arguments, run by `pulp` inside a function compiled for the detected
+/// instruction set (everything below is `#[inline(always)]`, so it is compiled there too).
+struct ChunkOp<'a> {
+    p: &'a Packed,
+    rows: &'a [f64],
+    first_row: usize,
+    mode: Mode,
+    resp: Option<&'a mut [f64]>,
+    sc: &'a mut Scratch,
+}
+
+impl pulp::WithSimd for ChunkOp<'_> {
+    type Output = ChunkStats;
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, simd: S) -> ChunkStats {
+        self.run(simd)
+    }
+}
+
+impl ChunkOp<'_> {
+    /// Dispatches on the dimension: small `D` get fully unrolled loops.
+    #[inline(always)]
+    fn run<S: pulp::Simd>(self, simd: S) -> ChunkStats {
+        let ChunkOp {
+            p,
+            rows,
+            first_row,
+            mode,
+            resp,
+            sc,
+        } = self;
+        match p.d {
+            1 => chunk_pass::<1, S>(simd, p, rows, first_row, mode, resp, sc),
+            2 => chunk_pass::<2, S>(simd, p, rows, first_row, mode, resp, sc),
+            3 => chunk_pass::<3, S>(simd, p, rows, first_row, mode, resp, sc),
+            4 => chunk_pass::<4, S>(simd, p, rows, first_row, mode, resp, sc),
+            _ => chunk_pass::<0, S>(simd, p, rows, first_row, mode, resp, sc),
+        }
+    }
+}
+
+/// Runs one chunk on the instruction set `simd`.
 fn chunk_pass_dispatch(
+    simd: Simd,
     p: &Packed,
     rows: &[f64],
     first_row: usize,
     mode: Mode,
     resp: Option<&mut [f64]>,
+    sc: &mut Scratch,
 ) -> ChunkStats {
-    match p.d {
-        1 => chunk_pass::<1>(p, rows, first_row, mode, resp),
-        2 => chunk_pass::<2>(p, rows, first_row, mode, resp),
-        3 => chunk_pass::<3>(p, rows, first_row, mode, resp),
-        4 => chunk_pass::<4>(p, rows, first_row, mode, resp),
-        _ => chunk_pass::<0>(p, rows, first_row, mode, resp),
+    let op = ChunkOp {
+        p,
+        rows,
+        first_row,
+        mode,
+        resp,
+        sc,
+    };
+    match simd {
+        Simd::Auto => pulp::Arch::new().dispatch(op),
+        Simd::Scalar => op.run(pulp::Scalar),
     }
 }
 
-/// Runs `f(first_row, chunk)` on fixed chunks of [`CHUNK_ROWS`] samples, on rayon if
-/// `parallel`, and returns the results in chunk order.
+/// Runs `f(scratch, first_row, chunk)` on fixed chunks of [`CHUNK_ROWS`] samples, on rayon
+/// if `parallel` (one [`Scratch`] per rayon job), and returns the results in chunk order.
 pub(crate) fn map_chunks<T, F>(rows: &[f64], d: usize, parallel: bool, f: F) -> Vec<T>
 where
     T: Send,
-    F: Fn(usize, &[f64]) -> T + Sync + Send,
+    F: Fn(&mut Scratch, usize, &[f64]) -> T + Sync + Send,
 {
     let len = CHUNK_ROWS * d;
     if parallel {
         rows.par_chunks(len)
             .enumerate()
-            .map(|(i, c)| f(i * CHUNK_ROWS, c))
+            .map_init(Scratch::default, |sc, (i, c)| f(sc, i * CHUNK_ROWS, c))
             .collect()
     } else {
+        let mut sc = Scratch::default();
         rows.chunks(len)
             .enumerate()
-            .map(|(i, c)| f(i * CHUNK_ROWS, c))
+            .map(|(i, c)| f(&mut sc, i * CHUNK_ROWS, c))
             .collect()
     }
 }
 
 /// A full pass over the samples; partial sums combined in chunk order.
 pub(crate) fn pass(p: &Packed, rows: &[f64], mode: Mode, parallel: bool) -> ChunkStats {
-    let parts = map_chunks(rows, p.d, parallel, |first, c| {
-        chunk_pass_dispatch(p, c, first, mode, None)
+    pass_with(Simd::Auto, p, rows, mode, parallel)
+}
+
+/// [`pass`] on the given instruction set.
+pub(crate) fn pass_with(
+    simd: Simd,
+    p: &Packed,
+    rows: &[f64],
+    mode: Mode,
+    parallel: bool,
+) -> ChunkStats {
+    let parts = map_chunks(rows, p.d, parallel, |sc, first, c| {
+        chunk_pass_dispatch(simd, p, c, first, mode, None, sc)
     });
     let mut total = if mode == Mode::Stats {
         ChunkStats::zeros(p.d, p.k)
@@ -339,26 +649,40 @@ pub(crate) fn pass(p: &Packed, rows: &[f64], mode: Mode, parallel: bool) -> Chun
 
 /// Responsibilities `N×K` row-major, and the total log-likelihood.
 pub(crate) fn responsibilities(p: &Packed, rows: &[f64], parallel: bool) -> (Vec<f64>, f64) {
+    responsibilities_with(Simd::Auto, p, rows, parallel)
+}
+
+/// [`responsibilities`] on the given instruction set.
+pub(crate) fn responsibilities_with(
+    simd: Simd,
+    p: &Packed,
+    rows: &[f64],
+    parallel: bool,
+) -> (Vec<f64>, f64) {
     let n = rows.len() / p.d;
     let mut resp = vec![0.0; n * p.k];
     let chunk_len = CHUNK_ROWS * p.d;
     let resp_len = CHUNK_ROWS * p.k;
-    let run = |(i, (c, r)): (usize, (&[f64], &mut [f64]))| {
-        chunk_pass_dispatch(p, c, i * CHUNK_ROWS, Mode::LogLik, Some(r)).ll
+    let run = |sc: &mut Scratch, (i, (c, r)): (usize, (&[f64], &mut [f64]))| {
+        chunk_pass_dispatch(simd, p, c, i * CHUNK_ROWS, Mode::LogLik, Some(r), sc).ll
     };
     let lls: Vec<f64> = if parallel {
         rows.par_chunks(chunk_len)
             .zip(resp.par_chunks_mut(resp_len))
             .enumerate()
-            .map(run)
+            .map_init(Scratch::default, run)
             .collect()
     } else {
+        let mut sc = Scratch::default();
         rows.chunks(chunk_len)
             .zip(resp.chunks_mut(resp_len))
             .enumerate()
-            .map(run)
+            .map(|x| run(&mut sc, x))
             .collect()
     };
     let ll = lls.iter().sum();
     (resp, ll)
 }
+
+#[cfg(test)]
+mod tests;

@@ -93,97 +93,53 @@ pub(crate) fn half_log_det(l: &[f64], d: usize) -> f64 {
     (0..d).map(|i| l[i * d + i].ln()).sum()
 }
 
-/// `2^(j/64)`, `j = 0..64`, as f64 bit patterns (each correctly rounded: computed with Python's
-/// `decimal` module at 60 digits).
-const EXP2_TABLE_BITS: [u64; 64] = [
-    0x3ff0_0000_0000_0000,
-    0x3ff0_2c9a_3e77_8061,
-    0x3ff0_59b0_d315_8574,
-    0x3ff0_8745_1875_9bc8,
-    0x3ff0_b558_6cf9_890f,
-    0x3ff0_e3ec_32d3_d1a2,
-    0x3ff1_1301_d012_5b51,
-    0x3ff1_429a_aea9_2de0,
-    0x3ff1_72b8_3c7d_517b,
-    0x3ff1_a35b_eb6f_cb75,
-    0x3ff1_d487_3168_b9aa,
-    0x3ff2_063b_8862_8cd6,
-    0x3ff2_387a_6e75_6238,
-    0x3ff2_6b45_65e2_7cdd,
-    0x3ff2_9e9d_f51f_dee1,
-    0x3ff2_d285_a6e4_030b,
-    0x3ff3_06fe_0a31_b715,
-    0x3ff3_3c08_b264_16ff,
-    0x3ff3_71a7_373a_a9cb,
-    0x3ff3_a7db_34e5_9ff7,
-    0x3ff3_dea6_4c12_3422,
-    0x3ff4_160a_21f7_2e2a,
-    0x3ff4_4e08_6061_892d,
-    0x3ff4_86a2_b5c1_3cd0,
-    0x3ff4_bfda_d536_2a27,
-    0x3ff4_f9b2_769d_2ca7,
-    0x3ff5_342b_569d_4f82,
-    0x3ff5_6f47_36b5_27da,
-    0x3ff5_ab07_dd48_5429,
-    0x3ff5_e76f_15ad_2148,
-    0x3ff6_247e_b03a_5585,
-    0x3ff6_6238_8255_2225,
-    0x3ff6_a09e_667f_3bcd,
-    0x3ff6_dfb2_3c65_1a2f,
-    0x3ff7_1f75_e8ec_5f74,
-    0x3ff7_5feb_5642_67c9,
-    0x3ff7_a114_73eb_0187,
-    0x3ff7_e2f3_36cf_4e62,
-    0x3ff8_2589_994c_ce13,
-    0x3ff8_68d9_9b44_92ed,
-    0x3ff8_ace5_422a_a0db,
-    0x3ff8_f1ae_9915_7736,
-    0x3ff9_3737_b0cd_c5e5,
-    0x3ff9_7d82_9fde_4e50,
-    0x3ff9_c491_82a3_f090,
-    0x3ffa_0c66_7b5d_e565,
-    0x3ffa_5503_b23e_255d,
-    0x3ffa_9e6b_5579_fdbf,
-    0x3ffa_e89f_995a_d3ad,
-    0x3ffb_33a2_b84f_15fb,
-    0x3ffb_7f76_f2fb_5e47,
-    0x3ffb_cc1e_904b_c1d2,
-    0x3ffc_199b_dd85_529c,
-    0x3ffc_67f1_2e57_d14b,
-    0x3ffc_b720_dcef_9069,
-    0x3ffd_072d_4a07_897c,
-    0x3ffd_5818_dcfb_a487,
-    0x3ffd_a9e6_03db_3285,
-    0x3ffd_fc97_337b_9b5f,
-    0x3ffe_502e_e78b_3ff6,
-    0x3ffe_a4af_a2a4_90da,
-    0x3ffe_fa1b_ee61_5a27,
-    0x3fff_5076_5b6e_4540,
-    0x3fff_a7c1_819e_90d8,
-];
-
-/// `exp(x)` for `x ≤ 0`, to a few ulp, with no branch so that loops over it vectorise.
+/// `exp(x)` for `x ≤ 0`, to 2 ulp, branch- and table-free so that loops over it vectorise
+/// (AVX2 has no fast gather, so a table lookup would keep the loop scalar).
 ///
-/// Range reduction `x = (64m + j) ln2/64 + r`, `|r| ≤ ln2/128`, then
-/// `exp(x) = 2^m · 2^(j/64) · p(r)` with a degree-5 Taylor polynomial `p` (truncation error
-/// below 4e-17 relative) and a 64-entry table. Arguments below −708 return 0 (true value
-/// < 3.3e-308); `x = 0` returns exactly 1. Tested against `f64::exp` (≤ 4 ulp).
+/// Range reduction `x = n ln2 + r`, `|r| ≤ ln2/2`, with `ln2` split in two (Cody–Waite, the
+/// fdlibm constants: `n·LN2_HI` is exact for `|n| < 2^11`), then `exp(x) = 2^n · p(r)` with
+/// the degree-13 Taylor polynomial `p` in Horner form with fused multiply-adds (truncation
+/// below 6e-18 relative).
+/// Arguments below −708 return 0 (true value < 3.3e-308), so `2^n` is always normal;
+/// `x = 0` returns exactly 1. Tested against `f64::exp` over `[−708, 0]` (≤ 2 ulp).
 #[inline(always)]
 pub(crate) fn exp_nonpos(x: f64) -> f64 {
-    const INV_LN2_64: f64 = 92.332_482_616_893_66; // 64 / ln 2
-    const LN2_64_HI: f64 = f64::from_bits(0x3f86_2e42_0000_0000); // ln2/64, 21 bits
-    const LN2_64_LO: f64 = f64::from_bits(0x3e3f_df47_3de6_af28); // ln2/64 − LN2_64_HI
+    const INV_LN2: f64 = std::f64::consts::LOG2_E;
+    const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000); // fdlibm ln2HI
+    const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76); // fdlibm ln2LO
     const SHIFTER: f64 = 6_755_399_441_055_744.0; // 1.5 · 2^52: rounds to integer
+    // 1/k!, k = 0..=13, correctly rounded.
+    const C: [f64; 14] = [
+        1.0,
+        1.0,
+        0.5,
+        1.0 / 6.0,
+        1.0 / 24.0,
+        1.0 / 120.0,
+        1.0 / 720.0,
+        1.0 / 5040.0,
+        1.0 / 40320.0,
+        1.0 / 362_880.0,
+        1.0 / 3_628_800.0,
+        1.0 / 39_916_800.0,
+        1.0 / 479_001_600.0,
+        1.0 / 6_227_020_800.0,
+    ];
     let xc = x.max(-708.0);
-    let t = xc * INV_LN2_64 + SHIFTER;
+    let t = xc * INV_LN2 + SHIFTER;
     let n = t - SHIFTER;
-    let r = (xc - n * LN2_64_HI) - n * LN2_64_LO;
-    let p = 1.0 + r * (1.0 + r * (0.5 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0)))));
-    // n ∈ [-65366, 0]: the low bits of t hold n in two's complement.
+    let r = (xc - n * LN2_HI) - n * LN2_LO;
+    let mut p = C[13];
+    for c in C[..13].iter().rev() {
+        // Fused multiply-add: one instruction on AVX2 + FMA, and an exactly rounded result
+        // (the same bits) on any CPU.
+        p = p.mul_add(r, *c);
+    }
+    // n ∈ [−1021, 0]: the low bits of t hold n in two's complement, and n + 1023 ≥ 2 is the
+    // biased exponent of 2^n.
     let ni = (t.to_bits() as i64).wrapping_sub(SHIFTER.to_bits() as i64);
-    let table = f64::from_bits(EXP2_TABLE_BITS[(ni & 63) as usize]);
-    let scale = f64::from_bits((((ni >> 6) + 1023) as u64) << 52);
-    let y = p * table * scale;
+    let scale = f64::from_bits(((ni + 1023) as u64) << 52);
+    let y = p * scale;
     if x < -708.0 { 0.0 } else { y }
 }
 
@@ -282,7 +238,7 @@ mod tests {
             worst = worst.max(((got - want) / want).abs());
             x -= 0.013_7;
         }
-        assert!(worst < 4.0 * f64::EPSILON, "worst relative error {worst:e}");
+        assert!(worst < 2.0 * f64::EPSILON, "worst relative error {worst:e}");
         assert_eq!(exp_nonpos(0.0), 1.0);
         assert_eq!(exp_nonpos(-800.0), 0.0);
         assert_eq!(exp_nonpos(f64::NEG_INFINITY), 0.0);
