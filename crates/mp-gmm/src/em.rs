@@ -778,18 +778,6 @@ fn dist2(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
 }
 
-/// Index of the nearest centre (first on ties) and its squared distance.
-fn nearest(x: &[f64], centres: &[f64], d: usize) -> (usize, f64) {
-    let mut best = (0, f64::INFINITY);
-    for (c, m) in centres.chunks_exact(d).enumerate() {
-        let v = dist2(x, m);
-        if v < best.1 {
-            best = (c, v);
-        }
-    }
-    best
-}
-
 /// k-means++ seeding then up to `iters` Lloyd iterations; returns the final labels.
 fn kmeans_labels(
     rows: &[f64],
@@ -830,20 +818,17 @@ fn kmeans_labels(
     }
     let mut labels = vec![usize::MAX; n];
     for it in 0..=iters {
-        let parts = kernel::map_chunks(rows, d, parallel, |_, first, chunk| {
+        let parts = kernel::map_chunks(rows, d, parallel, |sc, first, chunk| {
             let mut sums = vec![0.0; k * d];
             let mut counts = vec![0usize; k];
-            let lab: Vec<usize> = chunk
-                .chunks_exact(d)
-                .map(|x| {
-                    let c = nearest(x, &centres, d).0;
-                    counts[c] += 1;
-                    for a in 0..d {
-                        sums[c * d + a] += x[a];
-                    }
-                    c
-                })
-                .collect();
+            let mut lab = vec![0usize; chunk.len() / d];
+            kernel::nearest_centres(kernel::Simd::Auto, &centres, d, chunk, &mut lab, sc);
+            for (x, &c) in chunk.chunks_exact(d).zip(&lab) {
+                counts[c] += 1;
+                for a in 0..d {
+                    sums[c * d + a] += x[a];
+                }
+            }
             (first, lab, sums, counts)
         });
         let mut changed = false;

@@ -598,6 +598,121 @@ fn chunk_pass_dispatch(
     }
 }
 
+/// The nearest centre of every sample of one chunk, for k-means (internal to [`nearest_centres`]).
+struct NearestOp<'a> {
+    centres: &'a [f64],
+    d: usize,
+    rows: &'a [f64],
+    labels: &'a mut [usize],
+    sc: &'a mut Scratch,
+}
+
+impl pulp::WithSimd for NearestOp<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        self.run();
+    }
+}
+
+impl NearestOp<'_> {
+    #[inline(always)]
+    fn run(self) {
+        match self.d {
+            1 => self.run_d::<1>(),
+            2 => self.run_d::<2>(),
+            3 => self.run_d::<3>(),
+            4 => self.run_d::<4>(),
+            _ => self.run_d::<0>(),
+        }
+    }
+
+    /// Column-wise over the chunk, centre after centre: `v = Σ_a (x_a − m_a)²` summed in
+    /// coordinate order, kept if strictly smaller (so the first centre wins ties), exactly as a
+    /// row-by-row scan.
+    #[inline(always)]
+    fn run_d<const DC: usize>(self) {
+        let NearestOp {
+            centres,
+            d,
+            rows,
+            labels,
+            sc,
+        } = self;
+        let d = if DC > 0 { DC } else { d };
+        let nr = rows.len() / d;
+        let labels = &mut labels[..nr];
+        let xt = zeroed(&mut sc.xt, d * nr);
+        for (i, x) in rows.chunks_exact(d).enumerate() {
+            for a in 0..d {
+                xt[a * nr + i] = x[a];
+            }
+        }
+        let xt = &*xt;
+        let best = zeroed(&mut sc.mx, nr);
+        best.fill(f64::INFINITY);
+        labels.fill(0);
+        for (c, m) in centres.chunks_exact(d).enumerate() {
+            if DC > 0 {
+                let cols: [&[f64]; DC] = std::array::from_fn(|a| &xt[a * nr..(a + 1) * nr]);
+                let m: [f64; DC] = std::array::from_fn(|a| m[a]);
+                for (i, (b, l)) in best.iter_mut().zip(labels.iter_mut()).enumerate() {
+                    let t = cols[0][i] - m[0];
+                    let mut v = t * t;
+                    for a in 1..DC {
+                        let t = cols[a][i] - m[a];
+                        v += t * t;
+                    }
+                    if v < *b {
+                        *b = v;
+                        *l = c;
+                    }
+                }
+            } else {
+                let dist = zeroed(&mut sc.s, nr);
+                for (a, ma) in m.iter().enumerate() {
+                    for (v, x) in dist.iter_mut().zip(&xt[a * nr..(a + 1) * nr]) {
+                        let t = x - ma;
+                        *v += t * t;
+                    }
+                }
+                for ((b, l), v) in best.iter_mut().zip(labels.iter_mut()).zip(&*dist) {
+                    if *v < *b {
+                        *b = *v;
+                        *l = c;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// For every sample (row) of `rows`, the index of the nearest of the `centres` (`K×D`
+/// row-major) in squared Euclidean distance, the first on ties, into `labels`
+/// (`labels.len() ≥ rows.len() / d`). Vectorised like the E-step (run-time AVX2 dispatch);
+/// the distances are summed in coordinate order, so the labels do not depend on the path.
+pub(crate) fn nearest_centres(
+    simd: Simd,
+    centres: &[f64],
+    d: usize,
+    rows: &[f64],
+    labels: &mut [usize],
+    sc: &mut Scratch,
+) {
+    let op = NearestOp {
+        centres,
+        d,
+        rows,
+        labels,
+        sc,
+    };
+    match simd {
+        Simd::Auto => pulp::Arch::new().dispatch(op),
+        Simd::Scalar => op.run(),
+    }
+}
+
 /// Runs `f(scratch, first_row, chunk)` on fixed chunks of [`CHUNK_ROWS`] samples, on rayon
 /// if `parallel` (one [`Scratch`] per rayon job), and returns the results in chunk order.
 pub(crate) fn map_chunks<T, F>(rows: &[f64], d: usize, parallel: bool, f: F) -> Vec<T>

@@ -179,3 +179,39 @@ fn parallel_and_serial_passes_are_bit_identical() {
     assert_eq!(serial.ll.to_bits(), parallel.ll.to_bits());
     assert_stats_close(&serial, &parallel, 0.0, "serial vs parallel");
 }
+
+#[test]
+fn nearest_centres_match_a_row_by_row_scan() {
+    let mut rng = ChaCha8Rng::seed_from_u64(41);
+    for d in DIMS {
+        for k in KS {
+            let mut centres = random_rows(k, d, 2.0, &mut rng);
+            if k > 1 {
+                // A duplicate centre: the first of the two must win every tie.
+                let first: Vec<f64> = centres[..d].to_vec();
+                centres[(k - 1) * d..].copy_from_slice(&first);
+            }
+            for n in NS {
+                let rows = random_rows(n, d, 3.0, &mut rng);
+                let want: Vec<usize> = rows
+                    .chunks_exact(d)
+                    .map(|x| {
+                        let mut best = (0, f64::INFINITY);
+                        for (c, m) in centres.chunks_exact(d).enumerate() {
+                            let v: f64 = x.iter().zip(m).map(|(a, b)| (a - b) * (a - b)).sum();
+                            if v < best.1 {
+                                best = (c, v);
+                            }
+                        }
+                        best.0
+                    })
+                    .collect();
+                for simd in [Simd::Auto, Simd::Scalar] {
+                    let mut got = vec![usize::MAX; n];
+                    nearest_centres(simd, &centres, d, &rows, &mut got, &mut Scratch::default());
+                    assert_eq!(got, want, "d={d} k={k} n={n} {simd:?}");
+                }
+            }
+        }
+    }
+}
