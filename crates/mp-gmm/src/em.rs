@@ -778,6 +778,32 @@ fn dist2(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
 }
 
+/// `d2_i = min(d2_i, |x_i − c|²)` over the rows, with fixed-size loops for `D ≤ 4` (the same
+/// sums in the same order as [`dist2`]).
+fn min_dist2(rows: &[f64], d: usize, c: &[f64], d2: &mut [f64]) {
+    fn fixed<const D: usize>(rows: &[f64], c: &[f64], d2: &mut [f64]) {
+        let c: [f64; D] = std::array::from_fn(|a| c[a]);
+        for (x, v) in rows.chunks_exact(D).zip(d2.iter_mut()) {
+            let mut s = (x[0] - c[0]) * (x[0] - c[0]);
+            for a in 1..D {
+                s += (x[a] - c[a]) * (x[a] - c[a]);
+            }
+            *v = v.min(s);
+        }
+    }
+    match d {
+        1 => fixed::<1>(rows, c, d2),
+        2 => fixed::<2>(rows, c, d2),
+        3 => fixed::<3>(rows, c, d2),
+        4 => fixed::<4>(rows, c, d2),
+        _ => {
+            for (x, v) in rows.chunks_exact(d).zip(d2.iter_mut()) {
+                *v = v.min(dist2(x, c));
+            }
+        }
+    }
+}
+
 /// k-means++ seeding then up to `iters` Lloyd iterations; returns the final labels.
 fn kmeans_labels(
     rows: &[f64],
@@ -792,7 +818,8 @@ fn kmeans_labels(
     let mut centres = Vec::with_capacity(k * d);
     let first = rng.random_range(0..n);
     centres.extend_from_slice(row(first));
-    let mut d2: Vec<f64> = (0..n).map(|i| dist2(row(i), row(first))).collect();
+    let mut d2 = vec![f64::INFINITY; n];
+    min_dist2(rows, d, row(first), &mut d2);
     for _ in 1..k {
         let total: f64 = d2.iter().sum();
         let pick = if total > 0.0 {
@@ -811,9 +838,7 @@ fn kmeans_labels(
             rng.random_range(0..n)
         };
         let c = row(pick).to_vec();
-        for (i, v) in d2.iter_mut().enumerate() {
-            *v = v.min(dist2(row(i), &c));
-        }
+        min_dist2(rows, d, &c, &mut d2);
         centres.extend_from_slice(&c);
     }
     let mut labels = vec![usize::MAX; n];

@@ -205,14 +205,34 @@ pub fn read_table(path: impl AsRef<Path>, npy_columns: Option<&[String]>) -> Res
 /// [`MpfuseError::Io`], [`MpfuseError::Columns`] (no header, empty or duplicate names),
 /// [`MpfuseError::Csv`] (unequal row lengths, non-numeric field), [`MpfuseError::NonFinite`],
 /// [`MpfuseError::Empty`].
+///
+/// Speed: the file is read into memory and the header parsed by the `csv` crate; the data rows
+/// then go through a byte-level reader (split on `\n`, fields on `,`, ASCII whitespace
+/// trimmed, `f64::from_str`), several times faster than a `csv` record loop. Any row it does
+/// not accept as plain (a quote, a lone `\r`, a wrong field count, a field that is not a
+/// finite number, …) makes the whole file go through the `csv` crate instead, so the errors,
+/// their lines and the accepted syntax are exactly those of the `csv` reader.
 pub fn read_csv(path: impl AsRef<Path>) -> Result<Table> {
+    use std::io::Read;
     let path = path.as_ref();
-    let file = std::fs::File::open(path).map_err(|e| MpfuseError::io(path, e))?;
+    let mut file = std::fs::File::open(path).map_err(|e| MpfuseError::io(path, e))?;
+    let mut bytes = Vec::new();
+    if file.read_to_end(&mut bytes).is_err() {
+        // Let the csv reader meet (and report) the same read error.
+        let file = std::fs::File::open(path).map_err(|e| MpfuseError::io(path, e))?;
+        return read_csv_from(path, file, None);
+    }
+    read_csv_from(path, &bytes[..], Some(&bytes))
+}
+
+/// The `csv`-crate reader over `source`; with `fast = Some(bytes)` (the same bytes as
+/// `source`), the data rows are first tried with [`parse_plain_rows`].
+fn read_csv_from(path: &Path, source: impl std::io::Read, fast: Option<&[u8]>) -> Result<Table> {
     let mut reader = csv::ReaderBuilder::new()
         .has_headers(true)
         .trim(csv::Trim::All)
         .comment(Some(b'#'))
-        .from_reader(file);
+        .from_reader(source);
     let csv_err = |e: csv::Error| match e.kind() {
         csv::ErrorKind::Io(_) => MpfuseError::Csv {
             path: path.to_path_buf(),
@@ -263,6 +283,19 @@ pub fn read_csv(path: impl AsRef<Path>) -> Result<Table> {
             });
         }
     }
+    if let Some(bytes) = fast {
+        let start = usize::try_from(reader.position().byte()).unwrap_or(usize::MAX);
+        if let Some(data) = bytes
+            .get(start..)
+            .and_then(|body| parse_plain_rows(body, columns.len()))
+        {
+            return Ok(Table {
+                path: path.to_path_buf(),
+                columns,
+                data,
+            });
+        }
+    }
     let mut data = Vec::new();
     for record in reader.records() {
         let record = record.map_err(csv_err)?;
@@ -294,6 +327,68 @@ pub fn read_csv(path: impl AsRef<Path>) -> Result<Table> {
         columns,
         data,
     })
+}
+
+/// The data rows of a CSV body (after the header) when every line is plain: empty lines and
+/// lines starting with `#` skipped (as the `csv` reader does), otherwise exactly `n_cols`
+/// comma-separated fields of finite numbers with optional ASCII whitespace, ended by `\n` or
+/// `\r\n` (no other `\r`), no quotes. `None` as soon as anything else appears, or if there
+/// are no rows (the caller then lets the `csv` reader parse, or reject, the file).
+fn parse_plain_rows(body: &[u8], n_cols: usize) -> Option<Vec<f64>> {
+    if n_cols == 0 {
+        return None;
+    }
+    // One UTF-8 check for the whole body; the field boundaries below are ASCII bytes, hence
+    // character boundaries.
+    let text = std::str::from_utf8(body).ok()?;
+    let bytes = text.as_bytes();
+    let len = bytes.len();
+    let field = |start: usize, end: usize| -> Option<f64> {
+        let value: f64 = text.get(start..end)?.trim_ascii().parse().ok()?;
+        value.is_finite().then_some(value)
+    };
+    let mut data = Vec::with_capacity(len / (8 * n_cols) * n_cols + n_cols);
+    let mut pos = 0;
+    while pos < len {
+        // A line from `pos`: `\n`, or `\r\n`, or a `\r` at the end of the file ends it.
+        let comment = bytes[pos] == b'#';
+        let mut start = pos;
+        let mut fields = 0;
+        let mut i = pos;
+        let end = loop {
+            if i == len {
+                break len;
+            }
+            match bytes[i] {
+                b'\n' => break i,
+                b'\r' if i + 1 == len || bytes[i + 1] == b'\n' => break i,
+                // A lone `\r` ends a record for the csv reader; quotes are its business.
+                b'\r' | b'"' => return None,
+                b',' if !comment => {
+                    fields += 1;
+                    if fields >= n_cols {
+                        return None;
+                    }
+                    data.push(field(start, i)?);
+                    start = i + 1;
+                }
+                _ => {}
+            }
+            i += 1;
+        };
+        if !comment && end > pos {
+            if fields + 1 != n_cols {
+                return None;
+            }
+            data.push(field(start, end)?);
+        }
+        // Past the terminator (`\r\n` is one).
+        pos = end + 1;
+        if end < len && bytes[end] == b'\r' {
+            pos += 1;
+        }
+    }
+    if data.is_empty() { None } else { Some(data) }
 }
 
 /// Default column names for an `.npy` array of `d` columns: `t,x,y[,z]` for 2 ≤ d ≤ 4, then

@@ -205,3 +205,118 @@ fn orientation_columns_are_checked_normalised_and_made_continuous() {
         .unwrap();
     assert_eq!(o.quats, vec![[0.0, 0.0, 0.0, 1.0]]);
 }
+
+/// The byte-level reader must give exactly what the csv reader gives: the same table, or the
+/// same error (variant, line and message), for plain files and for every kind of oddity.
+#[test]
+fn fast_csv_path_equals_the_csv_crate_reader() {
+    let cases: &[&str] = &[
+        "t,x,y\n0,1,2\n0.5,1.5,2.5\n",
+        "t,x,y\r\n0,1,2\r\n0.5,1.5,2.5\r\n",
+        "t,x,y\n0,1,2\n0.5,1.5,2.5",
+        "# comment\nt , x ,y\n 0 , 1,2 \n\n# mid comment\n\n1e-3,-2E+5,+7\n",
+        "t,x\n1,2\n\n\n3,4\n\n",
+        "t,x\n1,2\r\r\n3,4\n",
+        "t,x\n1,\r5\n",
+        "t,x\n1,2\r3,4\n",
+        "#c\r1,2\nt,x\n1,2\n",
+        "t,x\n#c\r1,2\n3,4\n",
+        "t,x\n\"1\",2\n",
+        "\"t\",\"x\"\n1,2\n",
+        "t,x\n1,2,\n",
+        "t,x,y\n1,2,\n",
+        "t,x\n1\n",
+        "t,x\n1,2,3\n",
+        "t,x\n1,nan\n",
+        "t,x\n1,inf\n",
+        "t,x\n1,1e400\n",
+        "t,x\n1,abc\n",
+        "t,x\n1,0x10\n",
+        "t,x\n 1 ,\t2\t\n",
+        "t,x\n1,\u{b}2\n",
+        "t,x\n1,\u{a0}2\n",
+        "t,x\n  \n1,2\n",
+        "t\n  \n1\n",
+        "t,x\n",
+        "t,x",
+        "",
+        "\u{feff}t,x\n1,2\n",
+        "1,2\n3,4\n",
+        "t,t\n1,2\n",
+        "t,,x\n1,2,3\n",
+        "t;x\n1;2\n",
+    ];
+    let dir = Dir::new("fast");
+    for (i, text) in cases.iter().enumerate() {
+        let p = dir.write(&format!("c{i}.csv"), text);
+        let bytes = text.as_bytes();
+        let fast = read_csv_from(&p, bytes, Some(bytes));
+        let slow = read_csv_from(&p, bytes, None);
+        match (&fast, &slow) {
+            (Ok(a), Ok(b)) => assert_eq!(a, b, "case {i}: {text:?}"),
+            (Err(a), Err(b)) => {
+                assert_eq!(format!("{a:?}"), format!("{b:?}"), "case {i}: {text:?}")
+            }
+            _ => panic!("case {i} {text:?}: fast {fast:?} vs csv {slow:?}"),
+        }
+        // And the public entry point agrees with both.
+        let public = read_csv(&p);
+        assert_eq!(
+            format!("{public:?}"),
+            format!("{slow:?}"),
+            "case {i}: {text:?}"
+        );
+    }
+    // Non-UTF-8 bytes in a field.
+    let p = dir.0.join("bin.csv");
+    let bytes = b"t,x\n1,\xff\n";
+    std::fs::write(&p, bytes).unwrap();
+    let slow = format!("{:?}", read_csv_from(&p, &bytes[..], None));
+    assert_eq!(format!("{:?}", read_csv(&p)), slow);
+}
+
+#[test]
+fn fast_csv_path_reads_a_large_plain_file_exactly() {
+    // Values printed with 17 significant digits round-trip exactly.
+    let dir = Dir::new("large");
+    let mut text = String::from("a,b,c\n");
+    let mut want = Vec::new();
+    for i in 0..5000 {
+        let v = [
+            (i as f64 * 0.37).sin() * 1e3,
+            -(i as f64).sqrt() / 7.0,
+            1e-300 * i as f64,
+        ];
+        text.push_str(&format!("{:.17e},{:.17e},{:.17e}\n", v[0], v[1], v[2]));
+        want.extend_from_slice(&v);
+    }
+    let p = dir.write("big.csv", &text);
+    let t = read_csv(&p).unwrap();
+    assert_eq!(t.data, want);
+    let slow = read_csv_from(&p, text.as_bytes(), None).unwrap();
+    assert_eq!(t, slow);
+}
+
+#[test]
+fn plain_rows_take_the_fast_path() {
+    let body = b"0,1,2\n 0.5 ,1.5,\t2.5\r\n\n# note\n-1e-3,4,5";
+    assert_eq!(
+        parse_plain_rows(body, 3),
+        Some(vec![0.0, 1.0, 2.0, 0.5, 1.5, 2.5, -1e-3, 4.0, 5.0])
+    );
+    // Anything unusual goes to the csv reader.
+    for odd in [
+        &b"1,\"2\",3\n"[..],
+        b"1,2\n",
+        b"1,2,3\r4,5,6\n",
+        b"1,2,nan\n",
+        b"\n# c\n",
+    ] {
+        assert_eq!(
+            parse_plain_rows(odd, 3),
+            None,
+            "{:?}",
+            String::from_utf8_lossy(odd)
+        );
+    }
+}
