@@ -3,6 +3,13 @@
 //! `cargo bench -p mp-bench --bench gmm`. Ids encode the sizes (`em/k7-d3-n20000-t2`). "t1" runs
 //! the serial path (`parallel_threshold = usize::MAX`), "t2" rayon's global pool (2 threads on
 //! the 2-core CI machine); both compute bit-identical models. Sizes: `common/sizes.rs`.
+//!
+//! `estep/k7-d3-n200000-t1` (issue 23) times EM from a given start with `tol = 0`: 10
+//! fused E+M passes and the final log-likelihood pass over 200,000 × 3 samples, K = 7, one
+//! thread; the M-steps (K Cholesky factorisations of 3 × 3) are negligible. Before divan's
+//! table it prints the cost per pass in ns per sample-component beside a roofline: the
+//! kernel's operation count per sample-component at D = 3 divided by this core's measured
+//! AVX2 FMA rate (`estep/fma-peak`).
 #![allow(missing_docs)]
 
 #[path = "common/sizes.rs"]
@@ -98,6 +105,123 @@ mod em {
     #[divan::bench(args = em_cases(sizes::GMM_EM_N[2]), sample_count = 2, sample_size = 1)]
     fn n200000(bencher: Bencher, case: &EmCase) {
         run_em(bencher, case);
+    }
+}
+
+mod estep {
+    use super::*;
+    use std::time::Instant;
+
+    /// Vector operations per sample-component of the D = 3 E+M pass, counted from the kernel
+    /// (`mp-gmm/src/kernel.rs`): log-density 20 (3 sub, 3 mul + 3 sub for the forward
+    /// substitution, 3 mul by 1/L_aa, 3 mul + 3 add for the square, 2 for the constant), max 1,
+    /// exp 29 (13 of them FMAs), Σ exp 1, normalisation 1, M-step sums 22 (3 sub, 3 mul, 3 add
+    /// for Σ r v, 6 mul + 6 add for Σ r v vᵀ, 1 add for N_k).
+    pub const OPS_PER_SAMPLE_COMPONENT: f64 = 74.0;
+    /// The same in flops, an FMA counting 2.
+    pub const FLOPS_PER_SAMPLE_COMPONENT: f64 = 87.0;
+
+    /// `iters` rounds of 12 independent FMA chains on full vectors (AVX2 + FMA when the CPU
+    /// has them): returns a value so the work is not optimised away.
+    struct FmaLoop {
+        iters: usize,
+    }
+
+    impl pulp::WithSimd for FmaLoop {
+        type Output = (f64, usize);
+
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, simd: S) -> (f64, usize) {
+            let a = simd.splat_f64s(0.999_999_9);
+            let b = simd.splat_f64s(1e-9);
+            let mut acc = [simd.splat_f64s(1.0); 12];
+            for _ in 0..self.iters {
+                for v in acc.iter_mut() {
+                    *v = simd.mul_add_f64s(*v, a, b);
+                }
+            }
+            let mut s = simd.splat_f64s(0.0);
+            for v in acc {
+                s = simd.add_f64s(s, v);
+            }
+            (simd.reduce_sum_f64s(s), S::F64_LANES)
+        }
+    }
+
+    /// Measured peak of this core: FMA lane-operations per nanosecond (best of 5).
+    fn fma_ops_per_ns() -> f64 {
+        let iters = 20_000_000;
+        let mut best = f64::INFINITY;
+        let mut lanes = 1;
+        for _ in 0..5 {
+            let t = Instant::now();
+            let (v, l) = pulp::Arch::new().dispatch(FmaLoop { iters });
+            divan::black_box(v);
+            lanes = l;
+            best = best.min(t.elapsed().as_secs_f64());
+        }
+        (iters * 12 * lanes) as f64 / (best * 1e9)
+    }
+
+    /// The trajectory-like data of the EM benches and its true mixture as the start.
+    fn case() -> (Vec<f64>, GmmParams, usize) {
+        let (n, k, iters) = sizes::GMM_ESTEP;
+        let data = trajectory_data(n, k);
+        let comps: Vec<Gaussian> = (0..k)
+            .map(|c| {
+                let t = (c as f64 + 0.5) / k as f64;
+                Gaussian::new(
+                    dvector![t, (6.0 * t).sin(), (4.0 * t).cos()],
+                    dmatrix![0.01 / (k * k) as f64, 0.0, 0.0; 0.0, 0.02, 0.005; 0.0, 0.005, 0.03],
+                )
+                .expect("SPD")
+            })
+            .collect();
+        let start = Gmm::new(vec![1.0 / k as f64; k], comps).expect("valid mixture");
+        let rows: Vec<f64> = (0..n)
+            .flat_map(|i| (0..3).map(move |a| (i, a)))
+            .map(|(i, a)| data[(i, a)])
+            .collect();
+        let params = GmmParams::new(k)
+            .init(Init::Given(start))
+            .tol(0.0)
+            .max_iter(iters)
+            .parallel_threshold(usize::MAX);
+        (rows, params, iters + 1)
+    }
+
+    /// 10 EM iterations + the final likelihood pass, one thread; prints ns per
+    /// sample-component per pass beside the roofline.
+    #[divan::bench(name = "k7-d3-n200000-t1", sample_count = 10, sample_size = 1)]
+    fn k7_d3_n200000_t1(bencher: Bencher) {
+        let (rows, params, passes) = case();
+        let (n, k, _) = sizes::GMM_ESTEP;
+        let mut best = f64::INFINITY;
+        let mut ll = 0.0;
+        for _ in 0..3 {
+            let t = Instant::now();
+            let fit = params.fit_row_major(&rows, 3).expect("fit");
+            best = best.min(t.elapsed().as_secs_f64());
+            ll = fit.report().final_log_likelihood;
+        }
+        let ns = best * 1e9 / (passes * n * k) as f64;
+        let peak = fma_ops_per_ns();
+        let roof = OPS_PER_SAMPLE_COMPONENT / peak;
+        eprintln!(
+            "estep k7-d3-n200000-t1: {ns:.2} ns per sample-component per pass (best of 3, {passes} passes; final mean ll {ll:.15e}); roofline {roof:.2} ns = {OPS_PER_SAMPLE_COMPONENT} vector ops / {peak:.1} FMA lane-ops per ns measured on this core ({FLOPS_PER_SAMPLE_COMPONENT} flops / {:.1} GFLOP/s)",
+            2.0 * peak
+        );
+        bencher.bench(|| {
+            params
+                .fit_row_major(divan::black_box(&rows), 3)
+                .expect("fit")
+        });
+    }
+
+    /// The FMA loop of the roofline: 20 M rounds of 12 independent vector FMAs.
+    #[divan::bench(name = "fma-peak", sample_count = 5, sample_size = 1)]
+    fn fma_peak(bencher: Bencher) {
+        bencher.bench(|| pulp::Arch::new().dispatch(FmaLoop { iters: 20_000_000 }));
     }
 }
 

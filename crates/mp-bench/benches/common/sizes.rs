@@ -11,6 +11,8 @@ pub const GMM_EM_K: [usize; 2] = [3, 7];
 pub const GMM_EM_D: usize = 3;
 /// Fixed EM iteration count (run with `tol = 0`).
 pub const GMM_EM_ITERS: usize = 100;
+/// E-step bench (issue 23): N × D = 200,000 × 3, K = 7, this many EM iterations per sample.
+pub const GMM_ESTEP: (usize, usize, usize) = (200_000, 7, 10);
 /// Thread counts: 1 = serial path, 2 = rayon's global pool on this 2-core machine.
 pub const GMM_THREADS: [usize; 2] = [1, 2];
 /// GMR query times and components.
