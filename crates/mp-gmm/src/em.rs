@@ -552,28 +552,13 @@ impl EmState {
         let n = labels.len();
         let mut counts = vec![0usize; k];
         let mut means = vec![0.0; k * d];
-        for (x, &l) in rows.chunks_exact(d).zip(labels) {
-            counts[l] += 1;
-            for a in 0..d {
-                means[l * d + a] += x[a];
-            }
-        }
-        for c in 0..k {
-            if counts[c] > 0 {
-                for a in 0..d {
-                    means[c * d + a] /= counts[c] as f64;
-                }
-            }
-        }
         self.covs.fill(0.0);
-        for (x, &l) in rows.chunks_exact(d).zip(labels) {
-            let cov = &mut self.covs[l * d * d..(l + 1) * d * d];
-            for a in 0..d {
-                let da = x[a] - means[l * d + a];
-                for b in a..d {
-                    cov[a * d + b] += da * (x[b] - means[l * d + b]);
-                }
-            }
+        match d {
+            1 => label_moments::<1>(rows, labels, d, &mut counts, &mut means, &mut self.covs),
+            2 => label_moments::<2>(rows, labels, d, &mut counts, &mut means, &mut self.covs),
+            3 => label_moments::<3>(rows, labels, d, &mut counts, &mut means, &mut self.covs),
+            4 => label_moments::<4>(rows, labels, d, &mut counts, &mut means, &mut self.covs),
+            _ => label_moments::<0>(rows, labels, d, &mut counts, &mut means, &mut self.covs),
         }
         let mut mass = vec![0.0; k];
         for c in 0..k {
@@ -691,6 +676,43 @@ impl EmState {
             .collect();
         let sum: f64 = weights.iter().sum();
         Gmm::from_parts(weights.iter().map(|w| w / sum).collect(), comps)
+    }
+}
+
+/// Per-label counts, means and (upper-triangle) scatter sums `Σ (x − m)(x − m)ᵀ` of hard-labelled
+/// rows, in sample order; `DC > 0` fixes the dimension at compile time (`DC = 0`: any `d`).
+fn label_moments<const DC: usize>(
+    rows: &[f64],
+    labels: &[usize],
+    d: usize,
+    counts: &mut [usize],
+    means: &mut [f64],
+    covs: &mut [f64],
+) {
+    let d = if DC > 0 { DC } else { d };
+    for (x, &l) in rows.chunks_exact(d).zip(labels) {
+        counts[l] += 1;
+        let m = &mut means[l * d..(l + 1) * d];
+        for a in 0..d {
+            m[a] += x[a];
+        }
+    }
+    for (c, &count) in counts.iter().enumerate() {
+        if count > 0 {
+            for a in 0..d {
+                means[c * d + a] /= count as f64;
+            }
+        }
+    }
+    for (x, &l) in rows.chunks_exact(d).zip(labels) {
+        let cov = &mut covs[l * d * d..(l + 1) * d * d];
+        let m = &means[l * d..(l + 1) * d];
+        for a in 0..d {
+            let da = x[a] - m[a];
+            for b in a..d {
+                cov[a * d + b] += da * (x[b] - m[b]);
+            }
+        }
     }
 }
 
