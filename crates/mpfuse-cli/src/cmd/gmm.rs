@@ -21,11 +21,12 @@ pub fn fit(a: &GmmFitArgs, json: bool) -> CliResult<ExitCode> {
         InitArg::Kmeans => Init::KMeansPlusPlus,
         InitArg::Time => Init::TimeBins { dim: 0 },
     };
+    // The table is already row-major, the layout EM works in: no copy.
     let fit = GmmParams::new(a.components)
         .init(init)
         .seed(a.seed)
         .max_iter(a.max_iter)
-        .fit(&data)?;
+        .fit_row_major(&table.data, table.n_cols())?;
     let (mut gmm, report) = fit.into_parts();
     if matches!(a.init, InitArg::Time) {
         gmm.sort_components_by(0)?;
