@@ -552,28 +552,13 @@ impl EmState {
         let n = labels.len();
         let mut counts = vec![0usize; k];
         let mut means = vec![0.0; k * d];
-        for (x, &l) in rows.chunks_exact(d).zip(labels) {
-            counts[l] += 1;
-            for a in 0..d {
-                means[l * d + a] += x[a];
-            }
-        }
-        for c in 0..k {
-            if counts[c] > 0 {
-                for a in 0..d {
-                    means[c * d + a] /= counts[c] as f64;
-                }
-            }
-        }
         self.covs.fill(0.0);
-        for (x, &l) in rows.chunks_exact(d).zip(labels) {
-            let cov = &mut self.covs[l * d * d..(l + 1) * d * d];
-            for a in 0..d {
-                let da = x[a] - means[l * d + a];
-                for b in a..d {
-                    cov[a * d + b] += da * (x[b] - means[l * d + b]);
-                }
-            }
+        match d {
+            1 => label_moments::<1>(rows, labels, d, &mut counts, &mut means, &mut self.covs),
+            2 => label_moments::<2>(rows, labels, d, &mut counts, &mut means, &mut self.covs),
+            3 => label_moments::<3>(rows, labels, d, &mut counts, &mut means, &mut self.covs),
+            4 => label_moments::<4>(rows, labels, d, &mut counts, &mut means, &mut self.covs),
+            _ => label_moments::<0>(rows, labels, d, &mut counts, &mut means, &mut self.covs),
         }
         let mut mass = vec![0.0; k];
         for c in 0..k {
@@ -694,6 +679,43 @@ impl EmState {
     }
 }
 
+/// Per-label counts, means and (upper-triangle) scatter sums `Σ (x − m)(x − m)ᵀ` of hard-labelled
+/// rows, in sample order; `DC > 0` fixes the dimension at compile time (`DC = 0`: any `d`).
+fn label_moments<const DC: usize>(
+    rows: &[f64],
+    labels: &[usize],
+    d: usize,
+    counts: &mut [usize],
+    means: &mut [f64],
+    covs: &mut [f64],
+) {
+    let d = if DC > 0 { DC } else { d };
+    for (x, &l) in rows.chunks_exact(d).zip(labels) {
+        counts[l] += 1;
+        let m = &mut means[l * d..(l + 1) * d];
+        for a in 0..d {
+            m[a] += x[a];
+        }
+    }
+    for (c, &count) in counts.iter().enumerate() {
+        if count > 0 {
+            for a in 0..d {
+                means[c * d + a] /= count as f64;
+            }
+        }
+    }
+    for (x, &l) in rows.chunks_exact(d).zip(labels) {
+        let cov = &mut covs[l * d * d..(l + 1) * d * d];
+        let m = &means[l * d..(l + 1) * d];
+        for a in 0..d {
+            let da = x[a] - m[a];
+            for b in a..d {
+                cov[a * d + b] += da * (x[b] - m[b]);
+            }
+        }
+    }
+}
+
 /// Cholesky of `cov` (row-major), adding the smallest jitter `tr(Σ)/D · 10^(−10+j)` that makes
 /// it SPD and recording it.
 pub(crate) fn factor_with_jitter(
@@ -778,16 +800,30 @@ fn dist2(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
 }
 
-/// Index of the nearest centre (first on ties) and its squared distance.
-fn nearest(x: &[f64], centres: &[f64], d: usize) -> (usize, f64) {
-    let mut best = (0, f64::INFINITY);
-    for (c, m) in centres.chunks_exact(d).enumerate() {
-        let v = dist2(x, m);
-        if v < best.1 {
-            best = (c, v);
+/// `d2_i = min(d2_i, |x_i − c|²)` over the rows, with fixed-size loops for `D ≤ 4` (the same
+/// sums in the same order as [`dist2`]).
+fn min_dist2(rows: &[f64], d: usize, c: &[f64], d2: &mut [f64]) {
+    fn fixed<const D: usize>(rows: &[f64], c: &[f64], d2: &mut [f64]) {
+        let c: [f64; D] = std::array::from_fn(|a| c[a]);
+        for (x, v) in rows.chunks_exact(D).zip(d2.iter_mut()) {
+            let mut s = (x[0] - c[0]) * (x[0] - c[0]);
+            for a in 1..D {
+                s += (x[a] - c[a]) * (x[a] - c[a]);
+            }
+            *v = v.min(s);
         }
     }
-    best
+    match d {
+        1 => fixed::<1>(rows, c, d2),
+        2 => fixed::<2>(rows, c, d2),
+        3 => fixed::<3>(rows, c, d2),
+        4 => fixed::<4>(rows, c, d2),
+        _ => {
+            for (x, v) in rows.chunks_exact(d).zip(d2.iter_mut()) {
+                *v = v.min(dist2(x, c));
+            }
+        }
+    }
 }
 
 /// k-means++ seeding then up to `iters` Lloyd iterations; returns the final labels.
@@ -804,7 +840,8 @@ fn kmeans_labels(
     let mut centres = Vec::with_capacity(k * d);
     let first = rng.random_range(0..n);
     centres.extend_from_slice(row(first));
-    let mut d2: Vec<f64> = (0..n).map(|i| dist2(row(i), row(first))).collect();
+    let mut d2 = vec![f64::INFINITY; n];
+    min_dist2(rows, d, row(first), &mut d2);
     for _ in 1..k {
         let total: f64 = d2.iter().sum();
         let pick = if total > 0.0 {
@@ -823,27 +860,22 @@ fn kmeans_labels(
             rng.random_range(0..n)
         };
         let c = row(pick).to_vec();
-        for (i, v) in d2.iter_mut().enumerate() {
-            *v = v.min(dist2(row(i), &c));
-        }
+        min_dist2(rows, d, &c, &mut d2);
         centres.extend_from_slice(&c);
     }
     let mut labels = vec![usize::MAX; n];
     for it in 0..=iters {
-        let parts = kernel::map_chunks(rows, d, parallel, |first, chunk| {
+        let parts = kernel::map_chunks(rows, d, parallel, |sc, first, chunk| {
             let mut sums = vec![0.0; k * d];
             let mut counts = vec![0usize; k];
-            let lab: Vec<usize> = chunk
-                .chunks_exact(d)
-                .map(|x| {
-                    let c = nearest(x, &centres, d).0;
-                    counts[c] += 1;
-                    for a in 0..d {
-                        sums[c * d + a] += x[a];
-                    }
-                    c
-                })
-                .collect();
+            let mut lab = vec![0usize; chunk.len() / d];
+            kernel::nearest_centres(kernel::Simd::Auto, &centres, d, chunk, &mut lab, sc);
+            for (x, &c) in chunk.chunks_exact(d).zip(&lab) {
+                counts[c] += 1;
+                for a in 0..d {
+                    sums[c * d + a] += x[a];
+                }
+            }
             (first, lab, sums, counts)
         });
         let mut changed = false;
