@@ -28,13 +28,14 @@ from sklearn.mixture import GaussianMixture as SkGmm
 import mpfuse
 
 
-def best_of(f, repeat: int) -> tuple[float, object]:
+def median_of(f, repeat: int) -> tuple[float, object]:
+    """The median wall time of ``repeat`` calls (RESULTS.md reports medians of >= 5 runs)."""
     times, out = [], None
     for _ in range(repeat):
         t0 = time.perf_counter()
         out = f()
         times.append(time.perf_counter() - t0)
-    return min(times), out
+    return statistics.median(times), out
 
 
 def gmm(k: int, repeat: int) -> dict:
@@ -50,13 +51,13 @@ def gmm(k: int, repeat: int) -> dict:
     w0, m0, c0 = start.weights_, start.means_, start.covariances_
     p0 = np.linalg.inv(c0)
     common = dict(reg_covar=1e-6, tol=1e-3, max_iter=100)
-    t_mp, mp = best_of(
+    t_mp, mp = median_of(
         lambda: mpfuse.GaussianMixture(
             k, weights_init=w0, means_init=m0, covariances_init=c0, **common
         ).fit(x),
         repeat,
     )
-    t_sk, sk = best_of(
+    t_sk, sk = median_of(
         lambda: SkGmm(
             k, covariance_type="full", weights_init=w0, means_init=m0, precisions_init=p0,
             **common,
@@ -77,12 +78,12 @@ def gp(n: int, repeat: int) -> dict:
     rng = np.random.default_rng(1)
     x = rng.uniform(-3, 3, (n, 2))
     y = np.sin(x[:, 0]) * np.cos(x[:, 1]) + rng.normal(0, 0.1, n)
-    t_mp, mp = best_of(
+    t_mp, mp = median_of(
         lambda: mpfuse.GaussianProcess("se", normalize=True, restarts=0).fit(x, y), repeat
     )
     h = mp.hyperparameters_
     kern = ConstantKernel(1.0, (1e-5, 1e5)) * RBF([1.0, 1.0], (1e-5, 1e5)) + WhiteKernel(0.1, (1e-5, 1e5))
-    t_sk, sk = best_of(
+    t_sk, sk = median_of(
         lambda: GaussianProcessRegressor(kern, alpha=0.0, normalize_y=True, n_restarts_optimizer=0,
                                          random_state=0).fit(x, y),
         repeat,
@@ -96,10 +97,17 @@ def gp(n: int, repeat: int) -> dict:
 
 
 if __name__ == "__main__":
-    repeat = int(sys.argv[1]) if len(sys.argv) > 1 else 3
+    # compare_sklearn.py [REPEAT] [--gmm K ...] [--no-gp]: medians of REPEAT (default 5) runs.
+    args = sys.argv[1:]
+    repeat = int(args.pop(0)) if args and args[0].isdigit() else 5
+    ks = [4, 8]
+    if "--gmm" in args:
+        i = args.index("--gmm")
+        ks = [int(a) for a in args[i + 1:] if a.isdigit()]
     with threadpoolctl.threadpool_limits(1):
         print("threadpools:", json.dumps(threadpoolctl.threadpool_info()))
-        for k in (4, 8):
+        for k in ks:
             print(json.dumps(gmm(k, repeat)))
-        for n in (256, 1024):
-            print(json.dumps(gp(n, repeat)))
+        if "--no-gp" not in args:
+            for n in (256, 1024):
+                print(json.dumps(gp(n, repeat)))

@@ -1,8 +1,8 @@
 """Whole-process EM comparison data and the scikit-learn side (issue 23), outside CI.
 
-    python3 scripts/em_csv.py gen /tmp/em200k.csv          # 200,000 x 3 samples, header x0,x1,x2
+    python3 crates/mpfuse-py/bench/em_csv.py gen /tmp/em200k.csv          # 200,000 x 3 samples, header x0,x1,x2
     RAYON_NUM_THREADS=1 OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 \
-      /tmp/skem/bin/python scripts/em_csv.py sklearn /tmp/em200k.csv 7
+      /tmp/skem/bin/python crates/mpfuse-py/bench/em_csv.py sklearn /tmp/em200k.csv 7
 
 `gen` needs only numpy; `sklearn` reads the CSV with numpy.loadtxt and fits scikit-learn's
 GaussianMixture (K components, full covariances, its defaults: k-means init, reg_covar 1e-6,
