@@ -727,7 +727,8 @@ pub fn coefficients_svg(path: impl AsRef<Path>, points: &[CoefficientPoint]) -> 
 mod prediction;
 
 pub use prediction::{
-    CurvePlot, DemoGroup, ExpertCurve, FramePlot, PredictionPlot, prediction_string, prediction_svg,
+    CurvePlot, DemoGroup, ExpertCurve, FramePlot, PredictionPlot, TOOL_FRAMES, prediction_string,
+    prediction_svg,
 };
 
 #[cfg(test)]
