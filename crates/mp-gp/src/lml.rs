@@ -386,14 +386,12 @@ impl Workspace {
                 }
             }
         }
-        let sf2 = hyp.signal_variance;
-        grad[0] = sf2 * (g_sf + 0.5 * trace_w);
-        grad[1..=d].iter_mut().for_each(|g| *g *= sf2);
-        grad[d + 1] = 0.5 * hyp.noise_variance * trace_w;
-        if basis {
-            grad[d + 2] = hyp.bias_variance * (w_lower + 0.5 * trace_w);
-            grad[d + 3] = hyp.slope_variance * (wxx_lower + 0.5 * wxx_diag);
-        }
+        finish_gradient(
+            grad,
+            hyp,
+            basis,
+            [g_sf, trace_w, w_lower, wxx_lower, wxx_diag],
+        );
     }
 
     /// The large path of the gradient (the same quantities as [`Workspace::gradient_n`]): after
@@ -466,15 +464,7 @@ impl Workspace {
                 *g += v;
             }
         }
-        let [g_sf, trace_w, w_lower, wxx_lower, wxx_diag] = sums;
-        let sf2 = hyp.signal_variance;
-        grad[0] = sf2 * (g_sf + 0.5 * trace_w);
-        grad[1..=d].iter_mut().for_each(|g| *g *= sf2);
-        grad[d + 1] = 0.5 * hyp.noise_variance * trace_w;
-        if basis {
-            grad[d + 2] = hyp.bias_variance * (w_lower + 0.5 * trace_w);
-            grad[d + 3] = hyp.slope_variance * (wxx_lower + 0.5 * wxx_diag);
-        }
+        finish_gradient(grad, hyp, basis, sums);
     }
 
     /// Lower triangle of K⁻¹ from the Cholesky factor in `self.l`.
@@ -806,4 +796,24 @@ pub fn log_marginal_likelihood_and_gradient(
             max_jitter: 0.0,
         })?;
     Ok((lml, grad))
+}
+
+/// Turns a gradient sweep's sums into the gradient (the small and the large path alike):
+/// `grad[1..=d]` holds the length-scale sums, `sums` = `[Σ W ∘ K, tr W, Σ_lower W,
+/// Σ_lower W ∘ X Xᵀ, Σ_diag W ∘ X Xᵀ]` (the last three for the linear basis only).
+fn finish_gradient(grad: &mut [f64], hyp: &Hyperparameters, basis: bool, sums: [f64; 5]) {
+    let [g_sf, trace_w, w_lower, wxx_lower, wxx_diag] = sums;
+    let d = if basis {
+        grad.len() - 4
+    } else {
+        grad.len() - 2
+    };
+    let sf2 = hyp.signal_variance;
+    grad[0] = sf2 * (g_sf + 0.5 * trace_w);
+    grad[1..=d].iter_mut().for_each(|g| *g *= sf2);
+    grad[d + 1] = 0.5 * hyp.noise_variance * trace_w;
+    if basis {
+        grad[d + 2] = hyp.bias_variance * (w_lower + 0.5 * trace_w);
+        grad[d + 3] = hyp.slope_variance * (wxx_lower + 0.5 * wxx_diag);
+    }
 }

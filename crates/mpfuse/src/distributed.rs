@@ -162,15 +162,6 @@ impl ShardTrainer {
         first: usize,
         shard: usize,
     ) -> Result<Self> {
-        if names.len() != datasets.len() {
-            return Err(MpfuseError::Invalid {
-                message: format!(
-                    "shard {shard}: {} dataset names for {} datasets",
-                    names.len(),
-                    datasets.len()
-                ),
-            });
-        }
         let sets: Vec<Dataset> = framework_datasets_masked(datasets, rigid);
         Self::from_datasets(params, names, sets, first, shard)
     }

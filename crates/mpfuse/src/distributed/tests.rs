@@ -142,6 +142,21 @@ fn arrays_in_shards_train_the_arrays_model() {
         ShardedModel::new(shards).unwrap().into_model().unwrap(),
         one
     );
+    // A name count that does not match the datasets is an input error naming the shard.
+    let e = ShardTrainer::new(
+        &params,
+        names[..1].to_vec(),
+        arrays[..2].to_vec(),
+        &rigid,
+        0,
+        3,
+    )
+    .unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("shard 3: 1 dataset names for 2 datasets"),
+        "{e}"
+    );
 }
 
 #[test]
