@@ -246,10 +246,15 @@ impl Fitter<'_> {
 
     /// The library-shared hyperparameters ([`HyperMode::Shared`], fitted on the seeded subset
     /// of [`LibraryParams::max_shared_fit_experts`] datasets), or `None` in per-expert mode.
+    ///
+    /// The last `residual_len` entries of Θ are the path residual's weights: with the pooled
+    /// prior they take the pooled hyperparameters as they are, without a fit of their own
+    /// (see [`GpSettings::pooled_prior_sd`](crate::GpSettings::pooled_prior_sd)).
     pub fn fit_shared(
         &self,
         xs: &[DMatrix<f64>],
         ys: &[DMatrix<f64>],
+        residual_len: usize,
     ) -> Result<Option<SharedHyper>> {
         let p = ys.first().map_or(0, DMatrix::ncols);
         let seed = self.params.seed;
@@ -269,9 +274,13 @@ impl Fitter<'_> {
             GpStructure::PerEntry => {
                 let pairs: Vec<_> = subset.iter().map(|&k| (&xs[k], &ys[k])).collect();
                 let pooled = self.pooled_prior(&pairs)?;
+                let first_residual = p.saturating_sub(residual_len);
                 let hyps = (0..p)
                     .into_par_iter()
                     .map(|e| {
+                        if let (true, Some((pooled, _))) = (e >= first_residual, &pooled) {
+                            return Ok(pooled.clone());
+                        }
                         let cols: Vec<DMatrix<f64>> =
                             subset.iter().map(|&k| column(&ys[k], e)).collect();
                         let pairs: Vec<_> = subset

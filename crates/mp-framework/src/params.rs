@@ -386,7 +386,10 @@ pub struct GpSettings {
     /// over a handful of demonstrations is flat in its hyperparameters and often peaks on a
     /// bound; 105 entries standardised to unit variance share one scale of noise and
     /// smoothness far better than each finds its own. The prior's weight is fixed while the
-    /// evidence grows with the data, so large libraries are held less.
+    /// evidence grows with the data, so large libraries are held less. The path residual's
+    /// weights ([`LibraryParams::path_residual`]) take the pooled hyperparameters as they are:
+    /// their own MAP fits changed no accuracy figure by more than 0.2 % and were most of the
+    /// training time (docs/results.md, issue 20, fourth round).
     pub pooled_prior_sd: f64,
 }
 
@@ -435,8 +438,9 @@ impl CommunicationParams {
     }
 }
 
-/// [`LibraryParams::path_residual`] of [`LibraryParams::new`].
-pub const DEFAULT_PATH_RESIDUAL: usize = 20;
+/// [`LibraryParams::path_residual`] of [`LibraryParams::new`]: 30, measured against 20, 25 and
+/// 40 on every scenario of the accuracy harness (docs/results.md, issue 20, fourth round).
+pub const DEFAULT_PATH_RESIDUAL: usize = 30;
 /// The largest [`LibraryParams::path_residual`] accepted: every RBF weight is a Θ entry with a
 /// GP of its own, so a larger count is a typo, not a model (and would exhaust memory).
 pub const MAX_PATH_RESIDUAL: usize = 200;

@@ -1050,9 +1050,14 @@ impl TrainPlan {
             ys.push(theta_matrix(&standardisation, &all[at..at + n]));
             at += n;
         }
+        // Θ is the mixture's entries, then the path residual's weights.
+        let residual_len = self.residual.as_ref().map_or(0, ResidualBasis::len);
+        let mixture_len = all.first().map_or(0, Vec::len).saturating_sub(residual_len);
         let trend = match p.trend {
             crate::params::Trend::None => None,
-            crate::params::Trend::LibraryLinear => LibraryTrend::fit(&xs, &ys),
+            crate::params::Trend::LibraryLinear => {
+                LibraryTrend::fit_selecting(&xs, &ys, mixture_len)
+            }
         };
         if let Some(t) = &trend {
             for (x, y) in xs.iter().zip(ys.iter_mut()) {
@@ -1074,7 +1079,7 @@ impl TrainPlan {
             params: p,
             bounds: &bounds,
         };
-        let shared = fitter.fit_shared(&xs, &ys)?;
+        let shared = fitter.fit_shared(&xs, &ys, residual_len)?;
         let prior_variance = if self.resolve_prior {
             Some(mean_signal(&fitter.fit_one(
                 shared.as_ref(),

@@ -1019,7 +1019,9 @@ fn competence_at_the_data_and_far_away() {
             assert_eq!(c.best_expert, Some(k));
             assert_eq!(c.nearest[0].dataset, k);
             assert!(c.nearest[0].distance < 1e-9 && c.nearest[0].distance_raw < 1e-9);
-            assert!(c.best_local_reduction > 0.9, "{c:?}");
+            // Not 1: the noise variance. The path residual's weights share the pooled one,
+            // fitted over every entry (0.87 here; 0.9 with their own fits).
+            assert!(c.best_local_reduction > 0.85, "{c:?}");
         }
     }
     let far = [40.0, 40.0, 1.0, 0.0];
@@ -1528,6 +1530,95 @@ fn phase_time_axis_learns_the_duration_and_changes_nothing_on_unit_time() {
         .trajectory
         .times;
     assert_eq!(tg[tg.len() - 1], lg.time_range().1);
+}
+
+/// The trend's ridge is chosen on the selected outputs (the mixture's entries) and applied to
+/// all: many outputs the task does not predict (the path residual's weights) would otherwise
+/// outvote a few that it does and shrink their trend.
+#[test]
+fn the_trend_ridge_is_chosen_on_the_selected_outputs() {
+    use crate::trend::LibraryTrend;
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let xs: Vec<DMatrix<f64>> = (0..4)
+        .map(|_| DMatrix::from_fn(4, 2, |_, _| rng.random_range(-1.0..1.0)))
+        .collect();
+    // Two outputs with a noisy linear trend, then 60 of noise alone.
+    let ys: Vec<DMatrix<f64>> = xs
+        .iter()
+        .map(|x| {
+            DMatrix::from_fn(x.nrows(), 62, |i, e| {
+                let noise = rng.random_range(-1.0..1.0);
+                match e {
+                    0 => x[(i, 0)] - 0.5 * x[(i, 1)] + 0.3 * noise,
+                    1 => 0.8 * x[(i, 1)] + 0.3 * noise,
+                    _ => noise,
+                }
+            })
+        })
+        .collect();
+    let signal: Vec<DMatrix<f64>> = ys.iter().map(|y| y.columns(0, 2).into_owned()).collect();
+    let alone = LibraryTrend::fit(&xs, &signal).expect("16 demos");
+    let selected = LibraryTrend::fit_selecting(&xs, &ys, 2).expect("16 demos");
+    let all = LibraryTrend::fit(&xs, &ys).expect("16 demos");
+    assert!(alone.ridge.is_some_and(|r| r <= 1.0), "{alone:?}");
+    assert_eq!(selected.ridge, alone.ridge);
+    assert!((selected.loo_mse - alone.loo_mse).abs() < 1e-12);
+    assert_eq!(selected.coef.shape(), (3, 62));
+    let diff = (selected.coef.columns(0, 2) - &alone.coef).amax();
+    assert!(
+        diff < 1e-12,
+        "the selected outputs' trend is theirs alone: {diff}"
+    );
+    // Averaged over all 62 the noise chooses a larger ridge (or none) for the two as well.
+    assert!(
+        all.ridge.is_none_or(|r| r > alone.ridge.unwrap()),
+        "{:?} vs {:?}",
+        all.ridge,
+        alone.ridge
+    );
+    // Selecting every output is the plain fit.
+    assert_eq!(LibraryTrend::fit_selecting(&xs, &ys, 62), Some(all.clone()));
+    assert_eq!(LibraryTrend::fit_selecting(&xs, &ys, 1000), Some(all));
+    assert!(LibraryTrend::fit_selecting(&xs, &ys, 0).is_none());
+}
+
+/// With the pooled prior, the path residual's weights take the pooled hyperparameters (one set
+/// for all of them, no fit of their own); the mixture's entries keep their MAP fits. Without the
+/// pooled prior every entry fits its own.
+#[test]
+fn the_path_residual_takes_the_pooled_hyperparameters() {
+    let sets = frame_library(4);
+    let mut p = LibraryParams::new(2);
+    p.task_frame = Some(planar_map());
+    p.path_residual = 6;
+    let lib = Library::train(&p, &sets).unwrap();
+    let n_res = lib.residual().map_or(0, |r| r.len());
+    assert_eq!(n_res, 12);
+    let first = lib.mixture_len();
+    let hyps = lib.experts()[0].hyperparameters();
+    assert_eq!(hyps.len(), first + n_res);
+    for h in &hyps[first + 1..] {
+        assert_eq!(*h, hyps[first], "one set for every residual weight");
+    }
+    for e in lib.experts() {
+        assert_eq!(
+            e.hyperparameters()[first],
+            hyps[first],
+            "and for every expert"
+        );
+    }
+    assert!(
+        hyps[..first].iter().any(|h| *h != hyps[first]),
+        "the mixture's entries are fitted"
+    );
+    let mut own = p.clone();
+    own.gp.pooled_prior_sd = 0.0;
+    let lib = Library::train(&own, &sets).unwrap();
+    let hyps = lib.experts()[0].hyperparameters();
+    assert!(
+        hyps[first + 1..].iter().any(|h| *h != hyps[first]),
+        "without the pool each weight fits its own"
+    );
 }
 
 /// A demonstration with more bends than `K` components can draw: the path residual's weights

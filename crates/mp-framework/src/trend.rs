@@ -39,8 +39,8 @@ pub struct LibraryTrend {
     /// The ridge that leave-one-out chose; `None`: no trend (the intercept alone, an infinite
     /// ridge), also when there were too few demonstrations to choose.
     pub ridge: Option<f64>,
-    /// Leave-one-out mean squared error (standardised units, per entry) at that ridge (0 when
-    /// nothing was chosen).
+    /// Leave-one-out mean squared error (standardised units, per entry of those the ridge was
+    /// chosen on) at that ridge (0 when nothing was chosen).
     pub loo_mse: f64,
     /// The same without a trend (intercept only), for comparison (0 when nothing was chosen).
     pub loo_mse_flat: f64,
@@ -51,18 +51,38 @@ impl LibraryTrend {
     /// (standardised Θ); `None` with fewer than `d + 3` demonstrations. The ridge with the
     /// smallest leave-one-out error (averaged over the outputs, which steadies the choice).
     pub fn fit(xs: &[DMatrix<f64>], ys: &[DMatrix<f64>]) -> Option<Self> {
-        Self::fit_with(xs, ys, false)
+        let p = ys.first()?.ncols();
+        Self::fit_with(xs, ys, false, p)
     }
 
-    /// As [`LibraryTrend::fit`]; with `one_se`, the most regularised ridge whose leave-one-out
-    /// error is within one standard error of the smallest (the one-standard-error rule, Hastie,
-    /// Tibshirani & Friedman §7.10): for a single output, where the minimum over the grid is
-    /// itself noisy and "no trend" is the simpler model.
-    pub fn fit_with(xs: &[DMatrix<f64>], ys: &[DMatrix<f64>], one_se: bool) -> Option<Self> {
+    /// As [`LibraryTrend::fit`], with the ridge chosen by the leave-one-out error of the first
+    /// `select` outputs only (all of them with `select ≥ p`) and applied to every output.
+    ///
+    /// The framework selects on the mixture's entries and leaves out the path residual's
+    /// weights ([`LibraryParams::path_residual`](crate::LibraryParams::path_residual)): they
+    /// are many (30 per output dimension), mostly small detail that the task does not predict,
+    /// and averaged in they outvote the mixture and choose a ridge too large for it. With them
+    /// the choice depended on the number of RBFs: at 30 the nutplates with orientation chose
+    /// 10 instead of 1–3 and doubled their error (docs/results.md, issue 20, fourth round).
+    pub fn fit_selecting(xs: &[DMatrix<f64>], ys: &[DMatrix<f64>], select: usize) -> Option<Self> {
+        Self::fit_with(xs, ys, false, select)
+    }
+
+    /// As [`LibraryTrend::fit_selecting`]; with `one_se`, the most regularised ridge whose
+    /// leave-one-out error is within one standard error of the smallest (the
+    /// one-standard-error rule, Hastie, Tibshirani & Friedman §7.10): for a single output,
+    /// where the minimum over the grid is itself noisy and "no trend" is the simpler model.
+    pub fn fit_with(
+        xs: &[DMatrix<f64>],
+        ys: &[DMatrix<f64>],
+        one_se: bool,
+        select: usize,
+    ) -> Option<Self> {
         let n: usize = xs.iter().map(DMatrix::nrows).sum();
         let d = xs.first()?.ncols();
         let p = ys.first()?.ncols();
-        if n < d + 3 || p == 0 {
+        let select = select.min(p);
+        if n < d + 3 || select == 0 {
             return None;
         }
         let mut x = DMatrix::zeros(n, d + 1);
@@ -111,7 +131,10 @@ impl LibraryTrend {
             let per_demo: Vec<f64> = (0..n)
                 .map(|i| {
                     let den = (1.0 - hat_diag[i]).max(1e-9);
-                    (0..p).map(|e| (resid[(i, e)] / den).powi(2)).sum::<f64>() / p as f64
+                    (0..select)
+                        .map(|e| (resid[(i, e)] / den).powi(2))
+                        .sum::<f64>()
+                        / select as f64
                 })
                 .collect();
             let mse = per_demo.iter().sum::<f64>() / n as f64;
@@ -198,7 +221,7 @@ impl Timing {
         let fitted = if all_equal {
             None
         } else {
-            LibraryTrend::fit_with(xs, &ys, true)
+            LibraryTrend::fit_with(xs, &ys, true, 1)
         };
         let log_duration = fitted.unwrap_or_else(|| {
             let all: Vec<f64> = ys.iter().flat_map(|y| y.iter().copied()).collect();

@@ -324,7 +324,7 @@ pub struct ModelArgs {
     #[arg(long, value_enum)]
     pub time_windows: Option<TimeWindowsArg>,
     /// RBFs per output dimension for the path detail the K components cannot draw, learned and
-    /// fused with Θ (default: the preset's; 20 for `default`, 0 = none for `paper`).
+    /// fused with Θ (default: the preset's; 30 for `default`, 0 = none for `paper`).
     #[arg(long, value_name = "N")]
     pub path_residual: Option<usize>,
     /// Do not blend the task frame's offset over the movement (the default preset fits how

@@ -957,9 +957,9 @@ fn band_adds_the_committees_uncertainty() {
     }
     // The committee's share (band − GMR) grows away from the data: from a demonstrated task,
     // to the README's (0.11 m from the nearest dataset), to 0.2 m away. Measured with the
-    // example's orientation columns: 3.0e-5, 3.2e-5, 6.1e-5 (the GMR covariance itself grows
+    // example's orientation columns: 3.0e-5, 3.2e-5, 6.0e-5 (the GMR covariance itself grows
     // 10× to the far task); on the position-only example it was 7.9e-5, 1.6e-4, 4.4e-4: the Θ
-    // now holds 378 entries instead of 105, and the pooled prior is fitted over all of them
+    // now holds 468 entries instead of 105, and the pooled prior is fitted over all of them
     // (not analysed further; docs/results.md, issue 21).
     let share = |task: &str| trace(&predict(task, &[])) - trace(&predict(task, &["--no-band"]));
     let (at_demo, extra_near, extra_far) = (
@@ -1293,9 +1293,9 @@ fn train_reports_hyperparameters_at_a_bound() {
         b.n_noise_at_floor
     );
     // The example library (positions and two 3-D orientation views: 9 outputs): 3 × 66
-    // mixture entries + 9 × 20 path-residual weights = 378 Θ entries × 4 task dimensions, most
+    // mixture entries + 9 × 30 path-residual weights = 468 Θ entries × 4 task dimensions, most
     // length scales on a bound, and the warning says so.
-    assert_eq!(b.n_length_scales, 1512);
+    assert_eq!(b.n_length_scales, 1872);
     assert_eq!(h["mostly_at_bound"], b.mostly_at_bound());
     assert!(b.mostly_at_bound());
     assert!(o.stderr.contains("sit on a bound"), "{}", o.stderr);

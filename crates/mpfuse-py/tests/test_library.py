@@ -161,11 +161,11 @@ def test_time_windows_are_a_keyword_choice() -> None:
 
 
 def test_path_residual_and_task_blend_are_keyword_choices() -> None:
-    """The default's path residual (20 RBFs per output) and task blend (with a declared task
+    """The default's path residual (30 RBFs per output) and task blend (with a declared task
     frame) are reported, can be switched off, change the prediction, and bad values are input
     errors."""
     lib = small_library()
-    assert lib.summary()["path_residual"] == 20
+    assert lib.summary()["path_residual"] == 30
     assert lib.summary()["task_blend"] is None  # no task frame declared
     plain = small_library(path_residual=0)
     assert plain.summary()["path_residual"] is None

@@ -108,9 +108,10 @@ pub struct EvaluateOptions {
 }
 
 /// RBF weights per dimension of the contextual ProMP baseline: 20, twice movement_primitives'
-/// default of 10 and as many as the framework's path residual
-/// ([`mp_framework::DEFAULT_PATH_RESIDUAL`]); the stronger of the two on every scenario of the
-/// accuracy harness (docs/results.md), so the baseline is not weakened by its default.
+/// default of 10 and the stronger of the two on every scenario of the accuracy harness
+/// (docs/results.md), so the baseline is not weakened by its default. 30, as many as the
+/// framework's path residual ([`mp_framework::DEFAULT_PATH_RESIDUAL`]), changes no mean RMS of
+/// the harness by more than 0.3 % (issue 20, fourth round).
 pub const PROMP_WEIGHTS_PER_DIM: usize = 20;
 
 impl Default for EvaluateOptions {

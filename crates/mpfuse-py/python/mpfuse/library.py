@@ -378,7 +378,7 @@ class Library(_Committee):
             gives exported RAPID targets their orientation. Unknown keys or wrong types are an
             :class:`InputError`. Demonstrations' explicit ``frames`` are used as a manifest's.
         path_residual : RBFs per output dimension for the path detail the K components cannot
-            draw, learned and fused with Θ (None: the preset's, 20 for ``"default"``, 0 = none
+            draw, learned and fused with Θ (None: the preset's, 30 for ``"default"``, 0 = none
             for ``"paper"``).
         task_blend : whether to blend the task frame's offset over the movement (None: the
             preset's, on for ``"default"`` where a ``task_frame`` is declared, off for
