@@ -2020,6 +2020,64 @@ fn the_pooled_prior_holds_the_entries_together() {
     }
 }
 
+/// The duration trend is shrunk towards the mean log duration by its leave-one-out gain: an
+/// exact trend is kept (gain 1), a noisy one is scaled down, the slopes and the intercept
+/// exactly as the gain says.
+#[test]
+fn the_duration_trend_is_shrunk_by_its_leave_one_out_gain() {
+    use crate::trend::{LibraryTrend, Timing};
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let xs: Vec<DMatrix<f64>> = (0..2)
+        .map(|_| DMatrix::from_fn(6, 2, |_, _| rng.random_range(-1.5..1.5)))
+        .collect();
+    let starts = vec![0.0; 12];
+    // Exact: ln D = 1 + 0.3 q₀ − 0.1 q₁.
+    let exact: Vec<Vec<f64>> = xs
+        .iter()
+        .map(|x| {
+            (0..6)
+                .map(|i| (1.0 + 0.3 * x[(i, 0)] - 0.1 * x[(i, 1)]).exp())
+                .collect()
+        })
+        .collect();
+    let t = Timing::fit(&xs, &exact, &starts);
+    for (x, d) in xs.iter().zip(&exact) {
+        for (i, &want) in d.iter().enumerate() {
+            let got = t.duration(&[x[(i, 0)], x[(i, 1)]]);
+            assert!((got / want - 1.0).abs() < 1e-3, "{got} vs {want}");
+        }
+    }
+    // Noisy: the same trend, ±0.1 in ln D.
+    let noisy: Vec<Vec<f64>> = exact
+        .iter()
+        .map(|d| {
+            d.iter()
+                .map(|v| v * rng.random_range(-0.1_f64..0.1).exp())
+                .collect()
+        })
+        .collect();
+    let ys: Vec<DMatrix<f64>> = noisy
+        .iter()
+        .map(|d| DMatrix::from_fn(d.len(), 1, |i, _| d[i].ln()))
+        .collect();
+    let raw = LibraryTrend::fit_with(&xs, &ys, true, 1).expect("12 demos");
+    let ridge = raw.ridge.expect("a trend is chosen on these data");
+    let gain = 1.0 - raw.loo_mse / raw.loo_mse_flat;
+    assert!(gain > 0.05 && gain < 0.999, "gain {gain}");
+    let mean = ys.iter().map(|y| y.sum()).sum::<f64>() / 12.0;
+    let t = Timing::fit(&xs, &noisy, &starts);
+    let c = &t.log_duration.coef;
+    assert_eq!(t.log_duration.ridge, Some(ridge));
+    assert!((c[(0, 0)] - (gain * raw.coef[(0, 0)] + (1.0 - gain) * mean)).abs() < 1e-12);
+    for j in 1..3 {
+        assert!(
+            (c[(j, 0)] - gain * raw.coef[(j, 0)]).abs() < 1e-12,
+            "slope {j}"
+        );
+        assert!(c[(j, 0)].abs() < raw.coef[(j, 0)].abs(), "shrunk");
+    }
+}
+
 /// The duration model never predicts outside the demonstrated durations, however far the
 /// task is from the library.
 #[test]

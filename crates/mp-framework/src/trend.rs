@@ -208,6 +208,15 @@ impl Timing {
     /// dataset and demonstration (durations > 0); the ridge by the one-standard-error rule (one
     /// output: [`LibraryTrend::fit_with`]). With too few demonstrations for a trend, the mean log
     /// duration.
+    ///
+    /// A chosen trend is then shrunk towards the mean log duration by its leave-one-out gain
+    /// `1 − LOO / LOO without a trend` (in [0, 1]; shrinkage by the cross-validated share of
+    /// explained variance, after Copas 1983 and van Houwelingen & le Cessie 1990): a slope that
+    /// leave-one-out finds in a handful of demonstrations is partly their noise. On LASA (six
+    /// demonstrations per fold, one often much faster than the rest) the unshrunk trend cost five
+    /// shapes up to 1 mm RMS on their own time stamps; shrunk, the mean over 12 shapes is 4.295
+    /// instead of 4.399 mm, and the one shape whose duration follows its start keeps most of
+    /// its gain (docs/results.md, issue 20, fourth round).
     pub fn fit(xs: &[DMatrix<f64>], durations: &[Vec<f64>], starts: &[f64]) -> Self {
         let ys: Vec<DMatrix<f64>> = durations
             .iter()
@@ -223,6 +232,11 @@ impl Timing {
         } else {
             LibraryTrend::fit_with(xs, &ys, true, 1)
         };
+        let mean_log = {
+            let all: Vec<f64> = ys.iter().flat_map(|y| y.iter().copied()).collect();
+            all.iter().sum::<f64>() / all.len().max(1) as f64
+        };
+        let fitted = fitted.map(|t| shrunk(t, mean_log));
         let log_duration = fitted.unwrap_or_else(|| {
             let all: Vec<f64> = ys.iter().flat_map(|y| y.iter().copied()).collect();
             let d = xs.first().map_or(0, DMatrix::ncols);
@@ -250,9 +264,28 @@ impl Timing {
     }
 
     /// The predicted duration at the scaled task `q`, within [`Timing::duration_range`].
+    /// `q` is the task as the library scales it; the trend's slopes are already shrunk
+    /// ([`Timing::fit`]).
     pub fn duration(&self, q: &[f64]) -> f64 {
         let (lo, hi) = self.duration_range;
         let d = self.log_duration.at(q)[0].exp();
         if lo <= hi { d.clamp(lo, hi) } else { d }
     }
+}
+
+/// `t` shrunk towards `mean` by its leave-one-out gain (see [`Timing::fit`]): the slopes scaled
+/// by the gain, the intercept moved so that the trend at the tasks' mean moves towards `mean`
+/// by the same factor. A flat fit is returned as it is.
+fn shrunk(mut t: LibraryTrend, mean: f64) -> LibraryTrend {
+    if t.ridge.is_none() || t.loo_mse_flat.is_nan() || t.loo_mse_flat <= 0.0 {
+        return t;
+    }
+    let gain = (1.0 - t.loo_mse / t.loo_mse_flat).clamp(0.0, 1.0);
+    for e in 0..t.coef.ncols() {
+        t.coef[(0, e)] = gain * t.coef[(0, e)] + (1.0 - gain) * mean;
+        for j in 1..t.coef.nrows() {
+            t.coef[(j, e)] *= gain;
+        }
+    }
+    t
 }
