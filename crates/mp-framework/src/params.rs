@@ -160,9 +160,11 @@ pub enum Trend {
     /// No trend: the experts model Θ itself around the library mean (the paper).
     None,
     /// A ridge regression of the standardised Θ on `[1, Q]` (scaled task) over every
-    /// demonstration, the ridge chosen from a fixed grid by closed-form leave-one-out (the
-    /// intercept unpenalised; an infinite ridge, i.e. no trend, is on the grid, so a library
-    /// whose Θ does not vary with the task gets none). Frozen at the first training
+    /// demonstration, the ridge chosen from a fixed grid by closed-form leave-one-out over the
+    /// mixture's entries and applied to the path residual's weights too
+    /// ([`LibraryTrend::fit_selecting`](crate::LibraryTrend::fit_selecting); the intercept
+    /// unpenalised; an infinite ridge, i.e. no trend, is on the grid, so a library whose Θ does
+    /// not vary with the task gets none). Frozen at the first training
     /// ([`Library::add_dataset`](crate::Library::add_dataset) subtracts the same trend).
     /// [`LibraryParams::new`]'s choice.
     #[default]
