@@ -278,7 +278,9 @@ impl Fitter<'_> {
                 let hyps = (0..p)
                     .into_par_iter()
                     .map(|e| {
-                        if let (true, Some((pooled, _))) = (e >= first_residual, &pooled) {
+                        if e >= first_residual
+                            && let Some((pooled, _)) = &pooled
+                        {
                             return Ok(pooled.clone());
                         }
                         let cols: Vec<DMatrix<f64>> =

@@ -233,16 +233,14 @@ impl Timing {
         } else {
             LibraryTrend::fit_with(xs, &ys, true, 1)
         };
-        let mean_log = {
-            let all: Vec<f64> = ys.iter().flat_map(|y| y.iter().copied()).collect();
-            all.iter().sum::<f64>() / all.len().max(1) as f64
-        };
-        let fitted = fitted.map(|t| shrunk(t, mean_log));
-        let log_duration = fitted.unwrap_or_else(|| {
-            let all: Vec<f64> = ys.iter().flat_map(|y| y.iter().copied()).collect();
+        let n_all: usize = ys.iter().map(DMatrix::len).sum();
+        // One running sum in demonstration order, the same as the flat fallback's before the
+        // shrink (its durations unchanged to the bit).
+        let mean_log = ys.iter().flat_map(|y| y.iter().copied()).sum::<f64>() / n_all.max(1) as f64;
+        let log_duration = fitted.map(|t| shrunk(t, mean_log)).unwrap_or_else(|| {
             let d = xs.first().map_or(0, DMatrix::ncols);
             let mut coef = DMatrix::zeros(d + 1, 1);
-            coef[(0, 0)] = all.iter().sum::<f64>() / all.len().max(1) as f64;
+            coef[(0, 0)] = mean_log;
             LibraryTrend {
                 coef,
                 ridge: None,
