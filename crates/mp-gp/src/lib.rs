@@ -7,8 +7,10 @@
 //!
 //! - [`Kernel`]: ARD squared exponential (Eq. (9), noise counted once), Matérn 3/2 and 5/2.
 //! - [`GpParams`] → [`GpParams::fit`]: hyperparameter policy as data ([`Tuning`]: fixed or optimised
-//!   within bounds), data-driven initial guess, seeded restarts, L-BFGS (argmin, More–Thuente) in
-//!   log space with bounds enforced by a smooth `tanh` reparametrisation. [`GpParams::fit_shared`]
+//!   within bounds), data-driven initial guess, seeded restarts, L-BFGS in log space: up to 12
+//!   rows argmin's (More–Thuente) with the bounds enforced by a smooth `tanh` reparametrisation,
+//!   above it a projected L-BFGS on the box itself (private `bounded` module: a bound is reached
+//!   in one step, as L-BFGS-B does). [`GpParams::fit_shared`]
 //!   maximises a sum of LMLs with shared hyperparameters (Eq. (14));
 //!   [`log_marginal_likelihood_and_gradient`] exposes the objective itself; with a
 //!   [`HyperPrior`] (Gaussian on the log-hyperparameters) the fit is a MAP estimate instead.
@@ -42,6 +44,7 @@
 //! (2.41)-(2.42) for the basis), central finite differences, and reference values from
 //! scikit-learn's `GaussianProcessRegressor`.
 
+mod bounded;
 mod dense;
 mod error;
 mod kernel;

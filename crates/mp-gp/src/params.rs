@@ -3,8 +3,7 @@
 use std::cell::RefCell;
 
 use argmin::core::{
-    CostFunction, Error as ArgminError, Executor, Gradient, IterState, KV, LineSearch, Problem,
-    Solver, TerminationReason, TerminationStatus,
+    CostFunction, Error as ArgminError, Executor, Gradient, TerminationReason, TerminationStatus,
 };
 use argmin::solver::linesearch::MoreThuenteLineSearch;
 use argmin::solver::quasinewton::LBFGS;
@@ -13,6 +12,7 @@ use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 
+use crate::bounded;
 use crate::error::{GpError, Hyperparameter};
 use crate::kernel::{self, Hyperparameters, Kernel};
 use crate::lml::{self, Data, Workspace};
@@ -117,9 +117,12 @@ pub enum Basis {
 /// of the signal at the data; `σ_f²` if the inputs are all zero). Restart k draws every optimised log-hyperparameter uniformly within ±3 (a factor e³ ≈ 20)
 /// of the initial guess, clamped into its bounds.
 ///
-/// Bounds are enforced by a smooth reparametrisation: the optimiser moves `u` and the
-/// log-hyperparameter is `m + h tanh((u − m)/h)` with `m`, `h` the centre and half-width of the
-/// log-bounds — the identity near the centre, and strictly inside the bounds everywhere.
+/// Bounds: for data of up to 12 rows by a smooth reparametrisation, the optimiser (argmin's
+/// L-BFGS) moves `u` and the log-hyperparameter is `m + h tanh((u − m)/h)` with `m`, `h` the
+/// centre and half-width of the log-bounds — the identity near the centre, strictly inside the
+/// bounds everywhere; for larger data by a projected L-BFGS on the log-bounds themselves, where
+/// a hyperparameter whose optimum is a bound lands on it exactly. A fitted value is always
+/// within its bounds.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[non_exhaustive]
 pub struct GpParams {
@@ -471,21 +474,24 @@ impl GpParams {
         } else {
             self.optimise(&tunings, &free, &guess, &data)?
         };
-        // Fixed values exactly as given (not through exp(ln(·))).
+        // Fixed values exactly as given (not through exp(ln(·))), and optimised ones within
+        // their bounds (one on a bound is the bound, not exp(ln(bound)) a rounding below it).
         let mut hyp = if v.len() == d + 4 {
             Hyperparameters::from_log_with_basis(&v)
         } else {
             Hyperparameters::from_log(&v)
         };
         for (i, t) in tunings.iter().enumerate() {
-            if let Tuning::Fixed(value) = *t {
-                match i {
-                    0 => hyp.signal_variance = value,
-                    i if i <= d => hyp.length_scales[i - 1] = value,
-                    i if i == d + 1 => hyp.noise_variance = value,
-                    i if i == d + 2 => hyp.bias_variance = value,
-                    _ => hyp.slope_variance = value,
-                }
+            let slot = match i {
+                0 => &mut hyp.signal_variance,
+                i if i <= d => &mut hyp.length_scales[i - 1],
+                i if i == d + 1 => &mut hyp.noise_variance,
+                i if i == d + 2 => &mut hyp.bias_variance,
+                _ => &mut hyp.slope_variance,
+            };
+            match *t {
+                Tuning::Fixed(value) => *slot = value,
+                Tuning::Optimised { lower, upper } => *slot = slot.clamp(lower, upper),
             }
         }
         data.iter()
@@ -602,7 +608,18 @@ impl GpParams {
                 Tuning::Fixed(_) => unreachable!("free indices are optimised"),
             })
             .collect();
-        let mut problem = Objective::new(self.kernel, guess.to_vec(), free.to_vec(), &bounds, data);
+        // Large problems: projected L-BFGS on the box itself, where a bound is reached in one
+        // step (`bounded`); small ones keep argmin's L-BFGS on the `tanh` reparametrisation
+        // that the library's figures were produced with.
+        let bounded = data.iter().any(|dt| dt.n > lml::SMALL_N);
+        let mut problem = Objective::new(
+            self.kernel,
+            guess.to_vec(),
+            free.to_vec(),
+            &bounds,
+            data,
+            !bounded,
+        );
         problem.prior = self
             .hyper_prior
             .as_ref()
@@ -613,9 +630,6 @@ impl GpParams {
             ..FitReport::default()
         };
         let mut best: Option<(f64, Vec<f64>, f64, bool)> = None; // (cost, v_free, grad norm, converged)
-        // Large problems take L-BFGS-B's first step; small ones keep the unit first step that
-        // the library's figures were produced with (see `FirstStep`).
-        let scale_first = data.iter().any(|dt| dt.n > lml::SMALL_N);
         for start in 0..=self.n_restarts {
             let v0: Vec<f64> = free
                 .iter()
@@ -632,28 +646,36 @@ impl GpParams {
                 .collect();
             let u0 = problem.to_u(&v0);
             problem.begin_start();
-            let line_search = FirstStep {
-                inner: MoreThuenteLineSearch::new(),
-                scale_first,
-                first: true,
-            };
-            let solver = LBFGS::new(line_search, self.lbfgs_memory)
-                .with_tolerance_grad(self.tol_grad)
-                .and_then(|s| s.with_tolerance_cost(self.tol_cost))
-                .expect("tolerances are validated");
-            let result = Executor::new(&problem, solver)
-                .configure(|state| state.param(u0).max_iters(self.max_iters))
-                .timer(false)
-                .run();
-            let (n_iter, converged) = match &result {
-                Ok(res) => (
-                    res.state.iter,
-                    matches!(
-                        res.state.termination_status,
-                        TerminationStatus::Terminated(TerminationReason::SolverConverged)
+            let (n_iter, converged) = if bounded {
+                let (lo, hi): (Vec<f64>, Vec<f64>) = bounds.iter().copied().unzip();
+                let settings = bounded::Settings {
+                    memory: self.lbfgs_memory,
+                    max_iters: self.max_iters,
+                    tol_grad: self.tol_grad,
+                    tol_cost: self.tol_cost,
+                    rejected: REJECTED_COST,
+                };
+                let out = bounded::minimise(&mut |u| problem.eval(u), &u0, &lo, &hi, &settings);
+                (out.n_iter, out.converged)
+            } else {
+                let solver = LBFGS::new(MoreThuenteLineSearch::new(), self.lbfgs_memory)
+                    .with_tolerance_grad(self.tol_grad)
+                    .and_then(|s| s.with_tolerance_cost(self.tol_cost))
+                    .expect("tolerances are validated");
+                let result = Executor::new(&problem, solver)
+                    .configure(|state| state.param(u0).max_iters(self.max_iters))
+                    .timer(false)
+                    .run();
+                match &result {
+                    Ok(res) => (
+                        res.state.iter,
+                        matches!(
+                            res.state.termination_status,
+                            TerminationStatus::Terminated(TerminationReason::SolverConverged)
+                        ),
                     ),
-                ),
-                Err(_) => (0, false),
+                    Err(_) => (0, false),
+                }
             };
             report.n_iter += n_iter;
             let start_best = problem.take_start_best();
@@ -687,71 +709,6 @@ impl GpParams {
     }
 }
 
-/// argmin's More–Thuente line search; with `scale_first` the first line search of a start tries
-/// the step `min(1, 1/‖d‖)` before any other, as L-BFGS-B does (Byrd, Lu, Nocedal & Zhu 1995;
-/// scipy's `lbfgsb` sets `stp = 1/‖d‖` at iteration 0), instead of 1: the first direction is the
-/// bare negative gradient, whose length has no relation to a good step, and a step of 1 along
-/// it overshoots into a region the line search then has to bracket back from. Later line
-/// searches start at 1, the natural step of a quasi-Newton direction.
-#[derive(Clone)]
-struct FirstStep {
-    inner: MoreThuenteLineSearch<Vec<f64>, Vec<f64>, f64>,
-    scale_first: bool,
-    first: bool,
-}
-
-impl LineSearch<Vec<f64>, f64> for FirstStep {
-    fn search_direction(&mut self, direction: Vec<f64>) {
-        if self.scale_first {
-            let norm = direction.iter().map(|v| v * v).sum::<f64>().sqrt();
-            let step = if self.first && norm > 1.0 && norm.is_finite() {
-                1.0 / norm
-            } else {
-                1.0
-            };
-            // `step` is positive, the only condition `initial_step_length` checks.
-            let _ = self.inner.initial_step_length(step);
-        }
-        self.first = false;
-        self.inner.search_direction(direction);
-    }
-
-    fn initial_step_length(&mut self, step_length: f64) -> Result<(), ArgminError> {
-        self.inner.initial_step_length(step_length)
-    }
-}
-
-type LineState = IterState<Vec<f64>, Vec<f64>, (), (), (), f64>;
-
-impl<O> Solver<O, LineState> for FirstStep
-where
-    MoreThuenteLineSearch<Vec<f64>, Vec<f64>, f64>: Solver<O, LineState>,
-{
-    fn name(&self) -> &str {
-        "More-Thuente line search (L-BFGS-B first step)"
-    }
-
-    fn init(
-        &mut self,
-        problem: &mut Problem<O>,
-        state: LineState,
-    ) -> Result<(LineState, Option<KV>), ArgminError> {
-        self.inner.init(problem, state)
-    }
-
-    fn next_iter(
-        &mut self,
-        problem: &mut Problem<O>,
-        state: LineState,
-    ) -> Result<(LineState, Option<KV>), ArgminError> {
-        self.inner.next_iter(problem, state)
-    }
-
-    fn terminate(&mut self, state: &LineState) -> TerminationStatus {
-        self.inner.terminate(state)
-    }
-}
-
 /// The negative summed LML as a function of the unconstrained optimiser variable `u`.
 struct Objective<'a> {
     kernel: Kernel,
@@ -760,6 +717,9 @@ struct Objective<'a> {
     free: Vec<usize>,
     centre: Vec<f64>,
     half: Vec<f64>,
+    /// The `tanh` reparametrisation (`u` unbounded); without it `u` is the log-hyperparameter
+    /// itself and the optimiser keeps it in the box.
+    mapped: bool,
     data: &'a [Data],
     /// `1 / Σ n_k p_k`: the cost is the negative LML per scalar observation, so that gradient
     /// magnitudes (and L-BFGS's first step) do not grow with the data size.
@@ -795,6 +755,7 @@ impl<'a> Objective<'a> {
         free: Vec<usize>,
         bounds: &[(f64, f64)],
         data: &'a [Data],
+        mapped: bool,
     ) -> Self {
         let centre = bounds.iter().map(|(lo, hi)| 0.5 * (lo + hi)).collect();
         let half = bounds.iter().map(|(lo, hi)| 0.5 * (hi - lo)).collect();
@@ -822,6 +783,7 @@ impl<'a> Objective<'a> {
             free,
             centre,
             half,
+            mapped,
             data,
             cost_scale,
             prior: None,
@@ -831,6 +793,9 @@ impl<'a> Objective<'a> {
 
     /// Log-hyperparameters (free part) → optimiser variable; strictly inside the bounds first.
     fn to_u(&self, v: &[f64]) -> Vec<f64> {
+        if !self.mapped {
+            return v.to_vec();
+        }
         v.iter()
             .zip(self.centre.iter().zip(&self.half))
             .map(|(&v, (&m, &h))| m + h * ((v - m) / h).clamp(-1.0 + 1e-9, 1.0 - 1e-9).atanh())
@@ -838,6 +803,9 @@ impl<'a> Objective<'a> {
     }
 
     fn to_v(&self, u: &[f64]) -> Vec<f64> {
+        if !self.mapped {
+            return u.to_vec();
+        }
         u.iter()
             .zip(self.centre.iter().zip(&self.half))
             .map(|(&u, (&m, &h))| m + h * ((u - m) / h).tanh())
@@ -885,9 +853,14 @@ impl<'a> Objective<'a> {
         let mut v = self.template.clone();
         let mut dv_du = Vec::with_capacity(u.len());
         for (k, &i) in self.free.iter().enumerate() {
-            let t = ((u[k] - self.centre[k]) / self.half[k]).tanh();
-            v[i] = self.centre[k] + self.half[k] * t;
-            dv_du.push(1.0 - t * t);
+            if self.mapped {
+                let t = ((u[k] - self.centre[k]) / self.half[k]).tanh();
+                v[i] = self.centre[k] + self.half[k] * t;
+                dv_du.push(1.0 - t * t);
+            } else {
+                v[i] = u[k];
+                dv_du.push(1.0);
+            }
         }
         s.hyp.assign_log(&v);
         s.grad_full.iter_mut().for_each(|g| *g = 0.0);

@@ -224,3 +224,41 @@ fn fit_is_the_same_inside_and_outside_a_pool() {
     let inside = pool.install(|| params.fit(&x, &y).unwrap());
     assert_eq!(outside, inside);
 }
+
+/// A GP with more than `SMALL_N` rows is fitted by projected L-BFGS on the box itself: the
+/// length scale of an input the outputs do not depend on runs to its upper bound and sits
+/// exactly on it (the `tanh` reparametrisation of small problems only approaches a bound, one
+/// evaluation after another: issue 23's problem B, 49 evaluations and ℓ₃ = 97,500 before), and
+/// the result is a KKT point of the box-constrained problem, reached in a few dozen evaluations.
+#[test]
+fn an_irrelevant_input_ends_exactly_on_its_bound() {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let n = 60;
+    assert!(n > SMALL_N);
+    let x: DMatrix<f64> = DMatrix::from_fn(n, 3, |_, _| rng.random_range(-3.0..3.0));
+    let y = DMatrix::from_fn(n, 1, |i, _| {
+        x[(i, 0)].sin() * x[(i, 1)].cos() + 0.1 * rng.random_range(-1.0..1.0)
+    });
+    // Tolerances tight enough that only a KKT point stops the fit.
+    let gp = crate::GpParams::default()
+        .n_restarts(0)
+        .tol_cost(0.0)
+        .tol_grad(1e-9)
+        .fit(&x, &y)
+        .unwrap();
+    let h = gp.hyperparameters();
+    assert_eq!(h.length_scales[2], crate::DEFAULT_BOUNDS.1, "{h:?}");
+    let r = gp.report();
+    assert!(r.converged && r.n_evaluations < 100, "{r:?}");
+    // KKT: the free log-hyperparameters' gradient vanishes, the bound one points out of the box.
+    let ys = gp.scaling().apply(&y);
+    let (_, grad) =
+        log_marginal_likelihood_and_gradient(Kernel::SquaredExponential, h, &x, &ys).unwrap();
+    for (i, g) in grad.iter().enumerate() {
+        if i == 3 {
+            assert!(*g > -1e-6, "ln ℓ₃ gradient {g}: the bound is not optimal");
+        } else {
+            assert!(g.abs() < 1e-3, "gradient {i}: {g} ({grad:?})");
+        }
+    }
+}
