@@ -106,8 +106,8 @@ pub enum Basis {
 /// Parameters of a GP fit (params first, then [`GpParams::fit`]).
 ///
 /// Defaults: squared-exponential kernel; every hyperparameter optimised within [`DEFAULT_BOUNDS`];
-/// [`OutputScaling::Standardize`]; 2 seeded restarts (seed 0); L-BFGS with memory 10 and More–Thuente
-/// line search, at most 200 iterations per start, gradient tolerance 1e-6 and cost-change tolerance
+/// [`OutputScaling::Standardize`]; 2 seeded restarts (seed 0); L-BFGS with memory 10 (More–Thuente
+/// line search up to 12 rows, projected backtracking above), at most 200 iterations per start, gradient tolerance 1e-6 and cost-change tolerance
 /// 1e-10, both on the negative LML per scalar observation (scikit-learn's L-BFGS-B uses
 /// `pgtol = 1e-5` and `factr = 1e7` on the raw LML). Initial guess, unless [`GpParams::initial`] is set: each length scale the
 /// standard deviation of its input column (1 if constant), `σ_f²` the mean square of the scaled

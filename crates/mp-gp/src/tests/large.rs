@@ -262,3 +262,73 @@ fn an_irrelevant_input_ends_exactly_on_its_bound() {
         }
     }
 }
+
+/// The projected L-BFGS of large problems on every configuration the tanh path of small ones
+/// serves: the three kernels, a linear basis, a fixed hyperparameter, a hyperparameter prior,
+/// restarts and a shared fit of two datasets. Each result lies in its bounds, reports
+/// convergence, and is a KKT point (projected gradient small).
+#[test]
+fn large_fits_converge_to_kkt_points_in_every_configuration() {
+    use crate::{Basis, GpParams, HyperPrior, Tuning};
+    let (x1, y1) = problem(40, 2, 2, 11);
+    let (x2, y2) = problem(30, 2, 2, 12);
+    let bounds = Tuning::Optimised {
+        lower: 1e-5,
+        upper: 1e5,
+    };
+    let configs: Vec<(&str, GpParams)> = vec![
+        ("se", GpParams::new(Kernel::SquaredExponential)),
+        ("m32", GpParams::new(Kernel::Matern32)),
+        (
+            "m52 + restarts",
+            GpParams::new(Kernel::Matern52).n_restarts(3),
+        ),
+        (
+            "basis",
+            GpParams::default().basis(Basis::Linear {
+                bias: bounds,
+                slope: bounds,
+            }),
+        ),
+        (
+            "fixed signal",
+            GpParams::default().signal_variance(Tuning::Fixed(1.5)),
+        ),
+        (
+            "prior",
+            GpParams::default().hyper_prior(Some(HyperPrior {
+                log_mean: vec![0.0, 0.0, 0.0, -3.0],
+                log_sd: 1.0,
+            })),
+        ),
+    ];
+    for (name, params) in configs {
+        for shared in [false, true] {
+            let pairs: Vec<(&DMatrix<f64>, &DMatrix<f64>)> = if shared {
+                vec![(&x1, &y1), (&x2, &y2)]
+            } else {
+                vec![(&x1, &y1)]
+            };
+            let gps = params.fit_shared(&pairs).unwrap();
+            let r = gps[0].report();
+            assert!(r.converged, "{name} shared={shared}: {r:?}");
+            assert!(
+                r.gradient_norm < 1e-2,
+                "{name} shared={shared}: projected gradient {}",
+                r.gradient_norm
+            );
+            let h = gps[0].hyperparameters();
+            let values = [h.signal_variance, h.noise_variance]
+                .into_iter()
+                .chain(h.length_scales.iter().copied());
+            for v in values {
+                assert!((1e-5..=1e5).contains(&v), "{name}: {h:?}");
+            }
+            if name == "fixed signal" {
+                assert_eq!(h.signal_variance, 1.5);
+            }
+            // A finite objective, and the line searches' trials counted as evaluations.
+            assert!(r.objective.is_finite() && r.n_evaluations > r.n_iter as usize);
+        }
+    }
+}
