@@ -11,7 +11,12 @@
 //! the chunk's samples; `D = 1..4` have fixed-size kernels (const generics), other `D` a
 //! generic one with the same operations. The chunk kernel is compiled twice: for the build's
 //! baseline and, through `pulp`'s run-time CPU detection, for AVX2 + FMA, where the
-//! exponential ([`exp_nonpos`], table-free, ≤ 2 ulp) and the loops vectorise 4-wide. Both
+//! exponential ([`exp_nonpos`], table-free, ≤ 2 ulp) and the loops vectorise 4-wide. For
+//! fixed `D` the log-densities are computed with the running maximum in one loop, over blocks
+//! of components, and on AVX2 the exponential is written out on 4-lane vectors
+//! ([`exp_nonpos_v3`]) for up to 8 components at a time, their Horner chains interleaved (the
+//! loop was latency-bound: the out-of-order window held ~2 chains of ~30 operations); the
+//! M-step sums take `e · (1/s)` without storing the responsibilities. Both
 //! builds perform the same IEEE operations in the same order (the only fused multiply-adds
 //! are explicit `mul_add`s, exactly rounded everywhere), so they agree to the last bit; the
 //! tests check the fast path against the baseline, the fixed-`D` kernels against the generic
@@ -141,6 +146,131 @@ const LN_GROUP: usize = 8;
 /// Largest dimension whose whitening scratch lives on the stack (larger `D` use the heap).
 const MAX_STACK_D: usize = 8;
 
+/// [`exp_nonpos`]'s constants as AVX2 vectors, read from memory by the vector loop (full
+/// 4-lane operands folded into the arithmetic, instead of a broadcast per use).
+#[cfg(target_arch = "x86_64")]
+pub(crate) struct ExpV3 {
+    c: [pulp::f64x4; 14],
+    inv_ln2: pulp::f64x4,
+    ln2_hi: pulp::f64x4,
+    ln2_lo: pulp::f64x4,
+    shifter: pulp::f64x4,
+    lo: pulp::f64x4,
+    zero: pulp::f64x4,
+    /// `(1023 − bits(SHIFTER)) << 52` (wrapping): `2^n` has the bits `(bits(t) << 52) + bias`.
+    bias: pulp::u64x4,
+}
+
+#[cfg(target_arch = "x86_64")]
+impl ExpV3 {
+    pub(crate) fn new(v3: pulp::x86::V3) -> Self {
+        let sp = |x: f64| v3.splat_f64x4(x);
+        ExpV3 {
+            c: std::array::from_fn(|i| sp(linalg::EXP_C[i])),
+            inv_ln2: sp(linalg::EXP_INV_LN2),
+            ln2_hi: sp(linalg::EXP_LN2_HI),
+            ln2_lo: sp(linalg::EXP_LN2_LO),
+            shifter: sp(linalg::EXP_SHIFTER),
+            lo: sp(-708.0),
+            zero: sp(0.0),
+            bias: v3.splat_u64x4(
+                1023_u64
+                    .wrapping_sub(linalg::EXP_SHIFTER.to_bits())
+                    .wrapping_shl(52),
+            ),
+        }
+    }
+}
+
+/// [`exp_nonpos`] on `N` vectors of four lanes, the same IEEE operations in the same order
+/// per lane; the `N` evaluations are interleaved step by step, so that the out-of-order
+/// window holds `N` independent Horner chains (one chain is ~85 cycles of latency).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn exp_nonpos_v3<const N: usize>(
+    v3: pulp::x86::V3,
+    x: [pulp::f64x4; N],
+    k: &ExpV3,
+) -> [pulp::f64x4; N] {
+    use pulp::Simd;
+    // max(x, −708) with maxpd's rule (the second operand if either is NaN): −708 for NaN,
+    // as f64::max.
+    let xc: [pulp::f64x4; N] = std::array::from_fn(|i| v3.max_f64s(x[i], k.lo));
+    let t: [pulp::f64x4; N] =
+        std::array::from_fn(|i| v3.add_f64s(v3.mul_f64s(xc[i], k.inv_ln2), k.shifter));
+    let r: [pulp::f64x4; N] = std::array::from_fn(|i| {
+        let n = v3.sub_f64s(t[i], k.shifter);
+        v3.sub_f64s(
+            v3.sub_f64s(xc[i], v3.mul_f64s(n, k.ln2_hi)),
+            v3.mul_f64s(n, k.ln2_lo),
+        )
+    });
+    let mut p = [k.c[13]; N];
+    for c in (0..13).rev() {
+        for i in 0..N {
+            p[i] = v3.mul_add_f64s(p[i], r[i], k.c[c]);
+        }
+    }
+    std::array::from_fn(|i| {
+        let tb: pulp::u64x4 = bytemuck::cast(t[i]);
+        let scale = v3.add_u64s(v3.shl_const_u64x4::<52>(tb), k.bias);
+        let y = v3.mul_f64s(p[i], bytemuck::cast(scale));
+        v3.select_f64x4(v3.cmp_lt_f64x4(x[i], k.lo), k.zero, y)
+    })
+}
+
+/// [`exp_block`] on AVX2 + FMA: four samples per vector, the tail through [`exp_nonpos`].
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn exp_block_v3<const B: usize>(
+    v3: pulp::x86::V3,
+    k: &ExpV3,
+    lp: &mut [f64],
+    mx: &[f64],
+    s: &mut [f64],
+) {
+    use pulp::Simd;
+    let nr = mx.len();
+    let s = &mut s[..nr];
+    let mut rows = lp.chunks_exact_mut(nr);
+    let mut rows: [&mut [f64]; B] =
+        std::array::from_fn(|_| &mut rows.next().expect("B rows")[..nr]);
+    let (m4, m_tail) = mx.as_chunks::<4>();
+    let full = m4.len() * 4;
+    {
+        let s4 = &mut s.as_chunks_mut::<4>().0[..m4.len()];
+        let mut r4: [&mut [[f64; 4]]; B] = {
+            let mut it = rows.iter_mut();
+            std::array::from_fn(|_| {
+                let r = it.next().expect("B rows");
+                &mut r.as_chunks_mut::<4>().0[..m4.len()]
+            })
+        };
+        for (j, (mv, sv)) in m4.iter().zip(s4.iter_mut()).enumerate() {
+            let m: pulp::f64x4 = bytemuck::cast(*mv);
+            let mut si: pulp::f64x4 = bytemuck::cast(*sv);
+            let x: [pulp::f64x4; B] =
+                std::array::from_fn(|b| v3.sub_f64s(bytemuck::cast(r4[b][j]), m));
+            let e = exp_nonpos_v3::<B>(v3, x, k);
+            for (rb, eb) in r4.iter_mut().zip(e) {
+                rb[j] = bytemuck::cast(eb);
+                si = v3.add_f64s(si, eb);
+            }
+            *sv = bytemuck::cast(si);
+        }
+    }
+    for (jj, m) in m_tail.iter().enumerate() {
+        let i = full + jj;
+        let mut si = s[i];
+        for rb in rows.iter_mut() {
+            let e = exp_nonpos(rb[i] - m);
+            rb[i] = e;
+            si += e;
+        }
+        s[i] = si;
+    }
+}
+
 /// Sum of a slice with four interleaved accumulators (fixed order: deterministic, and it
 /// vectorises).
 #[inline(always)]
@@ -205,6 +335,13 @@ fn zeroed(v: &mut Vec<f64>, len: usize) -> &mut [f64] {
     v
 }
 
+/// Sets `v` to length `len`, reusing its allocation, for a buffer the caller overwrites
+/// entirely (its old values are left in place, not zeroed).
+fn sized(v: &mut Vec<f64>, len: usize) -> &mut [f64] {
+    v.resize(len, 0.0);
+    v
+}
+
 /// Which instruction set the passes may use.
 ///
 /// Both paths run the same operations in the same order (Rust never contracts `a·b + c` into
@@ -220,35 +357,133 @@ pub(crate) enum Simd {
     Scalar,
 }
 
-/// `ln π_c N(x_i; μ_c, Σ_c)` for the `n` samples of one chunk stored as columns `xt`
-/// (`D×n`), component `c`: `ln c_c − ½ |L⁻¹(x − μ)|²` by forward substitution, the same
-/// operations in the same order as [`linalg::whitened_sq`], with the factor held in registers.
-#[inline(always)]
-fn log_dens_fixed<const D: usize>(p: &Packed, c: usize, xt: &[f64], out: &mut [f64]) {
-    let nr = out.len();
-    let cols: [&[f64]; D] = std::array::from_fn(|a| &xt[a * nr..(a + 1) * nr]);
-    let mu: [f64; D] = std::array::from_fn(|a| p.means[c * D + a]);
-    let inv: [f64; D] = std::array::from_fn(|a| p.inv_diag[c * D + a]);
-    let l: [[f64; D]; D] =
-        std::array::from_fn(|a| std::array::from_fn(|b| p.chol[c * D * D + a * D + b]));
-    let lc = p.log_c[c];
-    for (i, o) in out.iter_mut().enumerate() {
-        let mut y = [0.0; D];
-        let mut m = 0.0;
-        for a in 0..D {
-            let mut t = cols[a][i] - mu[a];
-            for b in 0..a {
-                t -= l[a][b] * y[b];
+/// Components per block of the fixed-`D` log-density loop: each sample's columns and
+/// maximum are loaded and stored once per block instead of once per component (more
+/// components per block spill the substitutions' registers).
+const DENS_BLOCK: usize = 4;
+
+/// Components per block of the exponential loop (its `B` Horner chains run side by side).
+const EXP_BLOCK: usize = 8;
+
+/// Runs `body` with `const B` over consecutive blocks of at most `max` (≤ 8) of the `k`
+/// components starting at `c0`, in component order.
+macro_rules! for_comp_blocks {
+    ($k:expr, $max:expr, |$c0:ident, $b:ident| $body:expr) => {{
+        let k = $k;
+        let mut $c0 = 0;
+        while $c0 < k {
+            let rest = (k - $c0).min($max);
+            match rest {
+                8 => {
+                    const $b: usize = 8;
+                    $body
+                }
+                7 => {
+                    const $b: usize = 7;
+                    $body
+                }
+                6 => {
+                    const $b: usize = 6;
+                    $body
+                }
+                5 => {
+                    const $b: usize = 5;
+                    $body
+                }
+                4 => {
+                    const $b: usize = 4;
+                    $body
+                }
+                3 => {
+                    const $b: usize = 3;
+                    $body
+                }
+                2 => {
+                    const $b: usize = 2;
+                    $body
+                }
+                _ => {
+                    const $b: usize = 1;
+                    $body
+                }
             }
-            let ya = t * inv[a];
-            y[a] = ya;
-            m += ya * ya;
+            $c0 += rest;
         }
-        *o = lc - 0.5 * m;
+    }};
+}
+
+/// `ln π_c N(x_i; μ_c, Σ_c)` for the `n` samples of one chunk stored as columns `cols`
+/// (`D×n`), components `c0..c0 + B` into `lp` (`B×n`), and the running maximum over the
+/// components `mx_i ← max(mx_i, ·)` in component order: `ln c_c − ½ |L⁻¹(x − μ)|²` by forward
+/// substitution, the same operations in the same order as [`linalg::whitened_sq`].
+#[inline(always)]
+fn log_dens_block<const D: usize, const B: usize>(
+    p: &Packed,
+    c0: usize,
+    cols: &[&[f64]; D],
+    lp: &mut [f64],
+    mx: &mut [f64],
+) {
+    let nr = mx.len();
+    let cols: [&[f64]; D] = std::array::from_fn(|a| &cols[a][..nr]);
+    let mu: [[f64; D]; B] =
+        std::array::from_fn(|b| std::array::from_fn(|a| p.means[(c0 + b) * D + a]));
+    let inv: [[f64; D]; B] =
+        std::array::from_fn(|b| std::array::from_fn(|a| p.inv_diag[(c0 + b) * D + a]));
+    let l: [[[f64; D]; D]; B] = std::array::from_fn(|b| {
+        std::array::from_fn(|a| std::array::from_fn(|e| p.chol[(c0 + b) * D * D + a * D + e]))
+    });
+    let lc: [f64; B] = std::array::from_fn(|b| p.log_c[c0 + b]);
+    let mut outs = lp.chunks_exact_mut(nr);
+    let outs: [&mut [f64]; B] = std::array::from_fn(|_| &mut outs.next().expect("B rows")[..nr]);
+    for i in 0..nr {
+        let x: [f64; D] = std::array::from_fn(|a| cols[a][i]);
+        // The B components' substitutions interleaved step by step (independent chains side
+        // by side for the out-of-order window); each component's operations in its order.
+        let mut y = [[0.0; D]; B];
+        let mut q = [0.0; B];
+        for a in 0..D {
+            for b in 0..B {
+                let mut t = x[a] - mu[b][a];
+                for e in 0..a {
+                    t -= l[b][a][e] * y[b][e];
+                }
+                let ya = t * inv[b][a];
+                y[b][a] = ya;
+                q[b] += ya * ya;
+            }
+        }
+        let mut m = mx[i];
+        for b in 0..B {
+            let o = lc[b] - 0.5 * q[b];
+            outs[b][i] = o;
+            m = m.max(o);
+        }
+        mx[i] = m;
     }
 }
 
-/// As [`log_dens_fixed`] for any `D`.
+/// `e_ci = exp(lp_ci − mx_i)` in place for `B` components (`lp`: `B×n`) and `s_i += e_ci` in
+/// component order.
+#[inline(always)]
+fn exp_block<const B: usize>(lp: &mut [f64], mx: &[f64], s: &mut [f64]) {
+    let nr = mx.len();
+    let s = &mut s[..nr];
+    let mut rows = lp.chunks_exact_mut(nr);
+    let rows: [&mut [f64]; B] = std::array::from_fn(|_| &mut rows.next().expect("B rows")[..nr]);
+    for i in 0..nr {
+        let m = mx[i];
+        let mut si = s[i];
+        for b in 0..B {
+            let e = exp_nonpos(rows[b][i] - m);
+            rows[b][i] = e;
+            si += e;
+        }
+        s[i] = si;
+    }
+}
+
+/// As [`log_dens_block`] for one component of any `D` (no maximum).
 #[inline(always)]
 fn log_dens_any(p: &Packed, c: usize, xt: &[f64], out: &mut [f64], y_heap: &mut [f64]) {
     let d = p.d;
@@ -269,7 +504,9 @@ fn log_dens_any(p: &Packed, c: usize, xt: &[f64], out: &mut [f64], y_heap: &mut 
     }
 }
 
-/// One component's M-step sums over a chunk for a fixed `D`, in one pass: `N_c += Σ r_i`,
+/// One component's M-step sums over a chunk for a fixed `D`, in one pass, from the
+/// unnormalised `e_i` and `1/s_i` (`r_i = e_i · (1/s_i)`, the normalisation's product, not
+/// stored), into component `c` of `st`: `N_c += Σ r_i`,
 /// `s1_a += Σ r_i v_ia` and `s2_ab += Σ (r_i v_ia) v_ib` (`b ≥ a`), `v_i = x_i − μ_c`. Each
 /// sum is accumulated exactly as [`sum4`] / [`dot4`] do (four interleaved lanes, combined as
 /// `(l0 + l1) + (l2 + l3)`, then the remainder in order), so the result is bit-identical to
@@ -277,14 +514,16 @@ fn log_dens_any(p: &Packed, c: usize, xt: &[f64], out: &mut [f64], y_heap: &mut 
 #[inline(always)]
 fn stats_fixed<const D: usize, S: pulp::Simd>(
     simd: S,
-    r: &[f64],
+    e: &[f64],
+    inv_s: &[f64],
     cols: &[&[f64]; D],
     mu: &[f64; D],
-    nk: &mut f64,
-    s1: &mut [f64],
-    s2: &mut [f64],
+    st: &mut ChunkStats,
+    c: usize,
 ) {
-    let (r4, r_tail) = r.as_chunks::<4>();
+    let inv_s = &inv_s[..e.len()];
+    let (r4, r_tail) = e.as_chunks::<4>();
+    let i4 = &inv_s.as_chunks::<4>().0[..r4.len()];
     let full = r4.len() * 4;
     let c4: [&[[f64; 4]]; D] = std::array::from_fn(|a| &cols[a].as_chunks::<4>().0[..r4.len()]);
     let (mut tn, mut t1, mut t2) = if S::F64_LANES == 4 {
@@ -301,8 +540,8 @@ fn stats_fixed<const D: usize, S: pulp::Simd>(
         let mut acc_n = zero;
         let mut acc1 = [zero; D];
         let mut acc2 = [[zero; D]; D];
-        for (j, rv) in r4.iter().enumerate() {
-            let rv = load(rv);
+        for (j, ev) in r4.iter().enumerate() {
+            let rv = simd.mul_f64s(load(ev), load(&i4[j]));
             acc_n = simd.add_f64s(acc_n, rv);
             let mut v = [zero; D];
             let mut w = [zero; D];
@@ -324,8 +563,8 @@ fn stats_fixed<const D: usize, S: pulp::Simd>(
         let mut acc_n = L4::ZERO;
         let mut acc1 = [L4::ZERO; D];
         let mut acc2 = [[L4::ZERO; D]; D];
-        for (j, rv) in r4.iter().enumerate() {
-            let rv = L4::load(rv);
+        for (j, ev) in r4.iter().enumerate() {
+            let rv = L4::load(ev).mul(L4::load(&i4[j]));
             acc_n = acc_n.add(rv);
             let mut v = [L4::ZERO; D];
             let mut w = [L4::ZERO; D];
@@ -344,8 +583,9 @@ fn stats_fixed<const D: usize, S: pulp::Simd>(
         let t2: [[f64; D]; D] = std::array::from_fn(|a| std::array::from_fn(|b| acc2[a][b].fold()));
         (acc_n.fold(), t1, t2)
     };
-    for (jj, rj) in r_tail.iter().enumerate() {
+    for (jj, ej) in r_tail.iter().enumerate() {
         let j = full + jj;
+        let rj = ej * inv_s[j];
         tn += rj;
         let v: [f64; D] = std::array::from_fn(|a| cols[a][j] - mu[a]);
         let w: [f64; D] = std::array::from_fn(|a| rj * v[a]);
@@ -356,7 +596,9 @@ fn stats_fixed<const D: usize, S: pulp::Simd>(
             }
         }
     }
-    *nk += tn;
+    st.nk[c] += tn;
+    let s1 = &mut st.s1[c * D..(c + 1) * D];
+    let s2 = &mut st.s2[c * D * D..(c + 1) * D * D];
     for a in 0..D {
         s1[a] += t1[a];
         for b in a..D {
@@ -421,8 +663,8 @@ fn chunk_pass<const DC: usize, S: pulp::Simd>(
     } else {
         ChunkStats::zeros(0, 0)
     };
-    // xt[a][i]: column a of the chunk.
-    let xt = zeroed(&mut sc.xt, d * nr);
+    // xt[a][i]: column a of the chunk (every entry written below).
+    let xt = sized(&mut sc.xt, d * nr);
     if DC > 0 {
         for (i, x) in rows.chunks_exact(DC).enumerate() {
             for a in 0..DC {
@@ -437,28 +679,65 @@ fn chunk_pass<const DC: usize, S: pulp::Simd>(
         }
     }
     let xt = &*xt;
-    // lp[c][i] = ln π_c + ln N(x_i; μ_c, Σ_c), later exp(lp − max) and then r_ci.
-    let lp = zeroed(&mut sc.lp, k * nr);
-    let y_heap = zeroed(&mut sc.y, if d > MAX_STACK_D { d } else { 0 });
-    for (c, out) in lp.chunks_exact_mut(nr).enumerate() {
-        if DC > 0 {
-            log_dens_fixed::<DC>(p, c, xt, out);
+    // lp[c][i] = ln π_c + ln N(x_i; μ_c, Σ_c), later exp(lp − max) (and then r_ci for any D).
+    let lp = sized(&mut sc.lp, k * nr);
+    let mx = sized(&mut sc.mx, nr);
+    mx.fill(f64::NEG_INFINITY);
+    let s = zeroed(&mut sc.s, nr);
+    if DC > 0 {
+        // Fixed D: the log-densities and the running maximum in one loop, and the
+        // exponentials with their sums, each over blocks of components.
+        let cols: [&[f64]; DC] = std::array::from_fn(|a| &xt[a * nr..(a + 1) * nr]);
+        for_comp_blocks!(k, DENS_BLOCK, |c0, B| log_dens_block::<DC, B>(
+            p,
+            c0,
+            &cols,
+            &mut lp[c0 * nr..(c0 + B) * nr],
+            mx
+        ));
+        #[cfg(target_arch = "x86_64")]
+        let v3 = if S::F64_LANES == 4 {
+            pulp::x86::V3::try_new()
         } else {
+            None
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let v3: Option<()> = None;
+        match v3 {
+            #[cfg(target_arch = "x86_64")]
+            Some(v3) => {
+                // The constants in memory, read as full-vector operands.
+                let ek = ExpV3::new(v3);
+                let ek = std::hint::black_box(&ek);
+                for_comp_blocks!(k, EXP_BLOCK, |c0, B| exp_block_v3::<B>(
+                    v3,
+                    ek,
+                    &mut lp[c0 * nr..(c0 + B) * nr],
+                    mx,
+                    s
+                ));
+            }
+            _ => for_comp_blocks!(k, EXP_BLOCK, |c0, B| exp_block::<B>(
+                &mut lp[c0 * nr..(c0 + B) * nr],
+                mx,
+                s
+            )),
+        }
+    } else {
+        let y_heap = zeroed(&mut sc.y, if d > MAX_STACK_D { d } else { 0 });
+        for (c, out) in lp.chunks_exact_mut(nr).enumerate() {
             log_dens_any(p, c, xt, out, y_heap);
         }
-    }
-    let mx = zeroed(&mut sc.mx, nr);
-    mx.fill(f64::NEG_INFINITY);
-    for lpc in lp.chunks_exact(nr) {
-        for (m, v) in mx.iter_mut().zip(lpc) {
-            *m = m.max(*v);
+        for lpc in lp.chunks_exact(nr) {
+            for (m, v) in mx.iter_mut().zip(lpc) {
+                *m = m.max(*v);
+            }
         }
-    }
-    let s = zeroed(&mut sc.s, nr);
-    for lpc in lp.chunks_exact_mut(nr) {
-        for ((e, m), si) in lpc.iter_mut().zip(&*mx).zip(s.iter_mut()) {
-            *e = exp_nonpos(*e - m);
-            *si += *e;
+        for lpc in lp.chunks_exact_mut(nr) {
+            for ((e, m), si) in lpc.iter_mut().zip(&*mx).zip(s.iter_mut()) {
+                *e = exp_nonpos(*e - m);
+                *si += *e;
+            }
         }
     }
     // Σ_i ln p(x_i) = Σ_i max_i + Σ_i ln s_i, with s_i ∈ [1, K]: one logarithm per group of
@@ -475,8 +754,27 @@ fn chunk_pass<const DC: usize, S: pulp::Simd>(
     for v in s.iter_mut() {
         *v = 1.0 / *v;
     }
+    let s = &*s;
+    if DC > 0 {
+        // r_ci = e_ci · (1/s_i), formed where it is used (not stored back).
+        if let Some(out) = resp {
+            for (c, lpc) in lp.chunks_exact(nr).enumerate() {
+                for (i, (e, inv_s)) in lpc.iter().zip(s).enumerate() {
+                    out[i * k + c] = e * inv_s;
+                }
+            }
+        }
+        if mode == Mode::Stats {
+            let cols: [&[f64]; DC] = std::array::from_fn(|a| &xt[a * nr..(a + 1) * nr]);
+            for (c, e) in lp.chunks_exact(nr).enumerate() {
+                let mu: [f64; DC] = std::array::from_fn(|a| p.means[c * DC + a]);
+                stats_fixed::<DC, S>(simd, e, s, &cols, &mu, &mut st, c);
+            }
+        }
+        return st;
+    }
     for lpc in lp.chunks_exact_mut(nr) {
-        for (r, inv_s) in lpc.iter_mut().zip(&*s) {
+        for (r, inv_s) in lpc.iter_mut().zip(s) {
             *r *= inv_s;
         }
     }
@@ -488,43 +786,27 @@ fn chunk_pass<const DC: usize, S: pulp::Simd>(
         }
     }
     if mode == Mode::Stats {
-        if DC > 0 {
-            let cols: [&[f64]; DC] = std::array::from_fn(|a| &xt[a * nr..(a + 1) * nr]);
-            for (c, r) in lp.chunks_exact(nr).enumerate() {
-                let mu: [f64; DC] = std::array::from_fn(|a| p.means[c * DC + a]);
-                stats_fixed::<DC, S>(
-                    simd,
-                    r,
-                    &cols,
-                    &mu,
-                    &mut st.nk[c],
-                    &mut st.s1[c * DC..(c + 1) * DC],
-                    &mut st.s2[c * DC * DC..(c + 1) * DC * DC],
-                );
-            }
-        } else {
-            let dc = zeroed(&mut sc.dc, d * nr);
-            let w = zeroed(&mut sc.w, d * nr);
-            for (c, r) in lp.chunks_exact(nr).enumerate() {
-                st.nk[c] += sum4(r);
-                let mu = &p.means[c * d..c * d + d];
-                for a in 0..d {
-                    let xa = &xt[a * nr..(a + 1) * nr];
-                    let da = &mut dc[a * nr..(a + 1) * nr];
-                    let wa = &mut w[a * nr..(a + 1) * nr];
-                    let mua = mu[a];
-                    for (((dv, wv), xv), rv) in da.iter_mut().zip(wa.iter_mut()).zip(xa).zip(r) {
-                        let v = xv - mua;
-                        *dv = v;
-                        *wv = rv * v;
-                    }
-                    st.s1[c * d + a] += sum4(wa);
+        let dc = zeroed(&mut sc.dc, d * nr);
+        let w = zeroed(&mut sc.w, d * nr);
+        for (c, r) in lp.chunks_exact(nr).enumerate() {
+            st.nk[c] += sum4(r);
+            let mu = &p.means[c * d..c * d + d];
+            for a in 0..d {
+                let xa = &xt[a * nr..(a + 1) * nr];
+                let da = &mut dc[a * nr..(a + 1) * nr];
+                let wa = &mut w[a * nr..(a + 1) * nr];
+                let mua = mu[a];
+                for (((dv, wv), xv), rv) in da.iter_mut().zip(wa.iter_mut()).zip(xa).zip(r) {
+                    let v = xv - mua;
+                    *dv = v;
+                    *wv = rv * v;
                 }
-                for a in 0..d {
-                    for b in a..d {
-                        st.s2[c * d * d + a * d + b] +=
-                            dot4(&w[a * nr..(a + 1) * nr], &dc[b * nr..(b + 1) * nr]);
-                    }
+                st.s1[c * d + a] += sum4(wa);
+            }
+            for a in 0..d {
+                for b in a..d {
+                    st.s2[c * d * d + a * d + b] +=
+                        dot4(&w[a * nr..(a + 1) * nr], &dc[b * nr..(b + 1) * nr]);
                 }
             }
         }

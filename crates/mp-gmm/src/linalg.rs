@@ -104,27 +104,11 @@ pub(crate) fn half_log_det(l: &[f64], d: usize) -> f64 {
 /// `x = 0` returns exactly 1. Tested against `f64::exp` over `[−708, 0]` (≤ 2 ulp).
 #[inline(always)]
 pub(crate) fn exp_nonpos(x: f64) -> f64 {
-    const INV_LN2: f64 = std::f64::consts::LOG2_E;
-    const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000); // fdlibm ln2HI
-    const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76); // fdlibm ln2LO
-    const SHIFTER: f64 = 6_755_399_441_055_744.0; // 1.5 · 2^52: rounds to integer
-    // 1/k!, k = 0..=13, correctly rounded.
-    const C: [f64; 14] = [
-        1.0,
-        1.0,
-        0.5,
-        1.0 / 6.0,
-        1.0 / 24.0,
-        1.0 / 120.0,
-        1.0 / 720.0,
-        1.0 / 5040.0,
-        1.0 / 40320.0,
-        1.0 / 362_880.0,
-        1.0 / 3_628_800.0,
-        1.0 / 39_916_800.0,
-        1.0 / 479_001_600.0,
-        1.0 / 6_227_020_800.0,
-    ];
+    const INV_LN2: f64 = EXP_INV_LN2;
+    const LN2_HI: f64 = EXP_LN2_HI;
+    const LN2_LO: f64 = EXP_LN2_LO;
+    const SHIFTER: f64 = EXP_SHIFTER;
+    const C: [f64; 14] = EXP_C;
     let xc = x.max(-708.0);
     let t = xc * INV_LN2 + SHIFTER;
     let n = t - SHIFTER;
@@ -142,6 +126,32 @@ pub(crate) fn exp_nonpos(x: f64) -> f64 {
     let y = p * scale;
     if x < -708.0 { 0.0 } else { y }
 }
+
+/// [`exp_nonpos`]'s `1/ln 2`.
+pub(crate) const EXP_INV_LN2: f64 = std::f64::consts::LOG2_E;
+/// [`exp_nonpos`]'s `ln 2`, high part (fdlibm ln2HI: `n·LN2_HI` is exact for `|n| < 2^11`).
+pub(crate) const EXP_LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
+/// [`exp_nonpos`]'s `ln 2`, low part (fdlibm ln2LO).
+pub(crate) const EXP_LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
+/// [`exp_nonpos`]'s shifter `1.5 · 2^52`: adding it rounds to an integer.
+pub(crate) const EXP_SHIFTER: f64 = 6_755_399_441_055_744.0;
+/// [`exp_nonpos`]'s polynomial coefficients `1/k!`, `k = 0..=13`, correctly rounded.
+pub(crate) const EXP_C: [f64; 14] = [
+    1.0,
+    1.0,
+    0.5,
+    1.0 / 6.0,
+    1.0 / 24.0,
+    1.0 / 120.0,
+    1.0 / 720.0,
+    1.0 / 5040.0,
+    1.0 / 40320.0,
+    1.0 / 362_880.0,
+    1.0 / 3_628_800.0,
+    1.0 / 39_916_800.0,
+    1.0 / 479_001_600.0,
+    1.0 / 6_227_020_800.0,
+];
 
 /// Numerically stable `ln Σ exp(v_i)`; `-inf` for an empty slice or all `-inf`.
 pub(crate) fn log_sum_exp(v: &[f64]) -> f64 {

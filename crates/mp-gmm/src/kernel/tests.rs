@@ -215,3 +215,43 @@ fn nearest_centres_match_a_row_by_row_scan() {
         }
     }
 }
+
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn avx2_exponential_equals_the_scalar_one_to_the_bit() {
+    let Some(v3) = pulp::x86::V3::try_new() else {
+        return;
+    };
+    let k = ExpV3::new(v3);
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut xs = vec![
+        0.0,
+        -0.0,
+        -1e-300,
+        -f64::MIN_POSITIVE,
+        -0.5,
+        -708.0,
+        -707.999_999_999,
+        -708.000_000_001,
+        -709.0,
+        -1e300,
+        f64::NEG_INFINITY,
+        f64::NAN,
+        -f64::NAN,
+    ];
+    xs.extend((0..4000).map(|_| -rng.random_range(0.0..720.0_f64)));
+    xs.extend((0..1000).map(|_| -rng.random_range(0.0..1e-3_f64)));
+    while !xs.len().is_multiple_of(8) {
+        xs.push(-1.0);
+    }
+    for x in xs.chunks_exact(8) {
+        let a: pulp::f64x4 = bytemuck::cast([x[0], x[1], x[2], x[3]]);
+        let b: pulp::f64x4 = bytemuck::cast([x[4], x[5], x[6], x[7]]);
+        let got = v3.vectorize(|| exp_nonpos_v3::<2>(v3, [a, b], &k));
+        let got: [[f64; 4]; 2] = [bytemuck::cast(got[0]), bytemuck::cast(got[1])];
+        for (l, xl) in x.iter().enumerate() {
+            let want = exp_nonpos(*xl);
+            assert_eq!(got[l / 4][l % 4].to_bits(), want.to_bits(), "exp({xl:e})");
+        }
+    }
+}
