@@ -300,36 +300,43 @@ impl GmmParams {
             _ => 1,
         };
         let global_var = column_variances(rows, d);
-        let mut best: Option<(Gmm, FitReport)> = None;
+        let mut best: Option<(Gmm, FitReport, bool)> = None;
         let mut finals = Vec::with_capacity(runs);
         let mut best_init = 0;
         for r in 0..runs {
-            let (gmm, report) = self.run_once(rows, d, r, &global_var)?;
+            let (gmm, report, exact) = self.run_once(rows, d, r, &global_var)?;
             let ll = report.final_log_likelihood;
             finals.push(ll);
             let better = best
                 .as_ref()
-                .is_none_or(|(_, b)| ll > b.final_log_likelihood);
+                .is_none_or(|(_, b, _)| ll > b.final_log_likelihood);
             if better {
                 best_init = r;
-                best = Some((gmm, report));
+                best = Some((gmm, report, exact));
             }
         }
-        let (gmm, mut report) = best.expect("n_init >= 1 runs at least once");
+        let (gmm, mut report, exact) = best.expect("n_init >= 1 runs at least once");
         report.n_init = runs;
         report.best_init = best_init;
         report.init_log_likelihoods = finals;
-        Ok(FittedGmm { gmm, report })
+        let data_mean_ll = exact.then_some(report.final_log_likelihood);
+        Ok(FittedGmm {
+            gmm,
+            report,
+            data_mean_ll,
+        })
     }
 
-    /// One initialisation followed by EM.
+    /// One initialisation followed by EM; the flag tells whether the returned mixture packs
+    /// to the final pass's parameters bit for bit (then the final log-likelihood is the
+    /// returned mixture's on `rows`, to the bit).
     fn run_once(
         &self,
         rows: &[f64],
         d: usize,
         run: usize,
         global_var: &[f64],
-    ) -> Result<(Gmm, FitReport)> {
+    ) -> Result<(Gmm, FitReport, bool)> {
         let n = rows.len() / d;
         let k = self.n_components;
         let parallel = n >= self.parallel_threshold;
@@ -384,6 +391,7 @@ impl GmmParams {
         )?;
         trace.push(final_ll);
         let gmm = st.to_gmm();
+        let exact = Packed::from_gmm(&gmm).same_bits(&st.packed);
         let report = FitReport {
             n_samples: n,
             n_iter,
@@ -397,7 +405,7 @@ impl GmmParams {
             best_init: 0,
             init_log_likelihoods: Vec::new(),
         };
-        Ok((gmm, report))
+        Ok((gmm, report, exact))
     }
 }
 
@@ -415,16 +423,36 @@ fn check_ll(ll: f64, iteration: usize) -> Result<f64> {
 }
 
 /// A fitted mixture and the report of its fit.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct FittedGmm {
     gmm: Gmm,
     report: FitReport,
+    /// The final pass's mean log-likelihood if it is the returned mixture's, to the bit.
+    #[serde(skip)]
+    data_mean_ll: Option<f64>,
+}
+
+/// Equal mixtures and reports (the cached likelihood is not compared: it is derived from
+/// them, and not serialised).
+impl PartialEq for FittedGmm {
+    fn eq(&self, other: &Self) -> bool {
+        self.gmm == other.gmm && self.report == other.report
+    }
 }
 
 impl FittedGmm {
     /// The fitted mixture.
     pub fn gmm(&self) -> &Gmm {
         &self.gmm
+    }
+
+    /// The returned mixture's mean log-likelihood on the fitted samples without another pass:
+    /// `Some` when the fit's final pass ran on exactly the returned mixture's parameters, and
+    /// then it equals [`Gmm::mean_log_likelihood`] on those samples to the bit (for any
+    /// thread count); `None` when they differ in the last bits (the returned weights are
+    /// renormalised to sum to one) or after deserialisation.
+    pub fn mean_log_likelihood_on_fitted(&self) -> Option<f64> {
+        self.data_mean_ll
     }
 
     /// What the fit did: iterations, convergence, likelihood trace, regularisation.

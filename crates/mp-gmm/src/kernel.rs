@@ -62,6 +62,19 @@ impl Packed {
         }
     }
 
+    /// Whether `self` and `other` hold the same parameters to the bit.
+    pub(crate) fn same_bits(&self, other: &Packed) -> bool {
+        let eq = |a: &[f64], b: &[f64]| {
+            a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+        };
+        self.d == other.d
+            && self.k == other.k
+            && eq(&self.means, &other.means)
+            && eq(&self.chol, &other.chol)
+            && eq(&self.inv_diag, &other.inv_diag)
+            && eq(&self.log_c, &other.log_c)
+    }
+
     pub(crate) fn from_gmm(g: &Gmm) -> Self {
         let (d, k) = (g.dim(), g.n_components());
         let mut p = Packed::new(d, k);

@@ -379,3 +379,33 @@ fn high_dimensional_data_uses_the_heap_scratch() {
     let ll = g.mean_log_likelihood(&data).unwrap();
     assert!((ll - fit.report().final_log_likelihood).abs() < 1e-12);
 }
+
+#[test]
+fn the_fits_own_likelihood_equals_a_second_pass_to_the_bit() {
+    let truth = truth();
+    let mut some = 0;
+    for (seed, n, k, n_init) in [
+        (1, 5000, 3, 1),
+        (2, 6000, 4, 1),
+        (3, 4097, 5, 2),
+        (4, 300, 3, 3),
+        (5, 9000, 2, 1),
+        (6, 777, 6, 1),
+    ] {
+        let data = sample(&truth, n, seed);
+        for threshold in [0, usize::MAX] {
+            let fit = GmmParams::new(k)
+                .seed(seed)
+                .n_init(n_init)
+                .parallel_threshold(threshold)
+                .fit(&data)
+                .unwrap();
+            let again = fit.gmm().mean_log_likelihood(&data).unwrap();
+            if let Some(ll) = fit.mean_log_likelihood_on_fitted() {
+                assert_eq!(ll.to_bits(), again.to_bits(), "seed {seed} k {k}");
+                some += 1;
+            }
+        }
+    }
+    assert!(some > 0, "never reusable");
+}

@@ -22,7 +22,6 @@ pub fn fit(a: &GmmFitArgs, json: bool) -> CliResult<ExitCode> {
         );
         table = t;
     }
-    let data = table_matrix(&table);
     let init = match a.init {
         InitArg::Kmeans => Init::KMeansPlusPlus,
         InitArg::Time => Init::TimeBins { dim: 0 },
@@ -33,11 +32,20 @@ pub fn fit(a: &GmmFitArgs, json: bool) -> CliResult<ExitCode> {
         .seed(a.seed)
         .max_iter(a.max_iter)
         .fit_row_major(&table.data, table.n_cols())?;
+    // The fit's final pass is the returned mixture's mean log-likelihood on these rows when
+    // its parameters are the mixture's to the bit and the components keep their order (the
+    // sum over components runs in component order): then no second pass.
+    let fitted_ll = fit.mean_log_likelihood_on_fitted();
     let (mut gmm, report) = fit.into_parts();
+    let mut reordered = false;
     if matches!(a.init, InitArg::Time) {
-        gmm.sort_components_by(0)?;
+        let order = gmm.sort_components_by(0)?;
+        reordered = order.iter().enumerate().any(|(i, &c)| i != c);
     }
-    let mean_ll = gmm.mean_log_likelihood(&data)?;
+    let mean_ll = match fitted_ll {
+        Some(ll) if !reordered => ll,
+        _ => gmm.mean_log_likelihood(&table_matrix(&table))?,
+    };
     let model = GmmModel {
         columns: table.columns.clone(),
         input_range: column_range(&table, 0),
