@@ -225,6 +225,88 @@ mod estep {
     }
 }
 
+/// The whole `mpfuse gmm fit` path on the issue-23 workload (200,000 × 3, K = 7, one thread):
+/// reading the CSV, and the fit from k-means++ (seeding, up to 10 Lloyd passes, EM to
+/// scikit-learn's `tol`).
+mod whole {
+    use std::path::PathBuf;
+    use std::time::Instant;
+
+    use super::*;
+
+    /// The trajectory-like data written with 17 significant digits (as numpy's `%.17g`
+    /// would), once per run, into the system's temporary directory.
+    fn csv_file() -> (PathBuf, usize) {
+        let (n, k, _) = sizes::GMM_ESTEP;
+        let data = trajectory_data(n, k);
+        let mut text = String::from("t,x,y\n");
+        for i in 0..n {
+            text.push_str(&format!(
+                "{:.16e},{:.16e},{:.16e}\n",
+                data[(i, 0)],
+                data[(i, 1)],
+                data[(i, 2)]
+            ));
+        }
+        let path = std::env::temp_dir().join(format!("mpfuse-bench-{}.csv", std::process::id()));
+        std::fs::write(&path, &text).expect("write the bench CSV");
+        (path, text.len())
+    }
+
+    /// `mpfuse::io::read_csv` of 200,000 × 3; prints MB/s beside `std::fs::read` of the same
+    /// file (the page cache's speed: the floor for any reader).
+    #[divan::bench(name = "read-csv-n200000-d3", sample_count = 10, sample_size = 1)]
+    fn read_csv(bencher: Bencher) {
+        let (path, bytes) = csv_file();
+        let best = |f: &dyn Fn()| {
+            (0..5)
+                .map(|_| {
+                    let t = Instant::now();
+                    f();
+                    t.elapsed().as_secs_f64()
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        let read = best(&|| {
+            divan::black_box(std::fs::read(&path).expect("read"));
+        });
+        let parse = best(&|| {
+            divan::black_box(mpfuse::io::read_csv(&path).expect("csv"));
+        });
+        let mb = bytes as f64 / 1e6;
+        eprintln!(
+            "whole read-csv-n200000-d3: {mb:.1} MB in {:.1} ms = {:.0} MB/s, {:.1} ns per field; std::fs::read alone {:.1} ms = {:.0} MB/s (best of 5)",
+            parse * 1e3,
+            mb / parse,
+            parse * 1e9 / (3 * sizes::GMM_ESTEP.0) as f64,
+            read * 1e3,
+            mb / read
+        );
+        bencher.bench(|| mpfuse::io::read_csv(divan::black_box(&path)).expect("csv"));
+        let _ = std::fs::remove_file(&path);
+    }
+
+    /// The default fit (k-means++ start, scikit-learn's `tol`), one thread, as `mpfuse gmm fit`
+    /// runs it after reading the file.
+    #[divan::bench(name = "fit-k7-d3-n200000-t1", sample_count = 10, sample_size = 1)]
+    fn fit(bencher: Bencher) {
+        let (n, k, _) = sizes::GMM_ESTEP;
+        let data = trajectory_data(n, k);
+        let rows: Vec<f64> = (0..n)
+            .flat_map(|i| (0..3).map(move |a| (i, a)))
+            .map(|(i, a)| data[(i, a)])
+            .collect();
+        let params = GmmParams::new(k)
+            .init(Init::KMeansPlusPlus)
+            .parallel_threshold(usize::MAX);
+        bencher.bench(|| {
+            params
+                .fit_row_major(divan::black_box(&rows), 3)
+                .expect("fit")
+        });
+    }
+}
+
 mod gmr {
     use super::*;
 

@@ -923,9 +923,11 @@ impl NearestOp<'_> {
         }
     }
 
-    /// Column-wise over the chunk, centre after centre: `v = Σ_a (x_a − m_a)²` summed in
-    /// coordinate order, kept if strictly smaller (so the first centre wins ties), exactly as a
-    /// row-by-row scan.
+    /// `v = Σ_a (x_a − m_a)²` summed in coordinate order, kept if strictly smaller (so the
+    /// first centre wins ties), exactly as a row-by-row scan. For `D ≤ 4` the rows go in
+    /// blocks of [`NEAREST_LANES`], every centre visited with the block's best distances and
+    /// labels in registers (one pass over the rows, not one per centre); otherwise column-wise,
+    /// centre after centre.
     #[inline(always)]
     fn run_d<const DC: usize>(self) {
         let NearestOp {
@@ -938,6 +940,58 @@ impl NearestOp<'_> {
         let d = if DC > 0 { DC } else { d };
         let nr = rows.len() / d;
         let labels = &mut labels[..nr];
+        if DC > 0 {
+            const L: usize = NEAREST_LANES;
+            let mut blocks = rows.chunks_exact(L * DC);
+            let mut out = labels.chunks_exact_mut(L);
+            for (block, lab_out) in blocks.by_ref().zip(out.by_ref()) {
+                let x: [[f64; L]; DC] =
+                    std::array::from_fn(|a| std::array::from_fn(|l| block[l * DC + a]));
+                let mut best = [f64::INFINITY; L];
+                let mut lab = [0usize; L];
+                for (c, m) in centres.chunks_exact(DC).enumerate() {
+                    let mut v = [0.0; L];
+                    for l in 0..L {
+                        let t = x[0][l] - m[0];
+                        v[l] = t * t;
+                    }
+                    for a in 1..DC {
+                        for l in 0..L {
+                            let t = x[a][l] - m[a];
+                            v[l] += t * t;
+                        }
+                    }
+                    for l in 0..L {
+                        if v[l] < best[l] {
+                            best[l] = v[l];
+                            lab[l] = c;
+                        }
+                    }
+                }
+                lab_out.copy_from_slice(&lab);
+            }
+            for (x, l) in blocks
+                .remainder()
+                .chunks_exact(DC)
+                .zip(out.into_remainder())
+            {
+                let mut best = f64::INFINITY;
+                *l = 0;
+                for (c, m) in centres.chunks_exact(DC).enumerate() {
+                    let t = x[0] - m[0];
+                    let mut v = t * t;
+                    for a in 1..DC {
+                        let t = x[a] - m[a];
+                        v += t * t;
+                    }
+                    if v < best {
+                        best = v;
+                        *l = c;
+                    }
+                }
+            }
+            return;
+        }
         let xt = zeroed(&mut sc.xt, d * nr);
         for (i, x) in rows.chunks_exact(d).enumerate() {
             for a in 0..d {
@@ -949,39 +1003,25 @@ impl NearestOp<'_> {
         best.fill(f64::INFINITY);
         labels.fill(0);
         for (c, m) in centres.chunks_exact(d).enumerate() {
-            if DC > 0 {
-                let cols: [&[f64]; DC] = std::array::from_fn(|a| &xt[a * nr..(a + 1) * nr]);
-                let m: [f64; DC] = std::array::from_fn(|a| m[a]);
-                for (i, (b, l)) in best.iter_mut().zip(labels.iter_mut()).enumerate() {
-                    let t = cols[0][i] - m[0];
-                    let mut v = t * t;
-                    for a in 1..DC {
-                        let t = cols[a][i] - m[a];
-                        v += t * t;
-                    }
-                    if v < *b {
-                        *b = v;
-                        *l = c;
-                    }
+            let dist = zeroed(&mut sc.s, nr);
+            for (a, ma) in m.iter().enumerate() {
+                for (v, x) in dist.iter_mut().zip(&xt[a * nr..(a + 1) * nr]) {
+                    let t = x - ma;
+                    *v += t * t;
                 }
-            } else {
-                let dist = zeroed(&mut sc.s, nr);
-                for (a, ma) in m.iter().enumerate() {
-                    for (v, x) in dist.iter_mut().zip(&xt[a * nr..(a + 1) * nr]) {
-                        let t = x - ma;
-                        *v += t * t;
-                    }
-                }
-                for ((b, l), v) in best.iter_mut().zip(labels.iter_mut()).zip(&*dist) {
-                    if *v < *b {
-                        *b = *v;
-                        *l = c;
-                    }
+            }
+            for ((b, l), v) in best.iter_mut().zip(labels.iter_mut()).zip(&*dist) {
+                if *v < *b {
+                    *b = *v;
+                    *l = c;
                 }
             }
         }
     }
 }
+
+/// Rows per block of the nearest-centre kernel for `D ≤ 4` (two AVX2 vectors).
+const NEAREST_LANES: usize = 8;
 
 /// For every sample (row) of `rows`, the index of the nearest of the `centres` (`K×D`
 /// row-major) in squared Euclidean distance, the first on ties, into `labels`

@@ -252,8 +252,9 @@ pub fn read_table(path: impl AsRef<Path>, npy_columns: Option<&[String]>) -> Res
 /// [`MpfuseError::Empty`].
 ///
 /// Speed: the file is read into memory and the header parsed by the `csv` crate; the data rows
-/// then go through a byte-level reader (split on `\n`, fields on `,`, ASCII whitespace
-/// trimmed, `f64::from_str`), several times faster than a `csv` record loop. Any row it does
+/// then go through a one-pass byte-level reader (lines on `\n`, fields on `,`, ASCII
+/// whitespace skipped, numbers by `fast_float2`, correctly rounded like `f64::from_str`),
+/// several times faster than a `csv` record loop. Any row it does
 /// not accept as plain (a quote, a lone `\r`, a wrong field count, a field that is not a
 /// finite number, …) makes the whole file go through the `csv` crate instead, so the errors,
 /// their lines and the accepted syntax are exactly those of the `csv` reader.
@@ -379,58 +380,80 @@ fn read_csv_from(path: &Path, source: impl std::io::Read, fast: Option<&[u8]>) -
 /// comma-separated fields of finite numbers with optional ASCII whitespace, ended by `\n` or
 /// `\r\n` (no other `\r`), no quotes. `None` as soon as anything else appears, or if there
 /// are no rows (the caller then lets the `csv` reader parse, or reject, the file).
+///
+/// One pass over the bytes: each field is read where it starts by `fast_float2` (Lemire's
+/// algorithm with 8-digit SWAR parsing; correctly rounded, so every value is the one
+/// `f64::from_str` gives, bit for bit), then its end must be a delimiter. Its grammar is
+/// std's on everything a CSV field can hold here (signs, `.5`, `5.`, exponents; `inf` and `nan`
+/// are read but not finite, so the csv reader reports them): the test
+/// `fast_csv_path_equals_the_csv_crate_reader` pins the odd cases, a proptest the values.
 fn parse_plain_rows(body: &[u8], n_cols: usize) -> Option<Vec<f64>> {
     if n_cols == 0 {
         return None;
     }
-    // One UTF-8 check for the whole body; the field boundaries below are ASCII bytes, hence
-    // character boundaries.
-    let text = std::str::from_utf8(body).ok()?;
-    let bytes = text.as_bytes();
-    let len = bytes.len();
-    let field = |start: usize, end: usize| -> Option<f64> {
-        let value: f64 = text.get(start..end)?.trim_ascii().parse().ok()?;
-        value.is_finite().then_some(value)
-    };
+    // The csv reader decodes UTF-8; a body it would reject must not be accepted here.
+    std::str::from_utf8(body).ok()?;
+    let b = body;
+    let len = b.len();
+    // ASCII whitespace that can occur inside a line (`trim_ascii` minus the line ends).
+    let blank = |c: u8| matches!(c, b' ' | b'\t' | b'\x0C');
     let mut data = Vec::with_capacity(len / (8 * n_cols) * n_cols + n_cols);
     let mut pos = 0;
     while pos < len {
-        // A line from `pos`: `\n`, or `\r\n`, or a `\r` at the end of the file ends it.
-        let comment = bytes[pos] == b'#';
-        let mut start = pos;
-        let mut fields = 0;
-        let mut i = pos;
-        let end = loop {
-            if i == len {
-                break len;
+        match b[pos] {
+            b'\n' => {
+                pos += 1;
+                continue;
             }
-            match bytes[i] {
-                b'\n' => break i,
-                b'\r' if i + 1 == len || bytes[i + 1] == b'\n' => break i,
-                // A lone `\r` ends a record for the csv reader; quotes are its business.
-                b'\r' | b'"' => return None,
-                b',' if !comment => {
-                    fields += 1;
-                    if fields >= n_cols {
-                        return None;
+            b'\r' if pos + 1 == len => break,
+            b'\r' if b[pos + 1] == b'\n' => {
+                pos += 2;
+                continue;
+            }
+            b'#' => {
+                // A comment: to its line end; a lone `\r` or a quote is the csv reader's.
+                loop {
+                    if pos == len {
+                        break;
                     }
-                    data.push(field(start, i)?);
-                    start = i + 1;
+                    match b[pos] {
+                        b'\n' => break,
+                        b'\r' if pos + 1 == len || b[pos + 1] == b'\n' => break,
+                        b'\r' | b'"' => return None,
+                        _ => pos += 1,
+                    }
                 }
-                _ => {}
+                continue;
             }
-            i += 1;
-        };
-        if !comment && end > pos {
-            if fields + 1 != n_cols {
+            _ => {}
+        }
+        for c in 0..n_cols {
+            while pos < len && blank(b[pos]) {
+                pos += 1;
+            }
+            let (value, used) = fast_float2::parse_partial::<f64, _>(&b[pos..]).ok()?;
+            if !value.is_finite() {
                 return None;
             }
-            data.push(field(start, end)?);
-        }
-        // Past the terminator (`\r\n` is one).
-        pos = end + 1;
-        if end < len && bytes[end] == b'\r' {
-            pos += 1;
+            pos += used;
+            while pos < len && blank(b[pos]) {
+                pos += 1;
+            }
+            data.push(value);
+            if c + 1 < n_cols {
+                if pos < len && b[pos] == b',' {
+                    pos += 1;
+                } else {
+                    return None;
+                }
+            } else if pos < len {
+                match b[pos] {
+                    b'\n' => pos += 1,
+                    b'\r' if pos + 1 == len => pos += 1,
+                    b'\r' if b[pos + 1] == b'\n' => pos += 2,
+                    _ => return None,
+                }
+            }
         }
     }
     if data.is_empty() { None } else { Some(data) }

@@ -244,6 +244,34 @@ fn fast_csv_path_equals_the_csv_crate_reader() {
         "t,t\n1,2\n",
         "t,,x\n1,2,3\n",
         "t;x\n1;2\n",
+        // Number syntax at the edges of the two grammars (fast_float2 against f64::from_str).
+        "t,x\n1,.5\n2,5.\n3,+.5\n4,-0\n5,1.e5\n6,1E5\n7,1e+05\n8,-.0e-0\n",
+        "t,x\n1,1e\n",
+        "t,x\n1,1e+\n",
+        "t,x\n1,e5\n",
+        "t,x\n1,.\n",
+        "t,x\n1,+\n",
+        "t,x\n1,-\n",
+        "t,x\n1,.e5\n",
+        "t,x\n1,++1\n",
+        "t,x\n1,1_0\n",
+        "t,x\n1,1.5.2\n",
+        "t,x\n1,1 2\n",
+        "t,x\n1,1,5\n",
+        "t,x\n1,infinity\n",
+        "t,x\n1,-Infinity\n",
+        "t,x\n1,+inf\n",
+        "t,x\n1,NaN\n",
+        "t,x\n1,1e-400\n",
+        "t,x\n1,4.9e-324\n2,2.4703282292062327e-324\n3,2.4703282292062328e-324\n",
+        "t,x\n1,2.2250738585072011e-308\n2,1.7976931348623157e308\n3,1.7976931348623158e308\n",
+        "t,x\n1,0.30000000000000000000000000000000000000000000000001\n2,000000000000000000012\n",
+        "t,x\n1,9007199254740993\n2,9007199254740992.99999999999999999999999\n",
+        "t,x\n1,1\r\n2,2\r",
+        "t,x\n1,2\n\r\n3,4\n",
+        "t,x\n# a \"quoted\" comment\n1,2\n",
+        "t,x\n1,2 #3\n",
+        "t,x\n1,\u{c}2\u{c}\n",
     ];
     let dir = Dir::new("fast");
     for (i, text) in cases.iter().enumerate() {
@@ -272,6 +300,30 @@ fn fast_csv_path_equals_the_csv_crate_reader() {
     std::fs::write(&p, bytes).unwrap();
     let slow = format!("{:?}", read_csv_from(&p, &bytes[..], None));
     assert_eq!(format!("{:?}", read_csv(&p)), slow);
+}
+
+proptest::proptest! {
+    /// Every finite double, written in any of Rust's float formats, is read by the fast path
+    /// as the bit-identical value `f64::from_str` gives (both round correctly).
+    #[test]
+    fn fast_path_values_equal_std_parse(bits in proptest::num::u64::ANY, style in 0..4u8, digits in 0..25usize) {
+        let v = f64::from_bits(bits);
+        proptest::prop_assume!(v.is_finite());
+        let text = match style {
+            0 => format!("{v}"),
+            1 => format!("{v:e}"),
+            2 => format!("{v:.digits$e}"),
+            _ => format!("{v:.digits$}"),
+        };
+        let want: f64 = text.parse().unwrap();
+        let body = format!("{text},{text}\n");
+        let got = parse_plain_rows(body.as_bytes(), 2);
+        proptest::prop_assert_eq!(
+            got.map(|d| d.iter().map(|x| x.to_bits()).collect::<Vec<_>>()),
+            Some(vec![want.to_bits(); 2]),
+            "{}", text
+        );
+    }
 }
 
 #[test]
