@@ -854,6 +854,25 @@ fn min_dist2(rows: &[f64], d: usize, c: &[f64], d2: &mut [f64]) {
     }
 }
 
+/// Lloyd's sums for fixed `D`: per row, its cluster's count and coordinate sums, in row
+/// order (the same additions in the same order as the general loop, unrolled over `D`).
+fn accumulate<const D: usize>(
+    chunk: &[f64],
+    labels: &[usize],
+    sums: &mut [f64],
+    counts: &mut [usize],
+) {
+    for (x, &c) in chunk.chunks_exact(D).zip(labels) {
+        counts[c] += 1;
+        let s: &mut [f64; D] = (&mut sums[c * D..(c + 1) * D])
+            .try_into()
+            .expect("D sums per cluster");
+        for a in 0..D {
+            s[a] += x[a];
+        }
+    }
+}
+
 /// k-means++ seeding then up to `iters` Lloyd iterations; returns the final labels.
 fn kmeans_labels(
     rows: &[f64],

@@ -409,3 +409,131 @@ fn the_fits_own_likelihood_equals_a_second_pass_to_the_bit() {
     }
     assert!(some > 0, "never reusable");
 }
+
+/// k-means++ then Lloyd, written row by row: the reference for [`kmeans_labels`]' vectorised
+/// kernels (same seeding draws, same additions in the same order).
+fn kmeans_reference(rows: &[f64], d: usize, k: usize, iters: usize, seed: u64) -> Vec<usize> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let n = rows.len() / d;
+    let row = |i: usize| &rows[i * d..(i + 1) * d];
+    let dist = |x: &[f64], m: &[f64]| -> f64 {
+        let mut v = (x[0] - m[0]) * (x[0] - m[0]);
+        for a in 1..d {
+            v += (x[a] - m[a]) * (x[a] - m[a]);
+        }
+        v
+    };
+    let first = rng.random_range(0..n);
+    let mut centres: Vec<f64> = row(first).to_vec();
+    let mut d2: Vec<f64> = (0..n).map(|i| dist(row(i), row(first))).collect();
+    for _ in 1..k {
+        let total: f64 = d2.iter().sum();
+        let pick = if total > 0.0 {
+            let u = rng.random::<f64>() * total;
+            let mut acc = 0.0;
+            let mut pick = n - 1;
+            for (i, v) in d2.iter().enumerate() {
+                acc += v;
+                if acc > u && *v > 0.0 {
+                    pick = i;
+                    break;
+                }
+            }
+            pick
+        } else {
+            rng.random_range(0..n)
+        };
+        let c = row(pick).to_vec();
+        for (i, v) in d2.iter_mut().enumerate() {
+            *v = v.min(dist(row(i), &c));
+        }
+        centres.extend_from_slice(&c);
+    }
+    let mut labels = vec![usize::MAX; n];
+    for it in 0..=iters {
+        let mut changed = false;
+        // Per chunk of the kernel's size, as the kernel sums: chunk sums, then in chunk order.
+        let mut sums = vec![0.0; k * d];
+        let mut counts = vec![0usize; k];
+        for (ci, chunk) in rows.chunks(kernel::CHUNK_ROWS * d).enumerate() {
+            let mut s = vec![0.0; k * d];
+            for (j, x) in chunk.chunks_exact(d).enumerate() {
+                let mut best = (0, f64::INFINITY);
+                for (c, m) in centres.chunks_exact(d).enumerate() {
+                    let v = dist(x, m);
+                    if v < best.1 {
+                        best = (c, v);
+                    }
+                }
+                let i = ci * kernel::CHUNK_ROWS + j;
+                changed |= labels[i] != best.0;
+                labels[i] = best.0;
+                counts[best.0] += 1;
+                for a in 0..d {
+                    s[best.0 * d + a] += x[a];
+                }
+            }
+            sums.iter_mut().zip(&s).for_each(|(a, b)| *a += b);
+        }
+        if !changed || it == iters {
+            break;
+        }
+        for c in 0..k {
+            if counts[c] > 0 {
+                for a in 0..d {
+                    centres[c * d + a] = sums[c * d + a] / counts[c] as f64;
+                }
+            }
+        }
+    }
+    labels
+}
+
+#[test]
+fn kmeans_labels_equal_a_row_by_row_lloyd() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    for d in [1, 2, 3, 4, 5] {
+        for (k, n) in [(1, 40), (3, 700), (7, kernel::CHUNK_ROWS * 2 + 13)] {
+            // Uniform in a box: no cluster structure, so Lloyd is still moving after 10
+            // passes. (Labels are robust to small errors in the sums; the next test pins those
+            // to the bit.)
+            let rows: Vec<f64> = (0..n * d).map(|_| rng.random::<f64>()).collect();
+            for parallel in [false, true] {
+                let mut r = ChaCha8Rng::seed_from_u64(9);
+                let got = kmeans_labels(&rows, d, k, 10, &mut r, parallel);
+                let want = kmeans_reference(&rows, d, k, 10, 9);
+                assert_eq!(got, want, "d={d} k={k} n={n} parallel={parallel}");
+            }
+        }
+    }
+}
+
+#[test]
+fn lloyd_sums_for_fixed_d_equal_the_general_loop_to_the_bit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let k = 5;
+    for d in 1..=4 {
+        let n = 301;
+        let chunk: Vec<f64> = (0..n * d)
+            .map(|_| rng.random::<f64>() * 1e3 - 5e2)
+            .collect();
+        let labels: Vec<usize> = (0..n).map(|_| rng.random_range(0..k)).collect();
+        let (mut sums, mut counts) = (vec![0.0; k * d], vec![0usize; k]);
+        match d {
+            1 => accumulate::<1>(&chunk, &labels, &mut sums, &mut counts),
+            2 => accumulate::<2>(&chunk, &labels, &mut sums, &mut counts),
+            3 => accumulate::<3>(&chunk, &labels, &mut sums, &mut counts),
+            _ => accumulate::<4>(&chunk, &labels, &mut sums, &mut counts),
+        }
+        let (mut want, mut want_counts) = (vec![0.0; k * d], vec![0usize; k]);
+        for (x, &c) in chunk.chunks_exact(d).zip(&labels) {
+            want_counts[c] += 1;
+            for a in 0..d {
+                want[c * d + a] += x[a];
+            }
+        }
+        assert_eq!(counts, want_counts, "d={d}");
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&sums), bits(&want), "d={d}");
+    }
+}
