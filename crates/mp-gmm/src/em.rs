@@ -917,10 +917,18 @@ fn kmeans_labels(
             let mut counts = vec![0usize; k];
             let mut lab = vec![0usize; chunk.len() / d];
             kernel::nearest_centres(kernel::Simd::Auto, &centres, d, chunk, &mut lab, sc);
-            for (x, &c) in chunk.chunks_exact(d).zip(&lab) {
-                counts[c] += 1;
-                for a in 0..d {
-                    sums[c * d + a] += x[a];
+            match d {
+                1 => accumulate::<1>(chunk, &lab, &mut sums, &mut counts),
+                2 => accumulate::<2>(chunk, &lab, &mut sums, &mut counts),
+                3 => accumulate::<3>(chunk, &lab, &mut sums, &mut counts),
+                4 => accumulate::<4>(chunk, &lab, &mut sums, &mut counts),
+                _ => {
+                    for (x, &c) in chunk.chunks_exact(d).zip(&lab) {
+                        counts[c] += 1;
+                        for a in 0..d {
+                            sums[c * d + a] += x[a];
+                        }
+                    }
                 }
             }
             (first, lab, sums, counts)

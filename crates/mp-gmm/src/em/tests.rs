@@ -495,8 +495,8 @@ fn kmeans_labels_equal_a_row_by_row_lloyd() {
     for d in [1, 2, 3, 4, 5] {
         for (k, n) in [(1, 40), (3, 700), (7, kernel::CHUNK_ROWS * 2 + 13)] {
             // Uniform in a box: no cluster structure, so Lloyd is still moving after 10
-            // passes. (Labels are robust to small errors in the sums; the next test pins those
-            // to the bit.)
+            // passes and a 0.1 % error in Lloyd's sums changes labels (seen); the next test
+            // pins the sums to the bit.
             let rows: Vec<f64> = (0..n * d).map(|_| rng.random::<f64>()).collect();
             for parallel in [false, true] {
                 let mut r = ChaCha8Rng::seed_from_u64(9);
