@@ -873,15 +873,10 @@ fn accumulate<const D: usize>(
     }
 }
 
-/// k-means++ seeding then up to `iters` Lloyd iterations; returns the final labels.
-fn kmeans_labels(
-    rows: &[f64],
-    d: usize,
-    k: usize,
-    iters: usize,
-    rng: &mut ChaCha8Rng,
-    parallel: bool,
-) -> Vec<usize> {
+/// k-means++ seeding (Arthur & Vassilvitskii 2007): `k` centres (`k × d` row-major) drawn
+/// from `rng`, each with probability proportional to the squared distance to the nearest
+/// centre drawn so far.
+fn kmeans_pp_centres(rows: &[f64], d: usize, k: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
     let n = rows.len() / d;
     let row = |i: usize| &rows[i * d..(i + 1) * d];
     let mut centres = Vec::with_capacity(k * d);
@@ -910,6 +905,32 @@ fn kmeans_labels(
         min_dist2(rows, d, &c, &mut d2);
         centres.extend_from_slice(&c);
     }
+    centres
+}
+
+/// Lloyd's update: every cluster with members moves to its members' mean (`sums / counts`);
+/// an empty one stays where it is.
+fn lloyd_centres(centres: &mut [f64], sums: &[f64], counts: &[usize], d: usize) {
+    for (c, &count) in counts.iter().enumerate() {
+        if count > 0 {
+            for a in 0..d {
+                centres[c * d + a] = sums[c * d + a] / count as f64;
+            }
+        }
+    }
+}
+
+/// k-means++ seeding then up to `iters` Lloyd iterations; returns the final labels.
+fn kmeans_labels(
+    rows: &[f64],
+    d: usize,
+    k: usize,
+    iters: usize,
+    rng: &mut ChaCha8Rng,
+    parallel: bool,
+) -> Vec<usize> {
+    let n = rows.len() / d;
+    let mut centres = kmeans_pp_centres(rows, d, k, rng);
     let mut labels = vec![usize::MAX; n];
     for it in 0..=iters {
         let parts = kernel::map_chunks(rows, d, parallel, |sc, first, chunk| {
@@ -947,13 +968,7 @@ fn kmeans_labels(
         if !changed || it == iters {
             break;
         }
-        for c in 0..k {
-            if counts[c] > 0 {
-                for a in 0..d {
-                    centres[c * d + a] = sums[c * d + a] / counts[c] as f64;
-                }
-            }
-        }
+        lloyd_centres(&mut centres, &sums, &counts, d);
     }
     labels
 }

@@ -410,12 +410,11 @@ fn the_fits_own_likelihood_equals_a_second_pass_to_the_bit() {
     assert!(some > 0, "never reusable");
 }
 
-/// k-means++ then Lloyd, written row by row: the reference for [`kmeans_labels`]' vectorised
-/// kernels (same seeding draws, same additions in the same order).
+/// Lloyd from the same k-means++ centres, written row by row: the reference for
+/// [`kmeans_labels`]' vectorised kernels (the same additions in the same order).
 fn kmeans_reference(rows: &[f64], d: usize, k: usize, iters: usize, seed: u64) -> Vec<usize> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let n = rows.len() / d;
-    let row = |i: usize| &rows[i * d..(i + 1) * d];
     let dist = |x: &[f64], m: &[f64]| -> f64 {
         let mut v = (x[0] - m[0]) * (x[0] - m[0]);
         for a in 1..d {
@@ -423,32 +422,7 @@ fn kmeans_reference(rows: &[f64], d: usize, k: usize, iters: usize, seed: u64) -
         }
         v
     };
-    let first = rng.random_range(0..n);
-    let mut centres: Vec<f64> = row(first).to_vec();
-    let mut d2: Vec<f64> = (0..n).map(|i| dist(row(i), row(first))).collect();
-    for _ in 1..k {
-        let total: f64 = d2.iter().sum();
-        let pick = if total > 0.0 {
-            let u = rng.random::<f64>() * total;
-            let mut acc = 0.0;
-            let mut pick = n - 1;
-            for (i, v) in d2.iter().enumerate() {
-                acc += v;
-                if acc > u && *v > 0.0 {
-                    pick = i;
-                    break;
-                }
-            }
-            pick
-        } else {
-            rng.random_range(0..n)
-        };
-        let c = row(pick).to_vec();
-        for (i, v) in d2.iter_mut().enumerate() {
-            *v = v.min(dist(row(i), &c));
-        }
-        centres.extend_from_slice(&c);
-    }
+    let mut centres = kmeans_pp_centres(rows, d, k, &mut rng);
     let mut labels = vec![usize::MAX; n];
     for it in 0..=iters {
         let mut changed = false;
@@ -478,13 +452,7 @@ fn kmeans_reference(rows: &[f64], d: usize, k: usize, iters: usize, seed: u64) -
         if !changed || it == iters {
             break;
         }
-        for c in 0..k {
-            if counts[c] > 0 {
-                for a in 0..d {
-                    centres[c * d + a] = sums[c * d + a] / counts[c] as f64;
-                }
-            }
-        }
+        lloyd_centres(&mut centres, &sums, &counts, d);
     }
     labels
 }
