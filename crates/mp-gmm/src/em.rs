@@ -854,9 +854,37 @@ fn min_dist2(rows: &[f64], d: usize, c: &[f64], d2: &mut [f64]) {
     }
 }
 
-/// Lloyd's sums for fixed `D`: per row, its cluster's count and coordinate sums, in row
-/// order (the same additions in the same order as the general loop, unrolled over `D`).
-fn accumulate<const D: usize>(
+/// Lloyd's sums of one chunk: per row, its cluster's count and coordinate sums, in row
+/// order; unrolled for `d ≤ 4` with the same additions in the same order as
+/// [`lloyd_sums_any`].
+fn lloyd_sums(chunk: &[f64], labels: &[usize], sums: &mut [f64], counts: &mut [usize], d: usize) {
+    match d {
+        1 => lloyd_sums_fixed::<1>(chunk, labels, sums, counts),
+        2 => lloyd_sums_fixed::<2>(chunk, labels, sums, counts),
+        3 => lloyd_sums_fixed::<3>(chunk, labels, sums, counts),
+        4 => lloyd_sums_fixed::<4>(chunk, labels, sums, counts),
+        _ => lloyd_sums_any(chunk, labels, sums, counts, d),
+    }
+}
+
+/// [`lloyd_sums`] for any `d`.
+fn lloyd_sums_any(
+    chunk: &[f64],
+    labels: &[usize],
+    sums: &mut [f64],
+    counts: &mut [usize],
+    d: usize,
+) {
+    for (x, &c) in chunk.chunks_exact(d).zip(labels) {
+        counts[c] += 1;
+        for a in 0..d {
+            sums[c * d + a] += x[a];
+        }
+    }
+}
+
+/// [`lloyd_sums`] for fixed `D`.
+fn lloyd_sums_fixed<const D: usize>(
     chunk: &[f64],
     labels: &[usize],
     sums: &mut [f64],
@@ -938,20 +966,7 @@ fn kmeans_labels(
             let mut counts = vec![0usize; k];
             let mut lab = vec![0usize; chunk.len() / d];
             kernel::nearest_centres(kernel::Simd::Auto, &centres, d, chunk, &mut lab, sc);
-            match d {
-                1 => accumulate::<1>(chunk, &lab, &mut sums, &mut counts),
-                2 => accumulate::<2>(chunk, &lab, &mut sums, &mut counts),
-                3 => accumulate::<3>(chunk, &lab, &mut sums, &mut counts),
-                4 => accumulate::<4>(chunk, &lab, &mut sums, &mut counts),
-                _ => {
-                    for (x, &c) in chunk.chunks_exact(d).zip(&lab) {
-                        counts[c] += 1;
-                        for a in 0..d {
-                            sums[c * d + a] += x[a];
-                        }
-                    }
-                }
-            }
+            lloyd_sums(chunk, &lab, &mut sums, &mut counts, d);
             (first, lab, sums, counts)
         });
         let mut changed = false;

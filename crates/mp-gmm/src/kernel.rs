@@ -945,50 +945,16 @@ impl NearestOp<'_> {
             let mut blocks = rows.chunks_exact(L * DC);
             let mut out = labels.chunks_exact_mut(L);
             for (block, lab_out) in blocks.by_ref().zip(out.by_ref()) {
-                let x: [[f64; L]; DC] =
-                    std::array::from_fn(|a| std::array::from_fn(|l| block[l * DC + a]));
-                let mut best = [f64::INFINITY; L];
-                let mut lab = [0usize; L];
-                for (c, m) in centres.chunks_exact(DC).enumerate() {
-                    let mut v = [0.0; L];
-                    for l in 0..L {
-                        let t = x[0][l] - m[0];
-                        v[l] = t * t;
-                    }
-                    for a in 1..DC {
-                        for l in 0..L {
-                            let t = x[a][l] - m[a];
-                            v[l] += t * t;
-                        }
-                    }
-                    for l in 0..L {
-                        if v[l] < best[l] {
-                            best[l] = v[l];
-                            lab[l] = c;
-                        }
-                    }
-                }
-                lab_out.copy_from_slice(&lab);
+                lab_out.copy_from_slice(&nearest_block::<DC>(centres, block));
             }
-            for (x, l) in blocks
-                .remainder()
-                .chunks_exact(DC)
-                .zip(out.into_remainder())
-            {
-                let mut best = f64::INFINITY;
-                *l = 0;
-                for (c, m) in centres.chunks_exact(DC).enumerate() {
-                    let t = x[0] - m[0];
-                    let mut v = t * t;
-                    for a in 1..DC {
-                        let t = x[a] - m[a];
-                        v += t * t;
-                    }
-                    if v < best {
-                        best = v;
-                        *l = c;
-                    }
-                }
+            // The last rows through a zero-padded block (each lane is computed on its own).
+            let rest = blocks.remainder();
+            if !rest.is_empty() {
+                let mut padded = [0.0; NEAREST_LANES * 4];
+                padded[..rest.len()].copy_from_slice(rest);
+                let lab = nearest_block::<DC>(centres, &padded[..L * DC]);
+                let tail = out.into_remainder();
+                tail.copy_from_slice(&lab[..tail.len()]);
             }
             return;
         }
@@ -1022,6 +988,37 @@ impl NearestOp<'_> {
 
 /// Rows per block of the nearest-centre kernel for `D ≤ 4` (two AVX2 vectors).
 const NEAREST_LANES: usize = 8;
+
+/// The index of the nearest of `centres` for each of the [`NEAREST_LANES`] rows of `block`
+/// (`D` values per row), the first on ties: every centre visited with the rows' best
+/// distances and labels in registers.
+#[inline(always)]
+fn nearest_block<const D: usize>(centres: &[f64], block: &[f64]) -> [usize; NEAREST_LANES] {
+    const L: usize = NEAREST_LANES;
+    let x: [[f64; L]; D] = std::array::from_fn(|a| std::array::from_fn(|l| block[l * D + a]));
+    let mut best = [f64::INFINITY; L];
+    let mut lab = [0usize; L];
+    for (c, m) in centres.chunks_exact(D).enumerate() {
+        let mut v = [0.0; L];
+        for l in 0..L {
+            let t = x[0][l] - m[0];
+            v[l] = t * t;
+        }
+        for a in 1..D {
+            for l in 0..L {
+                let t = x[a][l] - m[a];
+                v[l] += t * t;
+            }
+        }
+        for l in 0..L {
+            if v[l] < best[l] {
+                best[l] = v[l];
+                lab[l] = c;
+            }
+        }
+    }
+    lab
+}
 
 /// For every sample (row) of `rows`, the index of the nearest of the `centres` (`K×D`
 /// row-major) in squared Euclidean distance, the first on ties, into `labels`

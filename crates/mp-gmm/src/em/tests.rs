@@ -487,19 +487,9 @@ fn lloyd_sums_for_fixed_d_equal_the_general_loop_to_the_bit() {
             .collect();
         let labels: Vec<usize> = (0..n).map(|_| rng.random_range(0..k)).collect();
         let (mut sums, mut counts) = (vec![0.0; k * d], vec![0usize; k]);
-        match d {
-            1 => accumulate::<1>(&chunk, &labels, &mut sums, &mut counts),
-            2 => accumulate::<2>(&chunk, &labels, &mut sums, &mut counts),
-            3 => accumulate::<3>(&chunk, &labels, &mut sums, &mut counts),
-            _ => accumulate::<4>(&chunk, &labels, &mut sums, &mut counts),
-        }
+        lloyd_sums(&chunk, &labels, &mut sums, &mut counts, d);
         let (mut want, mut want_counts) = (vec![0.0; k * d], vec![0usize; k]);
-        for (x, &c) in chunk.chunks_exact(d).zip(&labels) {
-            want_counts[c] += 1;
-            for a in 0..d {
-                want[c * d + a] += x[a];
-            }
-        }
+        lloyd_sums_any(&chunk, &labels, &mut want, &mut want_counts, d);
         assert_eq!(counts, want_counts, "d={d}");
         let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&sums), bits(&want), "d={d}");
