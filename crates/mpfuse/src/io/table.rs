@@ -251,35 +251,121 @@ pub fn read_table(path: impl AsRef<Path>, npy_columns: Option<&[String]>) -> Res
 /// [`MpfuseError::Csv`] (unequal row lengths, non-numeric field), [`MpfuseError::NonFinite`],
 /// [`MpfuseError::Empty`].
 ///
-/// Speed: the file is read into memory and the header parsed by the `csv` crate; the data rows
-/// then go through a one-pass byte-level reader (lines on `\n`, fields on `,`, ASCII
-/// whitespace skipped, numbers by `fast_float2`, correctly rounded like `f64::from_str`),
-/// several times faster than a `csv` record loop. Any row it does
-/// not accept as plain (a quote, a lone `\r`, a wrong field count, a field that is not a
-/// finite number, …) makes the whole file go through the `csv` crate instead, so the errors,
-/// their lines and the accepted syntax are exactly those of the `csv` reader.
+/// Speed: the file is read in chunks of [`CSV_CHUNK`] bytes into one reused buffer (no
+/// file-sized allocation, whose first touch cost more than the parse), the header parsed by
+/// the `csv` crate, and the data rows, line by line as whole lines arrive, by a one-pass
+/// byte-level reader (lines on `\n`, fields on `,`, ASCII whitespace skipped, numbers by
+/// `fast_float2`, correctly rounded like `f64::from_str`), several times faster than a `csv`
+/// record loop. Any row it does not accept as plain (a quote, a lone `\r`, a wrong field
+/// count, a field that is not a finite number, …) or a read error makes the whole file go
+/// through the `csv` crate instead, from its start, so the errors, their lines and the
+/// accepted syntax are exactly those of the `csv` reader.
 pub fn read_csv(path: impl AsRef<Path>) -> Result<Table> {
-    use std::io::Read;
-    let path = path.as_ref();
-    let mut file = std::fs::File::open(path).map_err(|e| MpfuseError::io(path, e))?;
-    let mut bytes = Vec::new();
-    if file.read_to_end(&mut bytes).is_err() {
-        // Let the csv reader meet (and report) the same read error.
-        let file = std::fs::File::open(path).map_err(|e| MpfuseError::io(path, e))?;
-        return read_csv_from(path, file, None);
-    }
-    read_csv_from(path, &bytes[..], Some(&bytes))
+    read_csv_chunked(path.as_ref(), CSV_CHUNK)
 }
 
-/// The `csv`-crate reader over `source`; with `fast = Some(bytes)` (the same bytes as
-/// `source`), the data rows are first tried with [`parse_plain_rows`].
-fn read_csv_from(path: &Path, source: impl std::io::Read, fast: Option<&[u8]>) -> Result<Table> {
-    let mut reader = csv::ReaderBuilder::new()
+/// Bytes per read of [`read_csv`]'s fast path (a buffer that stays in the core's L2 cache).
+pub const CSV_CHUNK: usize = 256 * 1024;
+
+/// [`read_csv`] with reads of `chunk` bytes (tests use tiny chunks, so that every line
+/// boundary case crosses a chunk boundary somewhere).
+fn read_csv_chunked(path: &Path, chunk: usize) -> Result<Table> {
+    if let Some(table) = read_plain_csv(path, chunk.max(1)) {
+        return Ok(table);
+    }
+    let file = std::fs::File::open(path).map_err(|e| MpfuseError::io(path, e))?;
+    read_csv_from(path, file)
+}
+
+/// Fills `buf[*filled..]` from `file`; `Ok(true)` at the end of the file.
+fn fill_from(
+    file: &mut impl std::io::Read,
+    buf: &mut [u8],
+    filled: &mut usize,
+) -> std::io::Result<bool> {
+    while *filled < buf.len() {
+        match file.read(&mut buf[*filled..]) {
+            Ok(0) => return Ok(true),
+            Ok(n) => *filled += n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(false)
+}
+
+/// The fast path of [`read_csv`]: the table if the header is valid and every data row is
+/// plain ([`parse_plain_into`]); `None` for anything else (an error included: the `csv`
+/// reader then reads the file again and reports it).
+fn read_plain_csv(path: &Path, chunk: usize) -> Option<Table> {
+    let mut file = std::fs::File::open(path).ok()?;
+    let file_len = file.metadata().ok().map_or(0, |m| m.len());
+    let mut buf = vec![0u8; chunk];
+    let mut filled = 0;
+    let mut at_end = fill_from(&mut file, &mut buf, &mut filled).ok()?;
+    // The header, by the csv reader over what has been read; it counts only if a byte follows
+    // it there (its record then ended at a terminator, not at the end of the chunk), else
+    // more is read (a header cut by the chunk's end may look empty, unnamed or not UTF-8).
+    let (columns, start) = loop {
+        let mut reader = csv_reader(&buf[..filled]);
+        let read = reader.headers().is_ok();
+        let start = usize::try_from(reader.position().byte()).ok()?;
+        if at_end || (read && start < filled) {
+            let columns = header_columns(path, &mut reader).ok()?;
+            break (columns, start.min(filled));
+        }
+        buf.resize(buf.len() * 2, 0);
+        at_end = fill_from(&mut file, &mut buf, &mut filled).ok()?;
+    };
+    let n_cols = columns.len();
+    let estimate = usize::try_from(file_len).unwrap_or(0) / (8 * n_cols) * n_cols + n_cols;
+    let mut data = Vec::with_capacity(estimate);
+    let mut consumed = start;
+    loop {
+        let lines_end = if at_end {
+            filled
+        } else {
+            consumed
+                + buf[consumed..filled]
+                    .iter()
+                    .rposition(|&c| c == b'\n')
+                    .map_or(0, |i| i + 1)
+        };
+        parse_plain_into(&buf[consumed..lines_end], n_cols, &mut data)?;
+        if at_end {
+            break;
+        }
+        // The unfinished last line moves to the front; a line longer than the buffer grows it.
+        buf.copy_within(lines_end..filled, 0);
+        filled -= lines_end;
+        consumed = 0;
+        if filled == buf.len() {
+            buf.resize(buf.len() * 2, 0);
+        }
+        at_end = fill_from(&mut file, &mut buf, &mut filled).ok()?;
+    }
+    if data.is_empty() {
+        return None;
+    }
+    Some(Table {
+        path: path.to_path_buf(),
+        columns,
+        data,
+    })
+}
+
+/// The `csv` reader with [`read_csv`]'s settings.
+fn csv_reader<R: std::io::Read>(source: R) -> csv::Reader<R> {
+    csv::ReaderBuilder::new()
         .has_headers(true)
         .trim(csv::Trim::All)
         .comment(Some(b'#'))
-        .from_reader(source);
-    let csv_err = |e: csv::Error| match e.kind() {
+        .from_reader(source)
+}
+
+/// The `csv` crate's error as ours.
+fn csv_error(path: &Path, e: csv::Error) -> MpfuseError {
+    match e.kind() {
         csv::ErrorKind::Io(_) => MpfuseError::Csv {
             path: path.to_path_buf(),
             line: e.position().map_or(0, |p| p.line()),
@@ -299,8 +385,15 @@ fn read_csv_from(path: &Path, source: impl std::io::Read, fast: Option<&[u8]>) -
             line: e.position().map_or(0, |p| p.line()),
             message: e.to_string(),
         },
-    };
-    let header = reader.headers().map_err(csv_err)?.clone();
+    }
+}
+
+/// Reads and checks the header: column names, not numbers, none empty, none twice.
+fn header_columns<R: std::io::Read>(
+    path: &Path,
+    reader: &mut csv::Reader<R>,
+) -> Result<Vec<String>> {
+    let header = reader.headers().map_err(|e| csv_error(path, e))?.clone();
     let columns: Vec<String> = header.iter().map(str::to_string).collect();
     if columns.is_empty() || (columns.len() == 1 && columns[0].is_empty()) {
         return Err(MpfuseError::Empty {
@@ -329,19 +422,15 @@ fn read_csv_from(path: &Path, source: impl std::io::Read, fast: Option<&[u8]>) -
             });
         }
     }
-    if let Some(bytes) = fast {
-        let start = usize::try_from(reader.position().byte()).unwrap_or(usize::MAX);
-        if let Some(data) = bytes
-            .get(start..)
-            .and_then(|body| parse_plain_rows(body, columns.len()))
-        {
-            return Ok(Table {
-                path: path.to_path_buf(),
-                columns,
-                data,
-            });
-        }
-    }
+    Ok(columns)
+}
+
+/// The `csv`-crate reader over `source`: the slow path of [`read_csv`], and the reference its
+/// fast path is tested against.
+fn read_csv_from(path: &Path, source: impl std::io::Read) -> Result<Table> {
+    let mut reader = csv_reader(source);
+    let csv_err = |e| csv_error(path, e);
+    let columns = header_columns(path, &mut reader)?;
     let mut data = Vec::new();
     for record in reader.records() {
         let record = record.map_err(csv_err)?;
@@ -375,11 +464,21 @@ fn read_csv_from(path: &Path, source: impl std::io::Read, fast: Option<&[u8]>) -
     })
 }
 
-/// The data rows of a CSV body (after the header) when every line is plain: empty lines and
+/// The rows of a whole body, `None` also without rows (the tests' entry).
+#[cfg(test)]
+fn parse_plain_rows(body: &[u8], n_cols: usize) -> Option<Vec<f64>> {
+    let mut data = Vec::new();
+    parse_plain_into(body, n_cols, &mut data)?;
+    if data.is_empty() { None } else { Some(data) }
+}
+
+/// Appends the data rows of a CSV body (after the header) to `data` when every line is plain: empty lines and
 /// lines starting with `#` skipped (as the `csv` reader does), otherwise exactly `n_cols`
 /// comma-separated fields of finite numbers with optional ASCII whitespace, ended by `\n` or
-/// `\r\n` (no other `\r`), no quotes. `None` as soon as anything else appears, or if there
-/// are no rows (the caller then lets the `csv` reader parse, or reject, the file).
+/// `\r\n` (no other `\r`), no quotes. `None` as soon as anything else appears (the caller then lets
+/// the `csv` reader parse, or reject, the file). `body` is whole lines (the last one may lack
+/// its `\n` only at the end of the file), so a file gives the same rows however it is cut
+/// into chunks at line ends.
 ///
 /// One pass over the bytes: each field is read where it starts by `fast_float2` (Lemire's
 /// algorithm with 8-digit SWAR parsing; correctly rounded, so every value is the one
@@ -387,7 +486,7 @@ fn read_csv_from(path: &Path, source: impl std::io::Read, fast: Option<&[u8]>) -
 /// std's on everything a CSV field can hold here (signs, `.5`, `5.`, exponents; `inf` and `nan`
 /// are read but not finite, so the csv reader reports them): the test
 /// `fast_csv_path_equals_the_csv_crate_reader` pins the odd cases, a proptest the values.
-fn parse_plain_rows(body: &[u8], n_cols: usize) -> Option<Vec<f64>> {
+fn parse_plain_into(body: &[u8], n_cols: usize, data: &mut Vec<f64>) -> Option<()> {
     if n_cols == 0 {
         return None;
     }
@@ -397,7 +496,6 @@ fn parse_plain_rows(body: &[u8], n_cols: usize) -> Option<Vec<f64>> {
     let len = b.len();
     // ASCII whitespace that can occur inside a line (`trim_ascii` minus the line ends).
     let blank = |c: u8| matches!(c, b' ' | b'\t' | b'\x0C');
-    let mut data = Vec::with_capacity(len / (8 * n_cols) * n_cols + n_cols);
     let mut pos = 0;
     while pos < len {
         match b[pos] {
@@ -456,7 +554,7 @@ fn parse_plain_rows(body: &[u8], n_cols: usize) -> Option<Vec<f64>> {
             }
         }
     }
-    if data.is_empty() { None } else { Some(data) }
+    Some(())
 }
 
 /// Default column names for an `.npy` array of `d` columns: `t,x,y[,z]` for 2 ≤ d ≤ 4, then

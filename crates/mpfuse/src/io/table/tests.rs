@@ -277,14 +277,33 @@ fn fast_csv_path_equals_the_csv_crate_reader() {
     for (i, text) in cases.iter().enumerate() {
         let p = dir.write(&format!("c{i}.csv"), text);
         let bytes = text.as_bytes();
-        let fast = read_csv_from(&p, bytes, Some(bytes));
-        let slow = read_csv_from(&p, bytes, None);
-        match (&fast, &slow) {
-            (Ok(a), Ok(b)) => assert_eq!(a, b, "case {i}: {text:?}"),
-            (Err(a), Err(b)) => {
-                assert_eq!(format!("{a:?}"), format!("{b:?}"), "case {i}: {text:?}")
+        let slow = read_csv_from(&p, bytes);
+        // Every chunk size up to the file's length, so that each line end, `\r\n` pair and
+        // comment of the case falls on a chunk boundary once, then the default.
+        for chunk in (1..=bytes.len() + 1).chain([CSV_CHUNK]) {
+            let fast = read_csv_chunked(&p, chunk);
+            match (&fast, &slow) {
+                (Ok(a), Ok(b)) => assert_eq!(a, b, "case {i}, chunk {chunk}: {text:?}"),
+                (Err(a), Err(b)) => assert_eq!(
+                    format!("{a:?}"),
+                    format!("{b:?}"),
+                    "case {i}, chunk {chunk}: {text:?}"
+                ),
+                _ => panic!("case {i} {text:?}, chunk {chunk}: fast {fast:?} vs csv {slow:?}"),
             }
-            _ => panic!("case {i} {text:?}: fast {fast:?} vs csv {slow:?}"),
+            // Whether the fast path takes a file does not depend on the chunk size, and the
+            // first five cases (plain, CRLF, no final newline, comments and blanks, empty
+            // lines) do take it.
+            let took = read_plain_csv(&p, chunk).is_some();
+            assert_eq!(
+                took,
+                read_plain_csv(&p, CSV_CHUNK).is_some(),
+                "case {i}, chunk {chunk}"
+            );
+            assert!(
+                took || i >= 5,
+                "case {i}, chunk {chunk}: not on the fast path"
+            );
         }
         // And the public entry point agrees with both.
         let public = read_csv(&p);
@@ -298,7 +317,7 @@ fn fast_csv_path_equals_the_csv_crate_reader() {
     let p = dir.0.join("bin.csv");
     let bytes = b"t,x\n1,\xff\n";
     std::fs::write(&p, bytes).unwrap();
-    let slow = format!("{:?}", read_csv_from(&p, &bytes[..], None));
+    let slow = format!("{:?}", read_csv_from(&p, &bytes[..]));
     assert_eq!(format!("{:?}", read_csv(&p)), slow);
 }
 
@@ -344,7 +363,7 @@ fn fast_csv_path_reads_a_large_plain_file_exactly() {
     let p = dir.write("big.csv", &text);
     let t = read_csv(&p).unwrap();
     assert_eq!(t.data, want);
-    let slow = read_csv_from(&p, text.as_bytes(), None).unwrap();
+    let slow = read_csv_from(&p, text.as_bytes()).unwrap();
     assert_eq!(t, slow);
 }
 
