@@ -17,8 +17,9 @@ use std::process::Command;
 /// Allowed dependency edges between our own crates (normal, dev and build dependencies alike).
 /// A crate missing from this list may depend on none of ours.
 pub const ALLOWED_EDGES: &[(&str, &[&str])] = &[
-    ("mp-gmm", &[]),
-    ("mp-gp", &[]),
+    ("mp-simd", &[]),
+    ("mp-gmm", &["mp-simd"]),
+    ("mp-gp", &["mp-simd"]),
     ("mp-bcm", &[]),
     ("yumi-kin", &[]),
     ("mp-tpgmm", &["mp-gmm"]),
@@ -58,6 +59,7 @@ pub const ALLOWED_EDGES: &[(&str, &[&str])] = &[
 
 /// Library crates: they do no IO of their own and never print.
 const LIBRARY_CRATES: &[&str] = &[
+    "mp-simd",
     "mp-gmm",
     "mp-gp",
     "mp-bcm",

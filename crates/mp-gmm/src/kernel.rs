@@ -159,78 +159,8 @@ const LN_GROUP: usize = 8;
 /// Largest dimension whose whitening scratch lives on the stack (larger `D` use the heap).
 const MAX_STACK_D: usize = 8;
 
-/// [`exp_nonpos`]'s constants as AVX2 vectors, read from memory by the vector loop (full
-/// 4-lane operands folded into the arithmetic, instead of a broadcast per use).
 #[cfg(target_arch = "x86_64")]
-pub(crate) struct ExpV3 {
-    c: [pulp::f64x4; 14],
-    inv_ln2: pulp::f64x4,
-    ln2_hi: pulp::f64x4,
-    ln2_lo: pulp::f64x4,
-    shifter: pulp::f64x4,
-    lo: pulp::f64x4,
-    zero: pulp::f64x4,
-    /// `(1023 − bits(SHIFTER)) << 52` (wrapping): `2^n` has the bits `(bits(t) << 52) + bias`.
-    bias: pulp::u64x4,
-}
-
-#[cfg(target_arch = "x86_64")]
-impl ExpV3 {
-    pub(crate) fn new(v3: pulp::x86::V3) -> Self {
-        let sp = |x: f64| v3.splat_f64x4(x);
-        ExpV3 {
-            c: std::array::from_fn(|i| sp(linalg::EXP_C[i])),
-            inv_ln2: sp(linalg::EXP_INV_LN2),
-            ln2_hi: sp(linalg::EXP_LN2_HI),
-            ln2_lo: sp(linalg::EXP_LN2_LO),
-            shifter: sp(linalg::EXP_SHIFTER),
-            lo: sp(-708.0),
-            zero: sp(0.0),
-            bias: v3.splat_u64x4(
-                1023_u64
-                    .wrapping_sub(linalg::EXP_SHIFTER.to_bits())
-                    .wrapping_shl(52),
-            ),
-        }
-    }
-}
-
-/// [`exp_nonpos`] on `N` vectors of four lanes, the same IEEE operations in the same order
-/// per lane; the `N` evaluations are interleaved step by step, so that the out-of-order
-/// window holds `N` independent Horner chains (one chain is ~85 cycles of latency).
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-fn exp_nonpos_v3<const N: usize>(
-    v3: pulp::x86::V3,
-    x: [pulp::f64x4; N],
-    k: &ExpV3,
-) -> [pulp::f64x4; N] {
-    use pulp::Simd;
-    // max(x, −708) with maxpd's rule (the second operand if either is NaN): −708 for NaN,
-    // as f64::max.
-    let xc: [pulp::f64x4; N] = std::array::from_fn(|i| v3.max_f64s(x[i], k.lo));
-    let t: [pulp::f64x4; N] =
-        std::array::from_fn(|i| v3.add_f64s(v3.mul_f64s(xc[i], k.inv_ln2), k.shifter));
-    let r: [pulp::f64x4; N] = std::array::from_fn(|i| {
-        let n = v3.sub_f64s(t[i], k.shifter);
-        v3.sub_f64s(
-            v3.sub_f64s(xc[i], v3.mul_f64s(n, k.ln2_hi)),
-            v3.mul_f64s(n, k.ln2_lo),
-        )
-    });
-    let mut p = [k.c[13]; N];
-    for c in (0..13).rev() {
-        for i in 0..N {
-            p[i] = v3.mul_add_f64s(p[i], r[i], k.c[c]);
-        }
-    }
-    std::array::from_fn(|i| {
-        let tb: pulp::u64x4 = bytemuck::cast(t[i]);
-        let scale = v3.add_u64s(v3.shl_const_u64x4::<52>(tb), k.bias);
-        let y = v3.mul_f64s(p[i], bytemuck::cast(scale));
-        v3.select_f64x4(v3.cmp_lt_f64x4(x[i], k.lo), k.zero, y)
-    })
-}
+use mp_simd::{ExpV3, exp_nonpos_v3};
 
 /// [`exp_block`] on AVX2 + FMA: four samples per vector, the tail through [`exp_nonpos`].
 #[cfg(target_arch = "x86_64")]

@@ -93,65 +93,8 @@ pub(crate) fn half_log_det(l: &[f64], d: usize) -> f64 {
     (0..d).map(|i| l[i * d + i].ln()).sum()
 }
 
-/// `exp(x)` for `x ≤ 0`, to 2 ulp, branch- and table-free so that loops over it vectorise
-/// (AVX2 has no fast gather, so a table lookup would keep the loop scalar).
-///
-/// Range reduction `x = n ln2 + r`, `|r| ≤ ln2/2`, with `ln2` split in two (Cody–Waite, the
-/// fdlibm constants: `n·LN2_HI` is exact for `|n| < 2^11`), then `exp(x) = 2^n · p(r)` with
-/// the degree-13 Taylor polynomial `p` in Horner form with fused multiply-adds (truncation
-/// below 6e-18 relative).
-/// Arguments below −708 return 0 (true value < 3.3e-308), so `2^n` is always normal;
-/// `x = 0` returns exactly 1. Tested against `f64::exp` over `[−708, 0]` (≤ 2 ulp).
-#[inline(always)]
-pub(crate) fn exp_nonpos(x: f64) -> f64 {
-    const INV_LN2: f64 = EXP_INV_LN2;
-    const LN2_HI: f64 = EXP_LN2_HI;
-    const LN2_LO: f64 = EXP_LN2_LO;
-    const SHIFTER: f64 = EXP_SHIFTER;
-    const C: [f64; 14] = EXP_C;
-    let xc = x.max(-708.0);
-    let t = xc * INV_LN2 + SHIFTER;
-    let n = t - SHIFTER;
-    let r = (xc - n * LN2_HI) - n * LN2_LO;
-    let mut p = C[13];
-    for c in C[..13].iter().rev() {
-        // Fused multiply-add: one instruction on AVX2 + FMA, and an exactly rounded result
-        // (the same bits) on any CPU.
-        p = p.mul_add(r, *c);
-    }
-    // n ∈ [−1021, 0]: the low bits of t hold n in two's complement, and n + 1023 ≥ 2 is the
-    // biased exponent of 2^n.
-    let ni = (t.to_bits() as i64).wrapping_sub(SHIFTER.to_bits() as i64);
-    let scale = f64::from_bits(((ni + 1023) as u64) << 52);
-    let y = p * scale;
-    if x < -708.0 { 0.0 } else { y }
-}
-
-/// [`exp_nonpos`]'s `1/ln 2`.
-pub(crate) const EXP_INV_LN2: f64 = std::f64::consts::LOG2_E;
-/// [`exp_nonpos`]'s `ln 2`, high part (fdlibm ln2HI: `n·LN2_HI` is exact for `|n| < 2^11`).
-pub(crate) const EXP_LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
-/// [`exp_nonpos`]'s `ln 2`, low part (fdlibm ln2LO).
-pub(crate) const EXP_LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
-/// [`exp_nonpos`]'s shifter `1.5 · 2^52`: adding it rounds to an integer.
-pub(crate) const EXP_SHIFTER: f64 = 6_755_399_441_055_744.0;
-/// [`exp_nonpos`]'s polynomial coefficients `1/k!`, `k = 0..=13`, correctly rounded.
-pub(crate) const EXP_C: [f64; 14] = [
-    1.0,
-    1.0,
-    0.5,
-    1.0 / 6.0,
-    1.0 / 24.0,
-    1.0 / 120.0,
-    1.0 / 720.0,
-    1.0 / 5040.0,
-    1.0 / 40320.0,
-    1.0 / 362_880.0,
-    1.0 / 3_628_800.0,
-    1.0 / 39_916_800.0,
-    1.0 / 479_001_600.0,
-    1.0 / 6_227_020_800.0,
-];
+/// `exp(x)` for `x ≤ 0` to 2 ulp and its constants: [`mp_simd`]'s, shared with mp-gp.
+pub(crate) use mp_simd::exp_nonpos;
 
 /// Numerically stable `ln Σ exp(v_i)`; `-inf` for an empty slice or all `-inf`.
 pub(crate) fn log_sum_exp(v: &[f64]) -> f64 {
@@ -237,22 +180,6 @@ pub(crate) fn select_mat(m: &DMatrix<f64>, rows: &[usize], cols: &[usize]) -> DM
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn exp_nonpos_matches_std_to_a_few_ulp() {
-        let mut worst = 0.0_f64;
-        let mut x = 0.0_f64;
-        while x > -708.0 {
-            let want = x.exp();
-            let got = exp_nonpos(x);
-            worst = worst.max(((got - want) / want).abs());
-            x -= 0.013_7;
-        }
-        assert!(worst < 2.0 * f64::EPSILON, "worst relative error {worst:e}");
-        assert_eq!(exp_nonpos(0.0), 1.0);
-        assert_eq!(exp_nonpos(-800.0), 0.0);
-        assert_eq!(exp_nonpos(f64::NEG_INFINITY), 0.0);
-    }
 
     #[test]
     fn cholesky_reconstructs_and_reports_failing_pivot() {

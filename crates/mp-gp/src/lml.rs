@@ -12,6 +12,13 @@
 //! that gives every gradient entry at once, O(n² (d + p)): n³ + O(n² (d + p)) in all, against
 //! 4n³/3 for a Cholesky plus a general solve `K⁻¹ = L⁻ᵀ(L⁻¹ I)` as scikit-learn does.
 //!
+//! Vector code (issue 23): on the large path the squared exponential's fill and gradient sweep
+//! run on AVX2 + FMA when the CPU has them (pulp's run-time detection): the fill sixteen rows
+//! at a time with [`mp_simd::exp_nonpos`]'s vector form (≤ 2 ulp from glibc's `exp`), the sweep
+//! with four partial sums per quantity. Both are the same operations as their scalar fallbacks,
+//! so the bits do not depend on the CPU (tested). The small path keeps `f64::exp` and its
+//! order of additions, so no library expert's figure moves.
+//!
 //! Parallelism ([`parallel_eval`]): from [`PAR_MIN_N`] rows, when the caller is not itself
 //! running on a rayon worker thread (experts trained in parallel by mp-framework are, so each of
 //! their GPs stays sequential: one pool, no nesting), the kernel fill, the blocked Cholesky and
@@ -33,6 +40,24 @@ use rayon::prelude::*;
 use crate::dense;
 use crate::error::{DataKind, GpError};
 use crate::kernel::{Hyperparameters, Kernel};
+
+#[cfg(test)]
+thread_local! {
+    /// Tests: keep the large path's fill and sweep off the AVX2 code on this thread, to compare
+    /// the two paths' bits.
+    pub(crate) static SCALAR_ONLY: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// The AVX2 + FMA level when the CPU has it (and a test has not turned it off).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn v3() -> Option<pulp::x86::V3> {
+    #[cfg(test)]
+    if SCALAR_ONLY.with(std::cell::Cell::get) {
+        return None;
+    }
+    pulp::x86::V3::try_new()
+}
 
 /// Rows at and below which the hand-written small-matrix path is used.
 pub(crate) const SMALL_N: usize = 12;
@@ -145,6 +170,8 @@ pub(crate) struct Workspace {
     kinv: Vec<f64>,
     /// L⁻¹ scratch.
     linv: Vec<f64>,
+    /// The scaled inputs column by column (d × n), for the large path's vector sweep.
+    xs_t: Vec<f64>,
     /// Per-column partial sums of the large path's gradient sweep, n × ([`SWEEP_HEAD`] + d).
     partial: Vec<f64>,
     /// Whether the large path runs on rayon's pool ([`parallel_eval`]), fixed when the
@@ -179,6 +206,11 @@ impl Workspace {
             kf: vec![0.0; n * n],
             kinv: vec![0.0; n * n],
             linv: vec![0.0; n * n],
+            xs_t: if n > SMALL_N {
+                vec![0.0; n * d]
+            } else {
+                Vec::new()
+            },
             partial: if n > SMALL_N {
                 vec![0.0; n * (SWEEP_HEAD + d)]
             } else {
@@ -194,10 +226,18 @@ impl Workspace {
     }
 
     fn scale_inputs(&mut self, hyp: &Hyperparameters, x_rows: &[f64]) {
-        let d = self.d;
+        let (n, d) = (self.n, self.d);
         for (xs_row, x_row) in self.xs.chunks_exact_mut(d).zip(x_rows.chunks_exact(d)) {
             for ((s, &x), &l) in xs_row.iter_mut().zip(x_row).zip(&hyp.length_scales) {
                 *s = x / l;
+            }
+        }
+        // The large path also keeps them column by column (its vector fill and sweep).
+        if !self.xs_t.is_empty() {
+            for (i, row) in self.xs.chunks_exact(d).enumerate() {
+                for (a, &v) in row.iter().enumerate() {
+                    self.xs_t[a * n + i] = v;
+                }
             }
         }
     }
@@ -277,11 +317,11 @@ impl Workspace {
         diag: f64,
     ) -> Result<(), usize> {
         let (n, d) = (self.n, self.d);
-        let xs = &self.xs;
+        let (xs, xs_t) = (&self.xs, &self.xs_t);
         let fill = |(j, (col, kf_col)): (usize, (&mut [f64], &mut [f64]))| {
             // Per column (≈ 0.1 µs against ≈ 4 µs of work), since any rayon task may start here.
             dense::clean_upper_state();
-            fill_column(kernel, hyp, xs, x_rows, d, diag, j, col, kf_col);
+            fill_column(kernel, hyp, xs, xs_t, x_rows, d, diag, j, col, kf_col);
         };
         if self.parallel {
             self.l
@@ -427,7 +467,9 @@ impl Workspace {
             kernel,
             basis,
             alpha_rows,
+            alpha: &self.alpha,
             xs,
+            xs_t: &self.xs_t,
             x_rows,
             kinv,
             kf,
@@ -538,6 +580,12 @@ impl Workspace {
         Ok(lml)
     }
 
+    /// The unit kernel values `k/σ_f²` below the diagonal after an evaluation (column-major).
+    #[cfg(test)]
+    pub(crate) fn unit_kernel_lower(&self) -> &[f64] {
+        &self.kf
+    }
+
     /// The lower triangle of K⁻¹ after an evaluation with a gradient (column-major n × n).
     #[cfg(test)]
     pub(crate) fn kinv_lower(&self) -> &[f64] {
@@ -554,7 +602,11 @@ struct Sweep<'a> {
     kernel: Kernel,
     basis: bool,
     alpha_rows: &'a [f64],
+    /// α column-major (n × p).
+    alpha: &'a [f64],
     xs: &'a [f64],
+    /// `xs` column by column (d × n).
+    xs_t: &'a [f64],
     x_rows: &'a [f64],
     kinv: &'a [f64],
     kf: &'a [f64],
@@ -567,6 +619,18 @@ impl Sweep<'_> {
     fn column<const D: usize>(&self, j: usize, out: &mut [f64]) {
         // Per column (≈ 0.1 µs against ≈ 4 µs of work), since any rayon task may start here.
         dense::clean_upper_state();
+        if D > 0 && !self.basis && self.kernel == Kernel::SquaredExponential {
+            #[cfg(target_arch = "x86_64")]
+            if let Some(v3) = v3() {
+                v3.vectorize(
+                    #[inline(always)]
+                    || self.se_column::<D>(j, out),
+                );
+                return;
+            }
+            self.se_column::<D>(j, out);
+            return;
+        }
         let (n, p, pf) = (self.n, self.p, self.pf);
         let d = if D > 0 { D } else { self.d };
         let (alpha_rows, xs, x_rows) = (self.alpha_rows, self.xs, self.x_rows);
@@ -609,17 +673,83 @@ impl Sweep<'_> {
         }
         head.copy_from_slice(&[g_sf, w_jj, w_lower, wxx_lower, wxx_diag]);
     }
+
+    /// [`Sweep::column`] for the squared exponential without a basis (`g = k`), written on
+    /// four lanes: `w` for the whole column first, then four partial sums per quantity over
+    /// rows `j+1+4b+l`, added pairwise at the end, the last `< 4` rows in a scalar sum of their
+    /// own. Plain arithmetic (no fused multiply-add), so the bits are the same whether this
+    /// runs under AVX2 (`V3::vectorize`) or not; a different order of additions than
+    /// [`Workspace::gradient_n`]'s, compared with it to ~1e-15 by the tests.
+    #[inline(always)]
+    fn se_column<const D: usize>(&self, j: usize, out: &mut [f64]) {
+        let (n, p, pf) = (self.n, self.p, self.pf);
+        let i0 = j + 1;
+        let kinv_col = &self.kinv[j * n..(j + 1) * n];
+        let kf = &self.kf[j * n + i0..(j + 1) * n];
+        let mut w = vec![0.0; n - i0];
+        for c in 0..p {
+            let ac = &self.alpha[c * n..(c + 1) * n];
+            let acj = ac[j];
+            for (wi, &a) in w.iter_mut().zip(&ac[i0..]) {
+                *wi += a * acj;
+            }
+        }
+        let aj = &self.alpha_rows[j * p..(j + 1) * p];
+        let w_jj = dot(aj, aj) - pf * kinv_col[j];
+        for (wi, &v) in w.iter_mut().zip(&kinv_col[i0..]) {
+            *wi -= pf * v;
+        }
+        let xj: [f64; D] = std::array::from_fn(|a| self.xs_t[a * n + j]);
+        let xcols: [&[f64]; D] = std::array::from_fn(|a| &self.xs_t[a * n + i0..(a + 1) * n]);
+        let (w4, w_tail) = w.as_chunks::<4>();
+        let (k4, k_tail) = kf.as_chunks::<4>();
+        let x4: [&[[f64; 4]]; D] = std::array::from_fn(|a| xcols[a].as_chunks::<4>().0);
+        let mut sf = [0.0; 4];
+        let mut gl = [[0.0; 4]; D];
+        for (b, (wb, kb)) in w4.iter().zip(k4).enumerate() {
+            let wk: [f64; 4] = std::array::from_fn(|l| wb[l] * kb[l]);
+            for l in 0..4 {
+                sf[l] += wk[l];
+            }
+            for a in 0..D {
+                let xb = &x4[a][b];
+                for l in 0..4 {
+                    let diff = xb[l] - xj[a];
+                    gl[a][l] += wk[l] * diff * diff;
+                }
+            }
+        }
+        let full = w4.len() * 4;
+        let (mut sf_t, mut gl_t) = (0.0, [0.0; D]);
+        for (t, (&wi, &ki)) in w_tail.iter().zip(k_tail).enumerate() {
+            let wk = wi * ki;
+            sf_t += wk;
+            for a in 0..D {
+                let diff = xcols[a][full + t] - xj[a];
+                gl_t[a] += wk * diff * diff;
+            }
+        }
+        let fold = |v: [f64; 4], t: f64| ((v[0] + v[1]) + (v[2] + v[3])) + t;
+        let (head, gl_out) = out.split_at_mut(SWEEP_HEAD);
+        for a in 0..D {
+            gl_out[a] = fold(gl[a], gl_t[a]);
+        }
+        head.copy_from_slice(&[fold(sf, sf_t), w_jj, 0.0, 0.0, 0.0]);
+    }
 }
 
 /// Column `j` of the lower triangle of `K + diag·I` into `col` (rows `j..n`) and the unit kernel
 /// values below the diagonal into `kf_col`: the large path's fill, the same operations in the
-/// same order as the small path's loop in [`Workspace::factor`].
+/// same order as the small path's loop in [`Workspace::factor`], except the squared
+/// exponential's `exp` without a basis: [`mp_simd::exp_nonpos`] (≤ 2 ulp from glibc's; the
+/// small path, which every library expert takes, keeps `f64::exp`, so no harness figure moves).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn fill_column(
     kernel: Kernel,
     hyp: &Hyperparameters,
     xs: &[f64],
+    xs_t: &[f64],
     x_rows: &[f64],
     d: usize,
     diag: f64,
@@ -641,6 +771,26 @@ fn fill_column(
             kf_col[i] = k;
             col[i] = sf2 * k + (sb2 + sl2 * dot(ri, rj));
         }
+    } else if kernel == Kernel::SquaredExponential {
+        col[j] = diag;
+        #[cfg(target_arch = "x86_64")]
+        if let Some(v3) = v3() {
+            v3.vectorize(
+                #[inline(always)]
+                || se_fill_v3(v3, xs_t, d, sf2, j, col, kf_col),
+            );
+            return;
+        }
+        // The exponent first, then all the column's exponentials at once (`mp_simd`, ≤ 2 ulp
+        // from glibc's `exp`, which was 9 % of a fit at n = 1,024): the same operations as
+        // the vector path, so the same bits on any CPU and thread count.
+        for i in j + 1..n {
+            kf_col[i] = -0.5 * sq_dist(&xs[i * d..(i + 1) * d], xj);
+        }
+        mp_simd::exp_nonpos_in_place(&mut kf_col[j + 1..n]);
+        for i in j + 1..n {
+            col[i] = sf2 * kf_col[i];
+        }
     } else {
         col[j] = diag;
         for i in j + 1..n {
@@ -649,6 +799,65 @@ fn fill_column(
             kf_col[i] = k;
             col[i] = sf2 * k;
         }
+    }
+}
+
+/// [`fill_column`]'s squared exponential on AVX2 + FMA: sixteen rows at a time, the
+/// squared distance from the inputs column by column (`xs_t`, d × n) summed over the
+/// dimensions in their order as [`sq_dist`] does, then `−½ r²`, [`mp_simd::exp_nonpos_v3`]
+/// and `σ_f² k`: the scalar path's operations, so its bits.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn se_fill_v3(
+    v3: pulp::x86::V3,
+    xs_t: &[f64],
+    d: usize,
+    sf2: f64,
+    j: usize,
+    col: &mut [f64],
+    kf_col: &mut [f64],
+) {
+    const N: usize = 4;
+    let n = col.len();
+    let i0 = j + 1;
+    let ek = mp_simd::ExpV3::new(v3);
+    let kf = &mut kf_col[i0..];
+    let (kf16, _) = kf.as_chunks_mut::<{ 4 * N }>();
+    let blocks = kf16.len();
+    for (b, kb) in kf16.iter_mut().enumerate() {
+        let r0 = i0 + b * 4 * N;
+        let mut r2 = [0.0_f64; 4 * N];
+        for a in 0..d {
+            let xa = &xs_t[a * n..(a + 1) * n];
+            let xj = xa[j];
+            let xr = &xa[r0..r0 + 4 * N];
+            for l in 0..4 * N {
+                let diff = xr[l] - xj;
+                r2[l] += diff * diff;
+            }
+        }
+        let x: [pulp::f64x4; N] = std::array::from_fn(|v| {
+            bytemuck::cast(std::array::from_fn::<f64, 4, _>(|l| -0.5 * r2[4 * v + l]))
+        });
+        let e = mp_simd::exp_nonpos_v3::<N>(v3, x, &ek);
+        for (v, ev) in e.into_iter().enumerate() {
+            let ev: [f64; 4] = bytemuck::cast(ev);
+            kb[4 * v..4 * v + 4].copy_from_slice(&ev);
+        }
+    }
+    // The last rows (fewer than sixteen) as the scalar path does.
+    let done = i0 + blocks * 4 * N;
+    for i in done..n {
+        let mut r2 = 0.0;
+        for a in 0..d {
+            let diff = xs_t[a * n + i] - xs_t[a * n + j];
+            r2 += diff * diff;
+        }
+        kf_col[i] = -0.5 * r2;
+    }
+    mp_simd::exp_nonpos_in_place(&mut kf_col[done..n]);
+    for i in i0..n {
+        col[i] = sf2 * kf_col[i];
     }
 }
 

@@ -6,7 +6,7 @@ use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
 
 use super::KERNELS;
-use crate::lml::{Data, SMALL_N, Workspace};
+use crate::lml::{Data, SCALAR_ONLY, SMALL_N, Workspace, sq_dist};
 use crate::{Hyperparameters, Kernel, log_marginal_likelihood_and_gradient};
 
 /// Random inputs in [−1, 1]^d (a few rows repeated: coincident inputs), smooth outputs + noise.
@@ -329,6 +329,59 @@ fn large_fits_converge_to_kkt_points_in_every_configuration() {
             }
             // A finite objective, and the line searches' trials counted as evaluations.
             assert!(r.objective.is_finite() && r.n_evaluations > r.n_iter as usize);
+        }
+    }
+}
+
+/// The squared exponential's vector fill and sweep (AVX2 + FMA where the CPU has them) give the
+/// bits of the scalar code, and every unit kernel value is `mp_simd::exp_nonpos(−½ r²)` of the
+/// scaled squared distance, at sizes around the 16-row blocks and for 1–6 inputs.
+#[test]
+fn vector_fill_and_sweep_equal_the_scalar_code_to_the_bit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(17);
+    for (n, d, p) in [
+        (13, 1, 1),
+        (16, 2, 1),
+        (17, 3, 2),
+        (31, 3, 1),
+        (33, 4, 1),
+        (64, 5, 3),
+        (101, 6, 1),
+        (257, 3, 1),
+    ] {
+        let (x, y) = problem(n, d, p, n as u64);
+        let h = random_hyp(d, false, &mut rng);
+        let data = Data::new(&x, &y);
+        let run = |scalar: bool| {
+            SCALAR_ONLY.with(|s| s.set(scalar));
+            let mut work = Workspace::with_parallel(n, d, p, false);
+            let mut g = vec![0.0; h.n_packed()];
+            let l = work
+                .evaluate(Kernel::SquaredExponential, &h, &data, Some(&mut g))
+                .unwrap();
+            SCALAR_ONLY.with(|s| s.set(false));
+            (l, g, work.unit_kernel_lower().to_vec())
+        };
+        let (fast, scalar) = (run(false), run(true));
+        assert_eq!(fast.0.to_bits(), scalar.0.to_bits(), "n={n} d={d}: LML");
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&fast.1), bits(&scalar.1), "n={n} d={d}: gradient");
+        let scaled: Vec<f64> = (0..n)
+            .flat_map(|i| (0..d).map(move |a| (i, a)))
+            .map(|(i, a)| x[(i, a)] / h.length_scales[a])
+            .collect();
+        for j in 0..n {
+            for i in j + 1..n {
+                let r2 = sq_dist(&scaled[i * d..(i + 1) * d], &scaled[j * d..(j + 1) * d]);
+                let want = mp_simd::exp_nonpos(-0.5 * r2);
+                for (which, kf) in [("vector", &fast.2), ("scalar", &scalar.2)] {
+                    assert_eq!(
+                        kf[j * n + i].to_bits(),
+                        want.to_bits(),
+                        "n={n} d={d} ({i}, {j}) {which}"
+                    );
+                }
+            }
         }
     }
 }
