@@ -314,12 +314,15 @@ fn read_plain_csv(path: &Path, chunk: usize) -> Option<Table> {
             let columns = header_columns(path, &mut reader).ok()?;
             break (columns, start.min(filled));
         }
-        buf.resize(buf.len() * 2, 0);
+        grow(&mut buf, chunk)?;
         at_end = fill_from(&mut file, &mut buf, &mut filled).ok()?;
     };
     let n_cols = columns.len();
-    let estimate = usize::try_from(file_len).unwrap_or(0) / (8 * n_cols) * n_cols + n_cols;
-    let mut data = Vec::with_capacity(estimate);
+    // At least 8 bytes per value; capped, so that a huge (say sparse) file reserves no more
+    // than a large plain one would need, and the reservation may fail without aborting.
+    let estimate = usize::try_from(file_len).unwrap_or(usize::MAX) / (8 * n_cols) * n_cols;
+    let mut data = Vec::new();
+    data.try_reserve(estimate.min(MAX_RESERVE) + n_cols).ok()?;
     let mut consumed = start;
     loop {
         let lines_end = if at_end {
@@ -340,7 +343,7 @@ fn read_plain_csv(path: &Path, chunk: usize) -> Option<Table> {
         filled -= lines_end;
         consumed = 0;
         if filled == buf.len() {
-            buf.resize(buf.len() * 2, 0);
+            grow(&mut buf, chunk)?;
         }
         at_end = fill_from(&mut file, &mut buf, &mut filled).ok()?;
     }
@@ -352,6 +355,22 @@ fn read_plain_csv(path: &Path, chunk: usize) -> Option<Table> {
         columns,
         data,
     })
+}
+
+/// The longest line (the header included) [`read_csv`]'s fast path holds: past it the file
+/// goes to the `csv` reader, so that a file without line ends is not read whole into memory.
+const MAX_LINE: usize = 16 << 20;
+
+/// Values [`read_csv`]'s fast path reserves at most up front (1 GiB); more grow as read.
+const MAX_RESERVE: usize = 1 << 27;
+
+/// Doubles the fast path's buffer; `None` past [`MAX_LINE`] (or `chunk`, if larger).
+fn grow(buf: &mut Vec<u8>, chunk: usize) -> Option<()> {
+    if buf.len() >= MAX_LINE.max(chunk) {
+        return None;
+    }
+    buf.resize(buf.len() * 2, 0);
+    Some(())
 }
 
 /// The `csv` reader with [`read_csv`]'s settings.

@@ -390,3 +390,25 @@ fn plain_rows_take_the_fast_path() {
         );
     }
 }
+
+/// The fast path's buffer stops growing at `MAX_LINE` (a file without line ends then goes to
+/// the csv reader instead of into memory whole), and a line longer than the chunk grows it.
+#[test]
+fn fast_path_buffer_is_bounded() {
+    let mut buf = vec![0u8; 4];
+    assert_eq!(grow(&mut buf, 4), Some(()));
+    assert_eq!(buf.len(), 8);
+    let mut big = vec![0u8; MAX_LINE];
+    assert_eq!(grow(&mut big, 4), None);
+    assert_eq!(big.len(), MAX_LINE);
+    // A chunk larger than MAX_LINE is itself the bound.
+    let mut chunk = vec![0u8; MAX_LINE];
+    assert_eq!(grow(&mut chunk, 2 * MAX_LINE), Some(()));
+    // A 40-byte line through 4-byte chunks reads the same as in one chunk.
+    let dir = Dir::new("long");
+    let p = dir.write(
+        "l.csv",
+        "t,x\n1.000000000000000001,2.0000000000000000000002\n",
+    );
+    assert_eq!(read_plain_csv(&p, 4).map(|t| t.data), Some(vec![1.0, 2.0]));
+}
