@@ -251,7 +251,7 @@ pub fn read_table(path: impl AsRef<Path>, npy_columns: Option<&[String]>) -> Res
 /// [`MpfuseError::Csv`] (unequal row lengths, non-numeric field), [`MpfuseError::NonFinite`],
 /// [`MpfuseError::Empty`].
 ///
-/// Speed: the file is read in chunks of [`CSV_CHUNK`] bytes into one reused buffer (no
+/// Speed: the file is read in chunks of 256 KiB into one reused buffer (no
 /// file-sized allocation, whose first touch cost more than the parse), the header parsed by
 /// the `csv` crate, and the data rows, line by line as whole lines arrive, by a one-pass
 /// byte-level reader (lines on `\n`, fields on `,`, ASCII whitespace skipped, numbers by
@@ -265,7 +265,7 @@ pub fn read_csv(path: impl AsRef<Path>) -> Result<Table> {
 }
 
 /// Bytes per read of [`read_csv`]'s fast path (a buffer that stays in the core's L2 cache).
-pub const CSV_CHUNK: usize = 256 * 1024;
+const CSV_CHUNK: usize = 256 * 1024;
 
 /// [`read_csv`] with reads of `chunk` bytes (tests use tiny chunks, so that every line
 /// boundary case crosses a chunk boundary somewhere).
