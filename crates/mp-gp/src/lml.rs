@@ -777,20 +777,11 @@ fn fill_column(
         if let Some(v3) = v3() {
             v3.vectorize(
                 #[inline(always)]
-                || se_fill_v3(v3, xs_t, d, sf2, j, col, kf_col),
+                || se_fill_v3(v3, xs, xs_t, d, sf2, j, col, kf_col),
             );
             return;
         }
-        // The exponent first, then all the column's exponentials at once (`mp_simd`, ≤ 2 ulp
-        // from glibc's `exp`, which was 9 % of a fit at n = 1,024): the same operations as
-        // the vector path, so the same bits on any CPU and thread count.
-        for i in j + 1..n {
-            kf_col[i] = -0.5 * sq_dist(&xs[i * d..(i + 1) * d], xj);
-        }
-        mp_simd::exp_nonpos_in_place(&mut kf_col[j + 1..n]);
-        for i in j + 1..n {
-            col[i] = sf2 * kf_col[i];
-        }
+        se_fill_rows(xs, d, sf2, j, j + 1, col, kf_col);
     } else {
         col[j] = diag;
         for i in j + 1..n {
@@ -807,9 +798,11 @@ fn fill_column(
 /// dimensions in their order as [`sq_dist`] does, then `−½ r²`, [`mp_simd::exp_nonpos_v3`]
 /// and `σ_f² k`: the scalar path's operations, so its bits.
 #[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn se_fill_v3(
     v3: pulp::x86::V3,
+    xs: &[f64],
     xs_t: &[f64],
     d: usize,
     sf2: f64,
@@ -845,18 +838,34 @@ fn se_fill_v3(
             kb[4 * v..4 * v + 4].copy_from_slice(&ev);
         }
     }
-    // The last rows (fewer than sixteen) as the scalar path does.
     let done = i0 + blocks * 4 * N;
-    for i in done..n {
-        let mut r2 = 0.0;
-        for a in 0..d {
-            let diff = xs_t[a * n + i] - xs_t[a * n + j];
-            r2 += diff * diff;
-        }
-        kf_col[i] = -0.5 * r2;
+    for i in i0..done {
+        col[i] = sf2 * kf_col[i];
     }
-    mp_simd::exp_nonpos_in_place(&mut kf_col[done..n]);
-    for i in i0..n {
+    // The last rows (fewer than sixteen) by the scalar path itself.
+    se_fill_rows(xs, d, sf2, j, done, col, kf_col);
+}
+
+/// Rows `from..n` of [`fill_column`]'s squared exponential, scalar: the exponent first, then
+/// the rows' exponentials at once (`mp_simd`, ≤ 2 ulp from glibc's `exp`, which was 9 % of a
+/// fit at n = 1,024), the same operations as [`se_fill_v3`]'s blocks, so the same bits on any
+/// CPU and thread count.
+fn se_fill_rows(
+    xs: &[f64],
+    d: usize,
+    sf2: f64,
+    j: usize,
+    from: usize,
+    col: &mut [f64],
+    kf_col: &mut [f64],
+) {
+    let n = col.len();
+    let xj = &xs[j * d..(j + 1) * d];
+    for i in from..n {
+        kf_col[i] = -0.5 * sq_dist(&xs[i * d..(i + 1) * d], xj);
+    }
+    mp_simd::exp_nonpos_in_place(&mut kf_col[from..n]);
+    for i in from..n {
         col[i] = sf2 * kf_col[i];
     }
 }
