@@ -1,24 +1,28 @@
-//! Blocked Cholesky factor and potri-style inverse of the large path, on faer's sequential
-//! kernels, optionally parallel over a fixed grid of column blocks.
+//! Blocked Cholesky factor and inverse of the large path, on faer's sequential kernels,
+//! optionally parallel over a fixed grid of blocks.
 //!
 //! Every output block is produced by the same sequence of `Par::Seq` faer calls whichever thread
 //! runs it, so the result is bit-identical with one thread, two threads or none (faer's own
 //! `Par::Rayon` kernels change their blocking with the thread count, and with it the rounding).
-//! Flops: the Cholesky n³/3, the triangular inverse `X = L⁻¹` n³/3, the lower triangle of
-//! `K⁻¹ = Xᵀ X` n³/3; each as a few large matrix products (gemm with k = [`BLOCK`]).
+//! Flops: the Cholesky n³/3 (its trailing updates as matrix products with k = [`BLOCK`]), the
+//! inverse from the factor 2n³/3 (as LAPACK's potri, but by the backward recurrence of
+//! [`inverse_lower`], almost all of it in general matrix products).
 
 use faer::linalg::cholesky::llt;
 use faer::linalg::matmul::matmul;
 use faer::linalg::matmul::triangular::{BlockStructure, matmul as tri_matmul};
 use faer::linalg::triangular_inverse::invert_lower_triangular;
-use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
+use faer::linalg::triangular_solve::{
+    solve_lower_triangular_in_place, solve_upper_triangular_in_place,
+};
 use faer::prelude::{Reborrow, ReborrowMut};
 use faer::{Accum, MatMut, MatRef, Par};
 use rayon::prelude::*;
 
 use faer::dyn_stack::MemStack;
 
-/// Width of the column blocks (the k of the large products and the unit of parallel work).
+/// Width of the blocks of the Cholesky and the inverse (the k of the Cholesky's products and the
+/// unit of parallel work; for the inverse, 64 and 96 measured the same within noise at n = 1,024).
 pub(crate) const BLOCK: usize = 128;
 
 /// Runs `f(block_index, columns)` over the column blocks of `cols` (each `n · BLOCK` values, the
@@ -139,69 +143,112 @@ pub(crate) fn clean_upper_state() {
     std::hint::black_box(&c);
 }
 
-/// The lower triangle of `(L Lᵀ)⁻¹ = L⁻ᵀ L⁻¹` into `kinv` (column-major n × n), with `x` as
-/// scratch for `X = L⁻¹` (LAPACK's potri: triangular inverse, then the triangular product).
-/// Reads only the lower triangle of `l`; entries above the diagonal of `kinv` are not written.
-pub(crate) fn inverse_lower(l: &[f64], n: usize, x: &mut [f64], kinv: &mut [f64], parallel: bool) {
+/// Rows of one task of [`inverse_lower`]: half a block, so that the tasks of a block column
+/// come in pairs of equal work for two threads.
+const TASK_ROWS: usize = BLOCK / 2;
+
+/// The lower triangle of `K⁻¹ = (L Lᵀ)⁻¹` into `kinv` (column-major n × n) from the lower
+/// triangle of `l`, by the blocked backward recurrence of `K⁻¹ L = L⁻ᵀ` (Takahashi's, as in
+/// selected inversion): for the column blocks `J` from the last,
+///
+/// - `Z[>J, J] = −(Z[>J, >J] L[>J, J]) L_JJ⁻¹`,
+/// - `Z_JJ = (L_JJ⁻ᵀ − Z[>J, J]ᵀ L[>J, J]) L_JJ⁻¹`, stored in full (both triangles), so that
+///   `Z[>J, >J] L[>J, J]` is, per block of rows `R`, two plain products: `Z[R, J<·<R] L[J<·<R, J]`
+///   from the stored lower triangle and `Z[≥R, R]ᵀ L[≥R, J]` down block column `R`.
+///
+/// 2n³/3 flops as LAPACK's potri (triangular inverse, then `L⁻ᵀL⁻¹`), but almost all of them in
+/// general matrix products instead of triangular ones, and no `L⁻¹` buffer. Each [`TASK_ROWS`]
+/// rows of a block column are one task (on rayon's pool if `parallel`) made of the same faer calls in
+/// either case, so the bits do not depend on the thread count. `diag` is scratch of at least
+/// `BLOCK²` values for `L_JJ⁻¹`. Above the diagonal only the diagonal blocks are
+/// written.
+pub(crate) fn inverse_lower(
+    l: &[f64],
+    n: usize,
+    kinv: &mut [f64],
+    diag: &mut [f64],
+    parallel: bool,
+) {
+    let bs = BLOCK;
     let l = MatRef::from_column_major_slice(l, n, n);
-    // Block column J of X: X_JJ = L_JJ⁻¹, then L[>J, >J] X[>J, J] = −L[>J, J] X_JJ.
-    for_blocks(x, n, parallel, |b, cols| {
-        let j0 = b * BLOCK;
-        let jb = cols.len() / n;
+    for bj in (0..n.div_ceil(bs)).rev() {
+        let j0 = bj * bs;
+        let jb = bs.min(n - j0);
         let j1 = j0 + jb;
-        let block = MatMut::from_column_major_slice_mut(cols, n, jb);
-        let (top, mut below) = block.split_at_row_mut(j1);
-        let mut xjj = top.submatrix_mut(j0, 0, jb, jb);
-        invert_lower_triangular(xjj.rb_mut(), l.submatrix(j0, j0, jb, jb), Par::Seq);
-        for j in 1..jb {
-            for i in 0..j {
-                xjj[(i, j)] = 0.0;
+        let ljj = l.submatrix(j0, j0, jb, jb);
+        let (left, right) = kinv.split_at_mut(j1 * n);
+        // Z[·, >J]: finished, read only.
+        let done = MatRef::from_column_major_slice(right, n, n - j1);
+        let mut col = MatMut::from_column_major_slice_mut(&mut left[j0 * n..], n, jb);
+        {
+            let (_, below) = col.rb_mut().split_at_row_mut(j1);
+            let mut parts = Vec::with_capacity((n - j1).div_ceil(bs));
+            let (mut rest, mut r0) = (below, j1);
+            while rest.nrows() > 0 {
+                let rows = TASK_ROWS.min(rest.nrows());
+                let (part, tail) = rest.split_at_row_mut(rows);
+                parts.push((r0, part));
+                rest = tail;
+                r0 += rows;
+            }
+            let block = |(r0, mut out): (usize, MatMut<'_, f64>)| {
+                let rb = out.nrows();
+                let lower_part = (r0 > j1).then(|| {
+                    (
+                        done.submatrix(r0, 0, rb, r0 - j1),
+                        l.submatrix(j1, j0, r0 - j1, jb),
+                    )
+                });
+                let accum = match lower_part {
+                    Some((z, lk)) => {
+                        matmul(out.rb_mut(), Accum::Replace, z, lk, -1.0, Par::Seq);
+                        Accum::Add
+                    }
+                    None => Accum::Replace,
+                };
+                matmul(
+                    out.rb_mut(),
+                    accum,
+                    done.submatrix(r0, r0 - j1, n - r0, rb).transpose(),
+                    l.submatrix(r0, j0, n - r0, jb),
+                    -1.0,
+                    Par::Seq,
+                );
+                // out L_JJ⁻¹, as L_JJᵀ outᵀ = outᵀ solved.
+                solve_upper_triangular_in_place(ljj.transpose(), out.transpose_mut(), Par::Seq);
+            };
+            if parallel {
+                parts.into_par_iter().for_each(block);
+            } else {
+                parts.into_iter().for_each(block);
+            }
+        }
+        let mut inv = MatMut::from_column_major_slice_mut(&mut diag[..jb * jb], jb, jb);
+        invert_lower_triangular(inv.rb_mut(), ljj, Par::Seq);
+        let (top, below) = col.split_at_row_mut(j1);
+        let mut zjj = top.submatrix_mut(j0, 0, jb, jb);
+        // L_JJ⁻ᵀ (upper triangular), then − Z[>J, J]ᵀ L[>J, J], then · L_JJ⁻¹.
+        for j in 0..jb {
+            for i in 0..jb {
+                zjj[(i, j)] = if i <= j { inv[(j, i)] } else { 0.0 };
             }
         }
         if j1 < n {
             matmul(
-                below.rb_mut(),
-                Accum::Replace,
+                zjj.rb_mut(),
+                Accum::Add,
+                below.rb().transpose(),
                 l.submatrix(j1, j0, n - j1, jb),
-                xjj.rb(),
                 -1.0,
                 Par::Seq,
             );
-            solve_lower_triangular_in_place(l.submatrix(j1, j1, n - j1, n - j1), below, Par::Seq);
         }
-    });
-    let xr = MatRef::from_column_major_slice(x, n, n);
-    // Block column J of K⁻¹: Z_JJ = X[≥J, J]ᵀ X[≥J, J] (lower), Z[>J, J] = X[>J, >J]ᵀ X[>J, J].
-    for_blocks(kinv, n, parallel, |b, cols| {
-        let j0 = b * BLOCK;
-        let jb = cols.len() / n;
-        let j1 = j0 + jb;
-        let block = MatMut::from_column_major_slice_mut(cols, n, jb);
-        let (top, below) = block.split_at_row_mut(j1);
-        let xj = xr.submatrix(j0, j0, n - j0, jb);
-        tri_matmul(
-            top.submatrix_mut(j0, 0, jb, jb),
-            BlockStructure::TriangularLower,
-            Accum::Replace,
-            xj.transpose(),
-            BlockStructure::Rectangular,
-            xj,
-            BlockStructure::Rectangular,
-            1.0,
-            Par::Seq,
-        );
-        if j1 < n {
-            tri_matmul(
-                below,
-                BlockStructure::Rectangular,
-                Accum::Replace,
-                xr.submatrix(j1, j1, n - j1, n - j1).transpose(),
-                BlockStructure::TriangularUpper,
-                xr.submatrix(j1, j0, n - j1, jb),
-                BlockStructure::Rectangular,
-                1.0,
-                Par::Seq,
-            );
+        solve_upper_triangular_in_place(ljj.transpose(), zjj.rb_mut().transpose_mut(), Par::Seq);
+        // Symmetric in exact arithmetic: the lower triangle is the result, mirrored.
+        for j in 0..jb {
+            for i in j + 1..jb {
+                zjj[(j, i)] = zjj[(i, j)];
+            }
         }
-    });
+    }
 }

@@ -168,7 +168,8 @@ pub(crate) struct Workspace {
     kf: Vec<f64>,
     /// Lower triangle of K⁻¹ (column-major).
     kinv: Vec<f64>,
-    /// L⁻¹ scratch.
+    /// Scratch for L⁻¹: all of it up to [`SMALL_N`] rows; above, that of one diagonal block
+    /// ([`dense::inverse_lower`]).
     linv: Vec<f64>,
     /// The scaled inputs column by column (d × n), for the large path's vector sweep.
     xs_t: Vec<f64>,
@@ -205,7 +206,11 @@ impl Workspace {
             alpha_rows: vec![0.0; n * p],
             kf: vec![0.0; n * n],
             kinv: vec![0.0; n * n],
-            linv: vec![0.0; n * n],
+            linv: if n > SMALL_N {
+                vec![0.0; dense::BLOCK * dense::BLOCK]
+            } else {
+                vec![0.0; n * n]
+            },
             xs_t: if n > SMALL_N {
                 vec![0.0; n * d]
             } else {
@@ -515,7 +520,7 @@ impl Workspace {
         if n <= SMALL_N {
             small_inverse(&self.l, n, &mut self.linv, &mut self.kinv);
         } else {
-            dense::inverse_lower(&self.l, n, &mut self.linv, &mut self.kinv, self.parallel);
+            dense::inverse_lower(&self.l, n, &mut self.kinv, &mut self.linv, self.parallel);
         }
     }
 

@@ -140,11 +140,12 @@ fn large_path_gradient_matches_central_differences() {
     }
 }
 
-/// The lower triangle of K⁻¹ (triangular inverse + `L⁻ᵀL⁻¹`) against a Cholesky solve of
+/// The lower triangle of K⁻¹ (the small path's `L⁻ᵀL⁻¹`; the large path's blocked backward
+/// recurrence, at n = 300 over three blocks, the last one short) against a Cholesky solve of
 /// `K X = I`, to faer's tolerance `eps · 8 · n` times the condition estimate `‖K‖ ‖X‖`.
 #[test]
 fn symmetric_inverse_matches_solve() {
-    for (n, seed) in [(SMALL_N + 3, 1), (200, 2)] {
+    for (n, seed) in [(SMALL_N + 3, 1), (200, 2), (300, 4)] {
         let (x, y) = problem(n, 3, 1, seed);
         let h = Hyperparameters::new(1.2, vec![0.6, 0.8, 1.1], 0.05);
         let data = Data::new(&x, &y);
