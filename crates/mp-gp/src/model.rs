@@ -260,9 +260,13 @@ impl Gp {
             x.clone(),
             &data,
             FitReport::default(),
+            None,
         )
     }
 
+    /// The model at `hyperparameters`: the factor (with jitter if needed), α and the LML,
+    /// computed in `work` if given (the optimiser's workspace for `data`, whose factor buffer
+    /// then becomes the model's: no second n × n allocation, no copy), else in a new one.
     pub(crate) fn from_data(
         kernel: Kernel,
         hyperparameters: Hyperparameters,
@@ -270,13 +274,14 @@ impl Gp {
         x: DMatrix<f64>,
         data: &Data,
         mut report: FitReport,
+        work: Option<Workspace>,
     ) -> Result<Self, GpError> {
         if hyperparameters.noise_variance == 0.0
             && let Some((first, second)) = lml::find_duplicate(data)
         {
             return Err(GpError::DuplicateInputs { first, second });
         }
-        let mut work = Workspace::for_data(data);
+        let mut work = work.unwrap_or_else(|| Workspace::for_data(data));
         let mut mean_diag = hyperparameters.signal_variance + hyperparameters.noise_variance;
         if hyperparameters.has_basis() {
             let basis: f64 = data
@@ -308,7 +313,7 @@ impl Gp {
         }
         let lml = work.solve_and_lml(&data.y);
         let (n, p) = (data.n, data.p);
-        let mut chol = DMatrix::from_column_slice(n, n, &work.l);
+        let mut chol = DMatrix::from_vec(n, n, std::mem::take(&mut work.l));
         chol.fill_upper_triangle(0.0, 1);
         let alpha = DMatrix::from_column_slice(n, p, &work.alpha);
         report.jitter = jitter;

@@ -469,8 +469,8 @@ impl GpParams {
         let free: Vec<usize> = (0..tunings.len())
             .filter(|&i| matches!(tunings[i], Tuning::Optimised { .. }))
             .collect();
-        let (v, report) = if free.is_empty() {
-            (guess, FitReport::default())
+        let (v, report, works) = if free.is_empty() {
+            (guess, FitReport::default(), Vec::new())
         } else {
             self.optimise(&tunings, &free, &guess, &data)?
         };
@@ -494,6 +494,7 @@ impl GpParams {
                 Tuning::Optimised { lower, upper } => *slot = slot.clamp(lower, upper),
             }
         }
+        let mut works = works.into_iter();
         data.iter()
             .zip(scalings)
             .zip(datasets)
@@ -505,6 +506,7 @@ impl GpParams {
                     x.clone(),
                     data,
                     report.clone(),
+                    works.next(),
                 )
             })
             .collect()
@@ -600,7 +602,7 @@ impl GpParams {
         free: &[usize],
         guess: &[f64],
         data: &[Data],
-    ) -> Result<(Vec<f64>, FitReport), GpError> {
+    ) -> Result<(Vec<f64>, FitReport, Vec<Workspace>), GpError> {
         let bounds: Vec<(f64, f64)> = free
             .iter()
             .map(|&i| match tunings[i] {
@@ -705,7 +707,8 @@ impl GpParams {
         for (&i, &vi) in free.iter().zip(&v_free) {
             v[i] = vi;
         }
-        Ok((v, report))
+        // The workspaces go on to the models (one per dataset, in order).
+        Ok((v, report, problem.state.into_inner().work))
     }
 }
 
