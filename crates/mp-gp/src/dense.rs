@@ -234,14 +234,27 @@ pub(crate) fn inverse_lower(
             }
         }
         if j1 < n {
-            matmul(
-                zjj.rb_mut(),
-                Accum::Add,
-                below.rb().transpose(),
-                l.submatrix(j1, j0, n - j1, jb),
-                -1.0,
-                Par::Seq,
-            );
+            // In two halves of columns (two tasks), the same split with or without threads.
+            let half = jb.div_ceil(2);
+            let zt = below.rb().transpose();
+            let (left, right) = zjj.rb_mut().split_at_col_mut(half);
+            let update = |(c0, part): (usize, MatMut<'_, f64>)| {
+                let w = part.ncols();
+                matmul(
+                    part,
+                    Accum::Add,
+                    zt,
+                    l.submatrix(j1, j0 + c0, n - j1, w),
+                    -1.0,
+                    Par::Seq,
+                );
+            };
+            if parallel {
+                rayon::join(|| update((0, left)), || update((half, right)));
+            } else {
+                update((0, left));
+                update((half, right));
+            }
         }
         solve_upper_triangular_in_place(ljj.transpose(), zjj.rb_mut().transpose_mut(), Par::Seq);
         // Symmetric in exact arithmetic: the lower triangle is the result, mirrored.
