@@ -54,8 +54,8 @@ fn hyp() -> Hyperparameters {
 }
 
 /// One LML + analytic gradient evaluation (one Cholesky, one symmetric inverse, one
-/// O(n² (d + p)) sweep), counted as n³ flops (Cholesky n³/3 + triangular inverse n³/3 + `L⁻ᵀL⁻¹`
-/// n³/3): items/s is the evaluation's rate to compare with `roofline::dgemm_n1024`. From
+/// O(n² (d + p)) sweep), counted as n³ flops (Cholesky n³/3 + the inverse from the factor 2n³/3,
+/// mp-gp's backward recurrence; the roofline module times faer's potri-style pieces): items/s is the evaluation's rate to compare with `roofline::dgemm_n1024`. From
 /// n = 256 it runs on rayon's global pool (`RAYON_NUM_THREADS=1` for one thread).
 #[divan::bench(consts = [1, 30], args = GP_LML_N, max_time = 5)]
 fn lml_grad<const P: usize>(bencher: divan::Bencher, n: usize) {

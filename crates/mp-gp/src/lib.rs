@@ -26,7 +26,7 @@
 //! kernel algebra.
 //!
 //! Costs: one LML + gradient evaluation is n³ flops (Cholesky n³/3, then the lower triangle of
-//! `K⁻¹` from the factor as LAPACK's potri does: triangular inverse n³/3 and `L⁻ᵀL⁻¹` n³/3) plus
+//! `K⁻¹` from the factor, 2n³/3 as LAPACK's potri, by a blocked backward recurrence) plus
 //! one O(n² (d + p)) sweep over the lower triangle that yields every gradient entry; the basis
 //! adds O(n² d). Up to 12 rows a hand-written unblocked Cholesky and inverse avoid faer's fixed
 //! overhead (measured crossover ≈ 8-16 rows); above it a blocked Cholesky and inverse on faer's
@@ -38,8 +38,9 @@
 //! variance; [`Gp::predict_batch`] / [`Gp::predict_batch_into`] solve blocks of queries at once.
 //! Measured (release, one thread): LML + gradient 1.1 ms at n = 256 and 0.29 s at n = 2048; a fit
 //! of 1,000 experts with n = 4, p = 30 and 3 starts ≈ 0.2-0.4 s; inside a fit at n = 1024,
-//! d = 3 one evaluation takes ≈ 31-38 ms (≈ 35 GFlop/s against faer's 42-58 GFlop/s DGEMM on the
-//! same core; crates/mpfuse-py/bench/RESULTS.md has the comparison with scikit-learn).
+//! d = 3 one evaluation takes ≈ 40 ms (the Cholesky ≈ 13.5 ms, the inverse ≈ 22.5 ms: ≈ 27 and
+//! 34 GFlop/s against faer's ≈ 45 GFlop/s DGEMM on the same core; docs/results.md and
+//! crates/mpfuse-py/bench/RESULTS.md have the comparisons with scikit-learn).
 //! Cross-checked in the tests against closed forms, a dense nalgebra formula (also R&W eqs.
 //! (2.41)-(2.42) for the basis), central finite differences, and reference values from
 //! scikit-learn's `GaussianProcessRegressor`.

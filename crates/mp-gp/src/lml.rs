@@ -3,14 +3,14 @@
 //! All buffers live in a [`Workspace`] that is reused across evaluations, so an evaluation at
 //! n = 4 allocates nothing. Up to [`SMALL_N`] rows a plain unblocked Cholesky and inverse are used
 //! (faer's blocked kernels carry a fixed overhead that dominates at n ≈ 4; measured crossover
-//! between 8 and 16 rows); above it faer's
-//! `cholesky_in_place`, `solve_in_place` and `llt::inverse::inverse` do the O(n³) work.
+//! between 8 and 16 rows); above it the blocked Cholesky and inverse of `dense` (on faer's
+//! sequential kernels) and faer's `solve_in_place` do the O(n³) work.
 //!
-//! Flops of one large evaluation: Cholesky n³/3, the lower triangle of `K⁻¹ = L⁻ᵀL⁻¹` from the
-//! factor (LAPACK's potri: triangular inverse n³/3, then the triangular product `L⁻ᵀL⁻¹` with
-//! only the lower half computed, n³/3), the solve 2n²p, and one sweep over the lower triangle
-//! that gives every gradient entry at once, O(n² (d + p)): n³ + O(n² (d + p)) in all, against
-//! 4n³/3 for a Cholesky plus a general solve `K⁻¹ = L⁻ᵀ(L⁻¹ I)` as scikit-learn does.
+//! Flops of one large evaluation: Cholesky n³/3, the lower triangle of `K⁻¹` from the factor
+//! 2n³/3 (as LAPACK's potri, by a backward recurrence of general matrix products; `dense`), the
+//! solve 2n²p, and one sweep over the lower triangle that gives every gradient entry at once,
+//! O(n² (d + p)): n³ + O(n² (d + p)) in all, against 4n³/3 for a Cholesky plus a general solve
+//! `K⁻¹ = L⁻ᵀ(L⁻¹ I)` as scikit-learn does.
 //!
 //! Vector code (issue 23): on the large path the squared exponential's fill and gradient sweep
 //! run on AVX2 + FMA when the CPU has them (pulp's run-time detection): the fill sixteen rows

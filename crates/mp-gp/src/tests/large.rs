@@ -1,5 +1,5 @@
 //! The large-n path (n > SMALL_N): the fused column sweep against the previous gradient code and
-//! finite differences, the potri-style inverse against a solve, and thread-count independence.
+//! finite differences, the blocked inverse against a solve, and thread-count independence.
 
 use chacha20::ChaCha8Rng;
 use nalgebra::DMatrix;
