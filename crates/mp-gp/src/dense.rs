@@ -158,10 +158,9 @@ const TASK_ROWS: usize = BLOCK / 2;
 ///
 /// 2n³/3 flops as LAPACK's potri (triangular inverse, then `L⁻ᵀL⁻¹`), but almost all of them in
 /// general matrix products instead of triangular ones, and no `L⁻¹` buffer. Each [`TASK_ROWS`]
-/// rows of a block column are one task (on rayon's pool if `parallel`) made of the same faer calls in
-/// either case, so the bits do not depend on the thread count. `diag` is scratch of at least
-/// `BLOCK²` values for `L_JJ⁻¹`. Above the diagonal only the diagonal blocks are
-/// written.
+/// rows of a block column are one task (on rayon's pool if `parallel`), made of the same faer
+/// calls in either case, so the bits do not depend on the thread count. `diag` is scratch of at
+/// least `BLOCK²` values for `L_JJ⁻¹`. Above the diagonal only the diagonal blocks are written.
 pub(crate) fn inverse_lower(
     l: &[f64],
     n: usize,
@@ -182,7 +181,7 @@ pub(crate) fn inverse_lower(
         let mut col = MatMut::from_column_major_slice_mut(&mut left[j0 * n..], n, jb);
         {
             let (_, below) = col.rb_mut().split_at_row_mut(j1);
-            let mut parts = Vec::with_capacity((n - j1).div_ceil(bs));
+            let mut parts = Vec::with_capacity((n - j1).div_ceil(TASK_ROWS));
             let (mut rest, mut r0) = (below, j1);
             while rest.nrows() > 0 {
                 let rows = TASK_ROWS.min(rest.nrows());
