@@ -85,7 +85,10 @@ pub struct PoseTpGmmParams {
     /// Gauss–Newton settings of the per-frame means (warm-started) and of GMR's output.
     /// Default [`GaussNewton::default`] (100 iterations, step < 1e-12).
     pub gauss_newton: GaussNewton,
-    /// Gauss–Newton settings of the product over frames. Default 50 iterations, step < 1e-12.
+    /// Gauss–Newton settings of the product over frames. Default 500 iterations, step < 1e-12:
+    /// the iteration converges linearly, and frames whose anisotropic covariances turn with the
+    /// base can take a few hundred steps (seen: a step shrinking by 0.93 per iteration, still
+    /// 1.5e-4 after 50); a product that converges costs only the steps it takes.
     pub product: GaussNewton,
 }
 
@@ -94,7 +97,7 @@ impl Default for PoseTpGmmParams {
         Self {
             em: TpGmmParams::default(),
             gauss_newton: GaussNewton::default(),
-            product: GaussNewton::new(50, 1e-12),
+            product: GaussNewton::new(500, 1e-12),
         }
     }
 }
