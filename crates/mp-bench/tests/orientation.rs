@@ -1,15 +1,9 @@
 //! Issue 21's targets on the orientation scenarios (the CI accuracy test for orientation): the
-//! default beats TP-GMM with orientation on angular RMS and end error everywhere and contextual
-//! ProMP on end error everywhere, its end orientation is within 0.5° on average and 1° at worst,
-//! every quaternion is unit. Two targets are missed and guarded instead (docs/results.md): the
-//! angular RMS over time against contextual ProMP on the nutplates and the clustered 3-D library.
+//! default beats TP-GMM with orientation and contextual ProMP on angular RMS over time and on end
+//! error everywhere, its end orientation is within 0.5° on average and 1° at worst, every
+//! quaternion is unit.
 
-use mp_bench::orientation::{OrientationScenario, PROMP, run_scenario};
-
-/// The checks measured as missed (scenario id, target prefix), with the largest ratio of the
-/// default's figure to ProMP's that still counts as a no-regression (seeds 0–2 measured
-/// 1.02–1.43 on the nutplates, 0.97–1.02 on the clustered library).
-const KNOWN_MISSES: [(&str, f64); 2] = [("orient-nutplates", 1.5), ("orient-clustered", 1.1)];
+use mp_bench::orientation::{OrientationScenario, run_scenario};
 
 #[test]
 fn the_default_meets_the_orientation_targets() {
@@ -18,22 +12,7 @@ fn the_default_meets_the_orientation_targets() {
         let checks = r.checks();
         assert_eq!(checks.len(), 6, "{checks:?}");
         for c in &checks {
-            let known = KNOWN_MISSES
-                .iter()
-                .find(|(id, _)| *id == kind.id())
-                .filter(|_| c.target == format!("mean angular RMS better than {PROMP}"));
-            match known {
-                Some((_, ratio)) => {
-                    let (d, p) = (
-                        r.method(mp_bench::orientation::DEFAULT)
-                            .unwrap()
-                            .mean_angle(),
-                        r.method(PROMP).unwrap().mean_angle(),
-                    );
-                    assert!(d <= ratio * p, "{}: {d} vs {p}", c.line());
-                }
-                None => assert_eq!(c.pass, Some(true), "{}", c.line()),
-            }
+            assert_eq!(c.pass, Some(true), "{}", c.line());
         }
         for m in &r.methods {
             assert!(m.failed.is_none(), "{}: {:?}", m.name, m.failed);

@@ -14,7 +14,8 @@
 //! prediction multiplies the two views' Gaussians on S³ (TP-GMM's product of frames, per time
 //! step): each view's Gaussian carries, besides its own covariance, how much the library's
 //! demonstrations disagree in that view at that phase (`OrientationCodec::profile`), so the
-//! view in which they agree decides.
+//! view in which they agree decides. The orientation's Θ entries take their own trend ridge,
+//! chosen on their means ([`crate::LibraryTrend::refit_group`]).
 //!
 //! The approximation: fusing in one tangent space is exact for the means only when the
 //! experts agree; the error grows with the spread of the orientations around `q_ref` (about

@@ -283,6 +283,25 @@ impl PlanStage {
     }
 }
 
+/// The Θ entries of the orientation's tangent columns (the last [`OrientationCodec::n_dims`]
+/// sample columns) over the mixture's `mixture_len` entries (one codec block per frame of a
+/// product, each laid out alike): `(means, all)` as [`ThetaCodec::entries_of`].
+fn orientation_entries(
+    codec: &ThetaCodec,
+    dim: usize,
+    orientation: &OrientationCodec,
+    mixture_len: usize,
+) -> (Vec<usize>, Vec<usize>) {
+    let (means, all) = codec.entries_of(dim - orientation.n_dims()..dim);
+    let blocks = mixture_len / codec.len().max(1);
+    let shift = |v: &[usize]| -> Vec<usize> {
+        (0..blocks)
+            .flat_map(|b| v.iter().map(move |e| b * codec.len() + e))
+            .collect()
+    };
+    (shift(&means), shift(&all))
+}
+
 fn out_of_step(reason: String) -> FrameworkError {
     FrameworkError::Staging { reason }
 }
@@ -1056,7 +1075,15 @@ impl TrainPlan {
         let trend = match p.trend {
             crate::params::Trend::None => None,
             crate::params::Trend::LibraryLinear => {
-                LibraryTrend::fit_selecting(&xs, &ys, mixture_len)
+                let mut trend = LibraryTrend::fit_selecting(&xs, &ys, mixture_len);
+                // The orientation's entries: their own ridge, chosen on their means.
+                if let (Some(t), Some(o), Some(codec)) =
+                    (trend.as_mut(), &self.orientation, self.codec)
+                {
+                    let (means, all) = orientation_entries(&codec, dims.dim, o, mixture_len);
+                    t.refit_group(&xs, &ys, &means, &all);
+                }
+                trend
             }
         };
         if let Some(t) = &trend {

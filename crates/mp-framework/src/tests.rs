@@ -1582,6 +1582,113 @@ fn the_trend_ridge_is_chosen_on_the_selected_outputs() {
     assert!(LibraryTrend::fit_selecting(&xs, &ys, 0).is_none());
 }
 
+/// A group of outputs refitted with its own ridge (chosen on a subset of it) takes exactly the
+/// trend that subset alone would choose; every other output and the recorded ridge stay.
+#[test]
+fn a_group_refit_takes_its_own_ridge_and_leaves_the_rest() {
+    use crate::trend::LibraryTrend;
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let xs: Vec<DMatrix<f64>> = (0..4)
+        .map(|_| DMatrix::from_fn(5, 2, |_, _| rng.random_range(-1.0..1.0)))
+        .collect();
+    // Outputs 0-1: a clean trend; 2-3: a noisy one; 4-9: noise that pulls a shared choice up.
+    let ys: Vec<DMatrix<f64>> = xs
+        .iter()
+        .map(|x| {
+            DMatrix::from_fn(x.nrows(), 10, |i, e| {
+                let noise = rng.random_range(-1.0..1.0);
+                match e {
+                    0 | 1 => x[(i, 0)] + 0.2 * x[(i, 1)] + 0.05 * noise,
+                    2 | 3 => 0.5 * x[(i, 1)] + 0.5 * noise,
+                    _ => noise,
+                }
+            })
+        })
+        .collect();
+    let base = LibraryTrend::fit(&xs, &ys).expect("20 demos");
+    let mut t = base.clone();
+    let group = [0, 1, 4, 5];
+    let chosen = t
+        .refit_group(&xs, &ys, &[0, 1], &group)
+        .expect("enough demos");
+    let alone = LibraryTrend::fit_on(&xs, &ys, false, &[0, 1]).expect("20 demos");
+    assert_eq!(chosen, alone.ridge);
+    assert!(
+        chosen.is_some_and(|r| base.ridge.is_none_or(|b| r < b)),
+        "{chosen:?} vs {:?}",
+        base.ridge
+    );
+    for c in 0..10 {
+        let want = if group.contains(&c) { &alone } else { &base };
+        assert_eq!(t.coef.column(c), want.coef.column(c), "output {c}");
+    }
+    assert_eq!((t.ridge, t.loo_mse), (base.ridge, base.loo_mse));
+    // Out of range: nothing changes.
+    let mut u = base.clone();
+    assert!(u.refit_group(&xs, &ys, &[0], &[10]).is_none());
+    assert!(u.refit_group(&xs, &ys, &[10], &[0]).is_none());
+    assert_eq!(u, base);
+}
+
+/// `ThetaCodec::entries_of` in each encoding: the layout written out by hand for the last of
+/// three sample dimensions, and the means found by moving them (exactly those entries change).
+#[test]
+fn theta_entries_of_a_dimension_range() {
+    use crate::theta::{CovarianceEncoding, ThetaCodec};
+    // One block: ln π, the mean (t, x, ω), then six covariance entries.
+    for (enc, cov) in [
+        // Lower triangle by rows: (0,0) (1,0) (1,1) (2,0) (2,1) (2,2).
+        (CovarianceEncoding::MatrixLog, vec![7, 8, 9]),
+        (CovarianceEncoding::LogCholesky, vec![7, 8, 9]),
+        // ln σ_tt, a_x, a_ω, then the conditional (x,x) (ω,x) (ω,ω).
+        (CovarianceEncoding::Regression, vec![6, 8, 9]),
+    ] {
+        let codec = ThetaCodec::new(2, 3, enc);
+        let (means, all) = codec.entries_of(2..3);
+        assert_eq!(means, vec![3, 13], "{enc:?}");
+        let mut want = vec![3];
+        want.extend(&cov);
+        want.push(13);
+        want.extend(cov.iter().map(|e| e + 10));
+        assert_eq!(all, want, "{enc:?}");
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let (k, d) = (2, 5);
+    let comps: Vec<Gaussian> = (0..k)
+        .map(|_| {
+            let a = DMatrix::from_fn(d, d, |_, _| rng.random_range(-1.0..1.0));
+            let cov = &a * a.transpose() + DMatrix::identity(d, d);
+            let mean = nalgebra::DVector::from_fn(d, |_, _| rng.random_range(-1.0..1.0));
+            Gaussian::new(mean, cov).expect("SPD")
+        })
+        .collect();
+    let shifted: Vec<Gaussian> = comps
+        .iter()
+        .map(|g| {
+            let mut m = g.mean().clone_owned();
+            m[3] += 0.3;
+            m[4] -= 0.2;
+            Gaussian::new(m, g.cov().clone_owned()).expect("SPD")
+        })
+        .collect();
+    let (g0, g1) = (
+        Gmm::new(vec![0.4, 0.6], comps).expect("a mixture"),
+        Gmm::new(vec![0.4, 0.6], shifted).expect("a mixture"),
+    );
+    for enc in [
+        CovarianceEncoding::MatrixLog,
+        CovarianceEncoding::LogCholesky,
+        CovarianceEncoding::Regression,
+    ] {
+        let codec = ThetaCodec::new(k, d, enc);
+        let (means, all) = codec.entries_of(3..5);
+        assert!(means.iter().all(|m| all.contains(m)), "{enc:?}");
+        let (a, b) = (codec.encode(&g0).expect("Θ"), codec.encode(&g1).expect("Θ"));
+        let changed: Vec<usize> = (0..codec.len()).filter(|&e| a[e] != b[e]).collect();
+        assert_eq!(changed, means, "{enc:?}");
+    }
+}
+
 /// With the pooled prior, the path residual's weights take the pooled hyperparameters (one set
 /// for all of them, no fit of their own); the mixture's entries keep their MAP fits. Without the
 /// pooled prior every entry fits its own.

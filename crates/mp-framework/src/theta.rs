@@ -94,6 +94,55 @@ impl ThetaCodec {
         self.len() == 0
     }
 
+    /// The entries of Θ ([`ThetaCodec::len`]) that involve the sample dimensions `dims` (e.g. an
+    /// orientation's tangent columns): `(means, all)`, the components' means in those
+    /// dimensions and every entry touching them (those means and each covariance entry with a
+    /// row or a column among them), in increasing order.
+    pub fn entries_of(&self, dims: std::ops::Range<usize>) -> (Vec<usize>, Vec<usize>) {
+        let d = self.dim;
+        let of = |i: usize| dims.contains(&i);
+        // One component's block: the log-weight, the mean, then the covariance's entries.
+        let mut cov: Vec<bool> = Vec::with_capacity(d * (d + 1) / 2);
+        match self.encoding {
+            CovarianceEncoding::MatrixLog | CovarianceEncoding::LogCholesky => {
+                for i in 0..d {
+                    for j in 0..=i {
+                        cov.push(of(i) || of(j));
+                    }
+                }
+            }
+            CovarianceEncoding::Regression => {
+                // ln σ_tt, the slopes a_i (i ≥ 1), the conditional covariance of dims 1..d.
+                cov.push(of(0));
+                cov.extend((1..d).map(|i| of(i) || of(0)));
+                for i in 1..d {
+                    for j in 1..=i {
+                        cov.push(of(i) || of(j));
+                    }
+                }
+            }
+        }
+        let (mut means, mut all) = (Vec::new(), Vec::new());
+        for c in 0..self.n_components {
+            let at = c * self.block_len();
+            for i in (0..d).filter(|&i| of(i)) {
+                means.push(at + 1 + i);
+            }
+            for i in 0..d {
+                if of(i) {
+                    all.push(at + 1 + i);
+                }
+            }
+            all.extend(
+                cov.iter()
+                    .enumerate()
+                    .filter(|(_, t)| **t)
+                    .map(|(e, _)| at + 1 + d + e),
+            );
+        }
+        (means, all)
+    }
+
     /// Flattens a GMM into Θ.
     ///
     /// # Errors

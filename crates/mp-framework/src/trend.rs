@@ -38,7 +38,8 @@ pub struct LibraryTrend {
     #[serde(with = "mp_gmm::serde_matrix::one")]
     pub coef: DMatrix<f64>,
     /// The ridge that leave-one-out chose; `None`: no trend (the intercept alone, an infinite
-    /// ridge), also when there were too few demonstrations to choose.
+    /// ridge), also when there were too few demonstrations to choose. An orientation's entries
+    /// may have their own, folded into `coef` ([`LibraryTrend::refit_group`]).
     pub ridge: Option<f64>,
     /// Leave-one-out mean squared error (standardised units, per entry of those the ridge was
     /// chosen on) at that ridge (0 when nothing was chosen).
@@ -79,11 +80,23 @@ impl LibraryTrend {
         one_se: bool,
         select: usize,
     ) -> Option<Self> {
+        let p = ys.first()?.ncols();
+        let cols: Vec<usize> = (0..select.min(p)).collect();
+        Self::fit_on(xs, ys, one_se, &cols)
+    }
+
+    /// As [`LibraryTrend::fit_with`], with the ridge chosen on the outputs `cols` (indices below
+    /// the number of outputs) and applied to every output.
+    pub fn fit_on(
+        xs: &[DMatrix<f64>],
+        ys: &[DMatrix<f64>],
+        one_se: bool,
+        cols: &[usize],
+    ) -> Option<Self> {
         let n: usize = xs.iter().map(DMatrix::nrows).sum();
         let d = xs.first()?.ncols();
         let p = ys.first()?.ncols();
-        let select = select.min(p);
-        if n < d + 3 || select == 0 {
+        if n < d + 3 || cols.is_empty() || cols.iter().any(|&c| c >= p) {
             return None;
         }
         let mut x = DMatrix::zeros(n, d + 1);
@@ -132,10 +145,10 @@ impl LibraryTrend {
             let per_demo: Vec<f64> = (0..n)
                 .map(|i| {
                     let den = (1.0 - hat_diag[i]).max(1e-9);
-                    (0..select)
-                        .map(|e| (resid[(i, e)] / den).powi(2))
+                    cols.iter()
+                        .map(|&e| (resid[(i, e)] / den).powi(2))
                         .sum::<f64>()
-                        / select as f64
+                        / cols.len() as f64
                 })
                 .collect();
             let mse = per_demo.iter().sum::<f64>() / n as f64;
@@ -162,6 +175,32 @@ impl LibraryTrend {
             loo_mse,
             loo_mse_flat: flat,
         })
+    }
+
+    /// Refits the outputs `apply` with their own ridge, chosen by leave-one-out on the outputs
+    /// `select` alone (as [`LibraryTrend::fit_on`]); the other outputs, `ridge` and the
+    /// leave-one-out figures stay as they are. Returns the group's ridge (`Some(None)`: the
+    /// intercept alone), or `None` when there were too few demonstrations to choose or an index
+    /// is out of range, and then nothing changes.
+    ///
+    /// The framework gives the orientation's entries their own ridge, chosen on their means:
+    /// their covariance entries are mostly noise in the task and pull a shared choice up, and
+    /// the positions' choice is not the orientation's (docs/results.md, issue 21, fifth round).
+    pub fn refit_group(
+        &mut self,
+        xs: &[DMatrix<f64>],
+        ys: &[DMatrix<f64>],
+        select: &[usize],
+        apply: &[usize],
+    ) -> Option<Option<f64>> {
+        if apply.iter().any(|&c| c >= self.coef.ncols()) {
+            return None;
+        }
+        let group = Self::fit_on(xs, ys, false, select)?;
+        for &c in apply {
+            self.coef.set_column(c, &group.coef.column(c));
+        }
+        Some(group.ridge)
     }
 
     /// The trend at the scaled task `q` (length `d`).
