@@ -1,7 +1,8 @@
-//! Issue 21's targets on the orientation scenarios (the CI accuracy test for orientation): the
-//! default beats TP-GMM with orientation and contextual ProMP on angular RMS over time and on end
-//! error everywhere, its end orientation is within 0.5° on average and 1° at worst, every
-//! quaternion is unit.
+//! Issue 21's targets on the orientation scenarios at seed 0 (the CI accuracy test for
+//! orientation): the default beats TP-GMM with orientation and contextual ProMP on angular RMS
+//! over time and on end error everywhere, its end orientation is within 0.5° on average and 1°
+//! at worst, every quaternion is unit. (At seeds 1 and 3 the nutplates' angular RMS still loses
+//! to ProMP's: docs/results.md, issue 21, fifth round.)
 
 use mp_bench::orientation::{OrientationScenario, run_scenario};
 
