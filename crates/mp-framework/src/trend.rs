@@ -1,7 +1,8 @@
 //! The library-wide linear trend of Θ in the task (issue 20): a ridge regression of the
 //! standardised Θ on `[1, Q]` over *every* demonstration of the library, its ridge chosen by
 //! leave-one-demonstration-out (closed form, the hat matrix) on the mixture's entries
-//! ([`LibraryTrend::fit_selecting`]), subtracted before the experts are
+//! ([`LibraryTrend::fit_selecting`]; an orientation's entries get their own, chosen on their
+//! means: [`LibraryTrend::refit_group`]), subtracted before the experts are
 //! fitted and added back after fusion. The experts then model what the library-wide trend leaves,
 //! locally; BCM's prior becomes "the library's trend" instead of "the library's mean".
 //!
