@@ -125,14 +125,9 @@ impl ThetaCodec {
         let (mut means, mut all) = (Vec::new(), Vec::new());
         for c in 0..self.n_components {
             let at = c * self.block_len();
-            for i in (0..d).filter(|&i| of(i)) {
-                means.push(at + 1 + i);
-            }
-            for i in 0..d {
-                if of(i) {
-                    all.push(at + 1 + i);
-                }
-            }
+            let first = means.len();
+            means.extend((0..d).filter(|&i| of(i)).map(|i| at + 1 + i));
+            all.extend_from_slice(&means[first..]);
             all.extend(
                 cov.iter()
                     .enumerate()
