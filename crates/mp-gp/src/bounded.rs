@@ -18,7 +18,9 @@
 //! are skipped (L-BFGS-B's rule), which keeps the inverse Hessian approximation positive
 //! definite without a Wolfe condition. Stops: the projected gradient's L2 norm below
 //! `tol_grad`, or a cost decrease below `tol_cost` (argmin's rules for the unconstrained
-//! problems, so both optimisers answer to the same settings).
+//! problems, so both optimisers answer to the same settings). The gradient is asked for only at
+//! the start and at accepted trials ([`Problem`]): for a GP a rejected trial then costs its
+//! Cholesky and not the inverse the gradient needs.
 //!
 //! Deliberately left out: the generalised Cauchy point and the subspace minimisation of
 //! L-BFGS-B (with the few hyperparameters of a GP, the active set rarely changes more than once
@@ -77,13 +79,51 @@ pub(crate) fn projected_gradient_norm(x: &[f64], g: &[f64], lo: &[f64], hi: &[f6
         .sqrt()
 }
 
-/// The function [`minimise`] minimises: the cost and its gradient at a point.
-pub(crate) type CostAndGradient<'a> = dyn FnMut(&[f64]) -> (f64, Vec<f64>) + 'a;
+/// What [`minimise`] minimises. The gradient is asked for only at the start and at the trials
+/// the line search accepts, so a problem whose gradient costs more than its value (a GP: the
+/// inverse after the Cholesky) can compute it on request.
+pub(crate) trait Problem {
+    /// The cost at `x`; the next [`Problem::gradient`] call is at this point.
+    fn cost(&mut self, x: &[f64]) -> f64;
+    /// The gradient at the point of the last [`Problem::cost`] call, or `None` if that point is
+    /// to be treated as rejected after all (as a cost at or above [`Settings::rejected`]).
+    fn gradient(&mut self) -> Option<Vec<f64>>;
+}
+
+/// A [`Problem`] from a function giving the cost and the gradient together.
+#[cfg(test)]
+pub(crate) struct Joint<F> {
+    f: F,
+    gradient: Vec<f64>,
+}
+
+#[cfg(test)]
+impl<F: FnMut(&[f64]) -> (f64, Vec<f64>)> Joint<F> {
+    pub(crate) fn new(f: F) -> Self {
+        Self {
+            f,
+            gradient: Vec::new(),
+        }
+    }
+}
+
+#[cfg(test)]
+impl<F: FnMut(&[f64]) -> (f64, Vec<f64>)> Problem for Joint<F> {
+    fn cost(&mut self, x: &[f64]) -> f64 {
+        let (c, g) = (self.f)(x);
+        self.gradient = g;
+        c
+    }
+
+    fn gradient(&mut self) -> Option<Vec<f64>> {
+        Some(self.gradient.clone())
+    }
+}
 
 /// Minimises `f` (cost and gradient) over the box `[lo, hi]` from `x0` (projected into it first).
 /// The caller keeps the best point it was asked to evaluate; the outcome reports how it stopped.
 pub(crate) fn minimise(
-    f: &mut CostAndGradient<'_>,
+    f: &mut impl Problem,
     x0: &[f64],
     lo: &[f64],
     hi: &[f64],
@@ -91,14 +131,17 @@ pub(crate) fn minimise(
 ) -> Outcome {
     let n = x0.len();
     let mut x = project(x0, lo, hi);
-    let (mut fx, mut g) = f(&x);
+    let mut fx = f.cost(&x);
     let mut outcome = Outcome {
         n_iter: 0,
         converged: false,
     };
-    if !(fx.is_finite() && fx < s.rejected) {
+    let start = (fx.is_finite() && fx < s.rejected)
+        .then(|| f.gradient())
+        .flatten();
+    let Some(mut g) = start else {
         return outcome;
-    }
+    };
     // Newest pair last: (s, y, 1 / sᵀy).
     let mut pairs: VecDeque<(Vec<f64>, Vec<f64>, f64)> = VecDeque::with_capacity(s.memory);
     while outcome.n_iter < s.max_iters {
@@ -171,11 +214,16 @@ pub(crate) fn minimise(
             if moved.iter().all(|&m| m == 0.0) {
                 break;
             }
-            let (ft, gt) = f(&xt);
+            let mut ft = f.cost(&xt);
             let decrease = dot(&g, &moved);
             if ft.is_finite() && ft < s.rejected && ft <= fx + ARMIJO * decrease {
-                accepted = Some((xt, ft, gt, moved));
-                break;
+                match f.gradient() {
+                    Some(gt) => {
+                        accepted = Some((xt, ft, gt, moved));
+                        break;
+                    }
+                    None => ft = s.rejected,
+                }
             }
             // Safeguarded quadratic interpolation along the unprojected line.
             let next = if ft.is_finite() && ft < s.rejected {
@@ -261,7 +309,7 @@ mod tests {
             best = x.to_vec();
             f(x)
         };
-        let out = minimise(&mut g, &[0.0; 4], &lo, &hi, &settings());
+        let out = minimise(&mut Joint::new(&mut g), &[0.0; 4], &lo, &hi, &settings());
         assert!(out.converged, "{out:?}");
         let want = [1.0, -1.0, 0.25, 0.5];
         for (b, w) in best.iter().zip(&want) {
@@ -288,7 +336,7 @@ mod tests {
             (c, g)
         };
         let out = minimise(
-            &mut f,
+            &mut Joint::new(&mut f),
             &[-1.2, 1.0],
             &[-5.0, -5.0],
             &[5.0, 5.0],
@@ -299,6 +347,57 @@ mod tests {
             (last[0] - 1.0).abs() < 1e-6 && (last[1] - 1.0).abs() < 1e-6,
             "{last:?}"
         );
+    }
+
+    /// Rosenbrock's cost and gradient, and the points `minimise` evaluated it at.
+    struct Counted {
+        costs: Vec<Vec<f64>>,
+        gradients: usize,
+    }
+
+    impl Problem for Counted {
+        fn cost(&mut self, x: &[f64]) -> f64 {
+            self.costs.push(x.to_vec());
+            (1.0 - x[0]).powi(2) + 100.0 * (x[1] - x[0] * x[0]).powi(2)
+        }
+
+        fn gradient(&mut self) -> Option<Vec<f64>> {
+            self.gradients += 1;
+            let x = self.costs.last().expect("a cost first");
+            let (a, b) = (x[0], x[1]);
+            Some(vec![
+                -2.0 * (1.0 - a) - 400.0 * a * (b - a * a),
+                200.0 * (b - a * a),
+            ])
+        }
+    }
+
+    /// The gradient is asked for only at the start and at accepted trials (one per iteration
+    /// when every line search succeeds); the trials the line search rejects cost only their
+    /// value, and the path is the one of a problem that computes both every time.
+    #[test]
+    fn the_gradient_is_asked_for_only_where_a_trial_is_accepted() {
+        let (lo, hi) = ([-5.0, -5.0], [5.0, 5.0]);
+        let mut lazy = Counted {
+            costs: Vec::new(),
+            gradients: 0,
+        };
+        let out = minimise(&mut lazy, &[-1.2, 1.0], &lo, &hi, &settings());
+        assert!(out.converged, "{out:?}");
+        assert_eq!(lazy.gradients as u64, out.n_iter + 1);
+        assert!(lazy.costs.len() > lazy.gradients, "no trial was rejected");
+        let mut joint_points = Vec::new();
+        let mut joint = Joint::new(|x: &[f64]| {
+            joint_points.push(x.to_vec());
+            let mut c = Counted {
+                costs: vec![x.to_vec()],
+                gradients: 0,
+            };
+            (c.cost(x), c.gradient().expect("a gradient"))
+        });
+        let joint_out = minimise(&mut joint, &[-1.2, 1.0], &lo, &hi, &settings());
+        assert_eq!(out, joint_out);
+        assert_eq!(lazy.costs, joint_points);
     }
 
     /// Rejected points (the cost a non-SPD kernel matrix returns) make the line search back
@@ -314,9 +413,9 @@ mod tests {
             }
         };
         let s = settings();
-        let out = minimise(&mut f, &[-3.0], &[-10.0], &[10.0], &s);
+        let out = minimise(&mut Joint::new(&mut f), &[-3.0], &[-10.0], &[10.0], &s);
         assert!(out.converged, "{out:?}");
-        let out = minimise(&mut f, &[1.0], &[-10.0], &[10.0], &s);
+        let out = minimise(&mut Joint::new(&mut f), &[1.0], &[-10.0], &[10.0], &s);
         assert_eq!(
             out,
             Outcome {

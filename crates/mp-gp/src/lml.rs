@@ -179,6 +179,18 @@ pub(crate) struct Workspace {
     /// workspace is made.
     parallel: bool,
     mem: Option<MemBuffer>,
+    /// Large path only: what `l` is the factor of, after a successful [`Workspace::factor`]
+    /// (`None` before, or after a failed one), so that the model at the optimum can reuse the
+    /// optimiser's last factor ([`Workspace::is_factor_of`]).
+    factored: Option<FactorKey>,
+}
+
+/// The kernel, hyperparameters and jitter of a large workspace's current factor.
+#[derive(Debug)]
+struct FactorKey {
+    kernel: Kernel,
+    hyp: Hyperparameters,
+    jitter: f64,
 }
 
 impl Workspace {
@@ -223,7 +235,29 @@ impl Workspace {
             },
             parallel,
             mem,
+            factored: None,
         }
+    }
+
+    /// Whether `l` holds the factor of exactly these inputs (every value to the bit): then
+    /// [`Workspace::factor`] would compute the same bits again. Always `false` on the small path,
+    /// where factoring again costs less than keeping the key.
+    pub(crate) fn is_factor_of(&self, kernel: Kernel, hyp: &Hyperparameters, jitter: f64) -> bool {
+        let same = |a: f64, b: f64| a.to_bits() == b.to_bits();
+        self.factored.as_ref().is_some_and(|k| {
+            k.kernel == kernel
+                && same(k.jitter, jitter)
+                && same(k.hyp.signal_variance, hyp.signal_variance)
+                && same(k.hyp.noise_variance, hyp.noise_variance)
+                && same(k.hyp.bias_variance, hyp.bias_variance)
+                && same(k.hyp.slope_variance, hyp.slope_variance)
+                && k.hyp.length_scales.len() == hyp.length_scales.len()
+                && k.hyp
+                    .length_scales
+                    .iter()
+                    .zip(&hyp.length_scales)
+                    .all(|(&a, &b)| same(a, b))
+        })
     }
 
     pub(crate) fn for_data(data: &Data) -> Self {
@@ -276,7 +310,27 @@ impl Workspace {
         let sf2 = hyp.signal_variance;
         let diag = sf2 + hyp.noise_variance + jitter;
         if n > SMALL_N {
-            return self.factor_large(kernel, hyp, x_rows, diag);
+            // The key's allocation is reused from one evaluation to the next.
+            let mut key = self.factored.take();
+            let result = self.factor_large(kernel, hyp, x_rows, diag);
+            if result.is_ok() {
+                match &mut key {
+                    Some(k) => {
+                        k.kernel = kernel;
+                        k.hyp.clone_from(hyp);
+                        k.jitter = jitter;
+                    }
+                    None => {
+                        key = Some(FactorKey {
+                            kernel,
+                            hyp: hyp.clone(),
+                            jitter,
+                        })
+                    }
+                }
+                self.factored = key;
+            }
+            return result;
         }
         if hyp.has_basis() {
             let (sb2, sl2) = (hyp.bias_variance, hyp.slope_variance);
@@ -544,6 +598,34 @@ impl Workspace {
             };
         }
         with_constant_n!(1 2 3 4 5 6 7 8)
+    }
+
+    /// [`Workspace::evaluate`] without the gradient: the factor, α and the LML. The gradient at
+    /// the same point can follow from [`Workspace::evaluate_gradient`] (the same bits as
+    /// computing both at once).
+    pub(crate) fn evaluate_lml(
+        &mut self,
+        kernel: Kernel,
+        hyp: &Hyperparameters,
+        data: &Data,
+    ) -> Result<f64, usize> {
+        self.factor(kernel, hyp, &data.x_rows, 0.0)?;
+        Ok(self.solve_and_lml(&data.y))
+    }
+
+    /// After a successful [`Workspace::evaluate_lml`] at `hyp`: the gradient there.
+    pub(crate) fn evaluate_gradient(
+        &mut self,
+        kernel: Kernel,
+        hyp: &Hyperparameters,
+        data: &Data,
+        grad: &mut [f64],
+    ) {
+        if self.n > SMALL_N {
+            self.gradient_large(kernel, hyp, &data.x_rows, grad);
+        } else {
+            self.gradient_n(self.n, kernel, hyp, &data.x_rows, grad);
+        }
     }
 
     #[inline(always)]

@@ -18,7 +18,8 @@ pub struct FitReport {
     pub n_iter: u64,
     /// Restarts run after the first start.
     pub n_restarts: usize,
-    /// Objective evaluations (cost + gradient) summed over all starts.
+    /// Objective evaluations summed over all starts: each a cost with its gradient, except that
+    /// for more than 12 rows a trial the line search rejects costs only its Cholesky.
     pub n_evaluations: usize,
     /// Evaluations rejected because the kernel matrix was not positive definite.
     pub n_rejected: usize,
@@ -136,9 +137,9 @@ pub struct Gp {
     #[serde(with = "crate::serde_matrix")]
     x: DMatrix<f64>,
     #[serde(with = "crate::serde_matrix")]
-    chol: DMatrix<f64>,
+    pub(crate) chol: DMatrix<f64>,
     #[serde(with = "crate::serde_matrix")]
-    alpha: DMatrix<f64>,
+    pub(crate) alpha: DMatrix<f64>,
     log_marginal_likelihood: f64,
     report: FitReport,
 }
@@ -292,7 +293,8 @@ impl Gp {
             mean_diag += basis / data.n as f64;
         }
         let mut jitter = 0.0;
-        loop {
+        // The optimiser's last evaluation is usually the optimum: its factor is reused.
+        while !work.is_factor_of(kernel, &hyperparameters, jitter) {
             match work.factor(kernel, &hyperparameters, &data.x_rows, jitter) {
                 Ok(()) => break,
                 Err(pivot) => {

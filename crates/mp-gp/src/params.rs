@@ -657,7 +657,7 @@ impl GpParams {
                     tol_cost: self.tol_cost,
                     rejected: REJECTED_COST,
                 };
-                let out = bounded::minimise(&mut |u| problem.eval(u), &u0, &lo, &hi, &settings);
+                let out = bounded::minimise(&mut &problem, &u0, &lo, &hi, &settings);
                 (out.n_iter, out.converged)
             } else {
                 let solver = LBFGS::new(MoreThuenteLineSearch::new(), self.lbfgs_memory)
@@ -737,12 +737,27 @@ struct ObjectiveState {
     hyp: Hyperparameters,
     grad_full: Vec<f64>,
     grad_tmp: Vec<f64>,
-    /// Last evaluation (u, cost, grad_u): argmin asks for cost and gradient separately.
-    last: Option<(Vec<f64>, f64, Vec<f64>)>,
+    /// Last evaluation: argmin asks for cost and gradient separately, the projected search for
+    /// the gradient only where it accepts a trial.
+    last: Option<LastPoint>,
     /// Best accepted evaluation of the current start: (cost, u, ‖grad_v‖).
     start_best: Option<(f64, Vec<f64>, f64)>,
     n_eval: usize,
     n_rejected: usize,
+}
+
+/// The point of the objective's last evaluation.
+struct LastPoint {
+    u: Vec<f64>,
+    /// Its cost ([`REJECTED_COST`] if rejected).
+    cost: f64,
+    /// The full log-hyperparameter vector and `dv/du` of the free entries.
+    v: Vec<f64>,
+    dv_du: Vec<f64>,
+    /// Its gradient in `u`, once computed (a zero vector if rejected).
+    grad_u: Option<Vec<f64>>,
+    /// Whether `grad_full` holds the datasets' summed gradients at this point.
+    gradient_done: bool,
 }
 
 /// Distance in log units below which a hyperparameter counts as sitting at its bound.
@@ -844,13 +859,29 @@ impl<'a> Objective<'a> {
         (s.n_eval, s.n_rejected)
     }
 
+    /// Cost and gradient at `u` (argmin's interface; the small problems).
     fn eval(&self, u: &[f64]) -> (f64, Vec<f64>) {
+        let cost = self.cost(u, true);
+        match self.gradient_of_last() {
+            Some(g) => (cost, g),
+            None => (REJECTED_COST, vec![0.0; u.len()]),
+        }
+    }
+
+    /// The cost at `u`; its gradient follows from [`Objective::gradient_of_last`] while no
+    /// other point has been evaluated. With `eager` (or when `u` improves on the start's best
+    /// point, whose gradient norm is kept) the gradient is computed at once, in the same
+    /// factorisation's workspace as the cost; otherwise only if asked for. A projected line
+    /// search asks only at the trials it accepts, so a rejected trial of a large GP costs its
+    /// Cholesky, not the inverse that the gradient needs (issue 23). Either way every value is
+    /// the same to the bit.
+    fn cost(&self, u: &[f64], eager: bool) -> f64 {
         let mut guard = self.state.borrow_mut();
         let s = &mut *guard;
-        if let Some((lu, c, g)) = &s.last
-            && lu.as_slice() == u
+        if let Some(last) = &s.last
+            && last.u.as_slice() == u
         {
-            return (*c, g.clone());
+            return last.cost;
         }
         s.n_eval += 1;
         let mut v = self.template.clone();
@@ -866,52 +897,137 @@ impl<'a> Objective<'a> {
             }
         }
         s.hyp.assign_log(&v);
-        s.grad_full.iter_mut().for_each(|g| *g = 0.0);
         let mut lml_sum = 0.0;
         let mut ok = true;
-        for (work, data) in s.work.iter_mut().zip(self.data) {
-            match work.evaluate(self.kernel, &s.hyp, data, Some(&mut s.grad_tmp)) {
-                Ok(l) => {
-                    lml_sum += l;
-                    s.grad_full
-                        .iter_mut()
-                        .zip(&s.grad_tmp)
-                        .for_each(|(a, b)| *a += b);
+        if eager {
+            // One pass per dataset (the small path's inlined evaluation).
+            s.grad_full.iter_mut().for_each(|g| *g = 0.0);
+            for (work, data) in s.work.iter_mut().zip(self.data) {
+                match work.evaluate(self.kernel, &s.hyp, data, Some(&mut s.grad_tmp)) {
+                    Ok(l) => {
+                        lml_sum += l;
+                        s.grad_full
+                            .iter_mut()
+                            .zip(&s.grad_tmp)
+                            .for_each(|(a, b)| *a += b);
+                    }
+                    Err(_) => {
+                        ok = false;
+                        break;
+                    }
                 }
-                Err(_) => {
-                    ok = false;
-                    break;
+            }
+        } else {
+            for (work, data) in s.work.iter_mut().zip(self.data) {
+                match work.evaluate_lml(self.kernel, &s.hyp, data) {
+                    Ok(l) => lml_sum += l,
+                    Err(_) => {
+                        ok = false;
+                        break;
+                    }
                 }
             }
         }
-        let finite = ok && lml_sum.is_finite() && s.grad_full.iter().all(|g| g.is_finite());
+        let mut finite = ok && lml_sum.is_finite();
         if finite && let Some((mu, tau)) = &self.prior {
             // Log posterior: the evidence plus the Gaussian log prior on the free entries.
             for &i in &self.free {
                 let z = (v[i] - mu[i]) / tau;
                 lml_sum -= 0.5 * z * z;
+            }
+        }
+        let cost = -lml_sum * self.cost_scale;
+        s.last = Some(LastPoint {
+            u: u.to_vec(),
+            cost,
+            v,
+            dv_du,
+            grad_u: None,
+            gradient_done: eager,
+        });
+        if finite && (eager || s.start_best.as_ref().is_none_or(|b| cost < b.0)) {
+            finite = self.finish_gradient(s).is_some();
+        }
+        if !finite {
+            Self::reject(s);
+        }
+        s.last.as_ref().map_or(REJECTED_COST, |l| l.cost)
+    }
+
+    /// The gradient (in `u`) at the point of the last [`Objective::cost`] call, or `None` if
+    /// that point is rejected (not SPD, or a non-finite value).
+    fn gradient_of_last(&self) -> Option<Vec<f64>> {
+        let mut guard = self.state.borrow_mut();
+        let s = &mut *guard;
+        let last = s.last.as_ref()?;
+        if last.cost >= REJECTED_COST {
+            return None;
+        }
+        if let Some(g) = &last.grad_u {
+            return Some(g.clone());
+        }
+        let g = self.finish_gradient(s);
+        if g.is_none() {
+            Self::reject(s);
+        }
+        g
+    }
+
+    /// The last point's gradient: the datasets' gradients summed (unless the eager evaluation
+    /// already did), the prior's added, the best point of the start updated. `None` if not finite.
+    fn finish_gradient(&self, s: &mut ObjectiveState) -> Option<Vec<f64>> {
+        let last = s.last.as_mut()?;
+        if !last.gradient_done {
+            s.grad_full.iter_mut().for_each(|g| *g = 0.0);
+            for (work, data) in s.work.iter_mut().zip(self.data) {
+                work.evaluate_gradient(self.kernel, &s.hyp, data, &mut s.grad_tmp);
+                s.grad_full
+                    .iter_mut()
+                    .zip(&s.grad_tmp)
+                    .for_each(|(a, b)| *a += b);
+            }
+            last.gradient_done = true;
+        }
+        if !s.grad_full.iter().all(|g| g.is_finite()) {
+            return None;
+        }
+        if let Some((mu, tau)) = &self.prior {
+            for &i in &self.free {
+                let z = (last.v[i] - mu[i]) / tau;
                 s.grad_full[i] -= z / tau;
             }
         }
-        let (cost, grad_u) = if finite {
-            let grad_v: Vec<f64> = self.free.iter().map(|&i| s.grad_full[i]).collect();
-            let gnorm = self.projected_norm(&v, &grad_v);
-            let grad_u: Vec<f64> = grad_v
-                .iter()
-                .zip(&dv_du)
-                .map(|(g, j)| -g * j * self.cost_scale)
-                .collect();
-            let cost = -lml_sum * self.cost_scale;
-            if s.start_best.as_ref().is_none_or(|b| cost < b.0) {
-                s.start_best = Some((cost, u.to_vec(), gnorm));
-            }
-            (cost, grad_u)
-        } else {
-            s.n_rejected += 1;
-            (REJECTED_COST, vec![0.0; u.len()])
-        };
-        s.last = Some((u.to_vec(), cost, grad_u.clone()));
-        (cost, grad_u)
+        let grad_v: Vec<f64> = self.free.iter().map(|&i| s.grad_full[i]).collect();
+        let gnorm = self.projected_norm(&last.v, &grad_v);
+        let grad_u: Vec<f64> = grad_v
+            .iter()
+            .zip(&last.dv_du)
+            .map(|(g, j)| -g * j * self.cost_scale)
+            .collect();
+        if s.start_best.as_ref().is_none_or(|b| last.cost < b.0) {
+            s.start_best = Some((last.cost, last.u.clone(), gnorm));
+        }
+        last.grad_u = Some(grad_u.clone());
+        Some(grad_u)
+    }
+
+    /// Marks the last point rejected: the cost [`REJECTED_COST`], a zero gradient.
+    fn reject(s: &mut ObjectiveState) {
+        s.n_rejected += 1;
+        if let Some(last) = s.last.as_mut() {
+            last.cost = REJECTED_COST;
+            last.grad_u = Some(vec![0.0; last.u.len()]);
+        }
+    }
+}
+
+impl bounded::Problem for &Objective<'_> {
+    fn cost(&mut self, x: &[f64]) -> f64 {
+        Objective::cost(self, x, false)
+    }
+
+    fn gradient(&mut self) -> Option<Vec<f64>> {
+        self.gradient_of_last()
     }
 }
 

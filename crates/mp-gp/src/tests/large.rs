@@ -226,6 +226,35 @@ fn fit_is_the_same_inside_and_outside_a_pool() {
     assert_eq!(outside, inside);
 }
 
+/// The fitted model reuses the optimiser's last factor when that evaluation was the optimum:
+/// its factor, α and LML are those of a model built afresh at the fitted hyperparameters, to the
+/// bit (also with restarts, where the best start may not be the last one evaluated).
+#[test]
+fn the_fitted_model_is_the_model_built_at_its_hyperparameters() {
+    let (x, y) = problem(80, 2, 2, 5);
+    for restarts in [0, 2] {
+        let gp = crate::GpParams::default()
+            .n_restarts(restarts)
+            .fit(&x, &y)
+            .unwrap();
+        let fresh = crate::Gp::with_hyperparameters(
+            gp.kernel(),
+            gp.hyperparameters().clone(),
+            &x,
+            &y,
+            &crate::OutputScaling::Standardize,
+        )
+        .unwrap();
+        let bits = |m: &DMatrix<f64>| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&gp.chol), bits(&fresh.chol), "restarts {restarts}");
+        assert_eq!(bits(&gp.alpha), bits(&fresh.alpha), "restarts {restarts}");
+        assert_eq!(
+            gp.log_marginal_likelihood().to_bits(),
+            fresh.log_marginal_likelihood().to_bits()
+        );
+    }
+}
+
 /// A GP with more than `SMALL_N` rows is fitted by projected L-BFGS on the box itself: the
 /// length scale of an input the outputs do not depend on runs to its upper bound and sits
 /// exactly on it (the `tanh` reparametrisation of small problems only approaches a bound, one
