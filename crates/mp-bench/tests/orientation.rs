@@ -1,15 +1,20 @@
-//! Issue 21's targets on the orientation scenarios at seed 0 (the CI accuracy test for
+//! Issue 21's targets on the orientation scenarios at seeds 0, 1 and 3 (the CI accuracy test for
 //! orientation): the default beats TP-GMM with orientation and contextual ProMP on angular RMS
 //! over time and on end error everywhere, its end orientation is within 0.5° on average and 1°
-//! at worst, every quaternion is unit. (At seeds 1 and 3 the nutplates' angular RMS still loses
-//! to ProMP's: docs/results.md, issue 21, fifth round.)
+//! at worst, every quaternion is unit. Seeds 1 and 3 are where the nutplates' angular RMS lost
+//! to ProMP's before the views' spreads were shrunk (docs/results.md, issue 21, sixth round);
+//! all ten seeds 0–9 meet every target (`cargo run --release -p mp-bench --example orientation
+//! SEED`).
 
 use mp_bench::orientation::{OrientationScenario, run_scenario};
 
 #[test]
 fn the_default_meets_the_orientation_targets() {
-    for kind in OrientationScenario::ALL {
-        let r = run_scenario(kind, 0).expect("the scenario runs");
+    for (kind, seed) in OrientationScenario::ALL
+        .into_iter()
+        .flat_map(|k| [0, 1, 3].map(|s| (k, s)))
+    {
+        let r = run_scenario(kind, seed).expect("the scenario runs");
         let checks = r.checks();
         assert_eq!(checks.len(), 6, "{checks:?}");
         for c in &checks {

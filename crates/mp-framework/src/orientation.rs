@@ -13,8 +13,9 @@
 //! relative to the task frame (`r = q_yaw(ψ)⁻¹ ⊗ q`, the tool turning with the part), and a
 //! prediction multiplies the two views' Gaussians on S³ (TP-GMM's product of frames, per time
 //! step): each view's Gaussian carries, besides its own covariance, how much the library's
-//! demonstrations disagree in that view at that phase (`OrientationCodec::profile`), so the
-//! view in which they agree decides. The orientation's Θ entries take their own trend ridge,
+//! demonstrations disagree in that view at that phase (`OrientationCodec::profile`, a sample
+//! covariance shrunk towards isotropy by Ledoit & Wolf's rule), so the view in which they agree
+//! decides. The orientation's Θ entries take their own trend ridge,
 //! chosen on their means ([`crate::LibraryTrend::refit_group`]).
 //!
 //! The approximation: fusing in one tangent space is exact for the means only when the
@@ -115,8 +116,9 @@ pub struct OrientationCodec {
     pub spread: (f64, Option<f64>),
     /// Per view, per phase bin ([`PROFILE_BINS`]): the covariance (3 × 3, row-major, rad²) of
     /// the demonstrations' orientations around their mean in that view — how much the library
-    /// disagrees there. Added to each view's covariance before the views are multiplied, as
-    /// TP-GMM's components carry the spread over all demonstrations in each frame.
+    /// disagrees there —, shrunk towards isotropy by Ledoit & Wolf's rule. Added to each view's
+    /// covariance before the views are multiplied, as TP-GMM's components carry the spread over
+    /// all demonstrations in each frame.
     pub profile: Vec<Vec<[f64; 9]>>,
 }
 
@@ -168,12 +170,8 @@ impl OrientationCodec {
                         })
                         .collect::<Result<_>>()?;
                     let m = karcher_mean(&qs).map_err(err)?;
-                    let mut c = Matrix3::zeros();
-                    for q in &qs {
-                        let u = log_map(&m, q);
-                        c += u * u.transpose();
-                    }
-                    c /= qs.len() as f64;
+                    let us: Vec<Vector3<f64>> = qs.iter().map(|q| log_map(&m, q)).collect();
+                    let c = ledoit_wolf(&us);
                     let mut out = [0.0; 9];
                     for i in 0..3 {
                         for j in 0..3 {
@@ -309,6 +307,39 @@ impl OrientationCodec {
         let (q, c, _) = fuse_on_manifold(&means, &covs, &w)?;
         Ok((q, c))
     }
+}
+
+/// The covariance of the tangent vectors `us` (taken at their mean, so not centred again),
+/// shrunk towards `tr/3 · I` with Ledoit & Wolf's (2004) estimate of the optimal intensity
+/// `ρ = min(b², δ²) / δ²`: `δ² = ‖S − (tr S/3) I‖²_F` how anisotropic the sample covariance `S`
+/// is, `b² = Σ_k ‖u_k u_kᵀ − S‖²_F / N²` how noisy it is as an estimate. The trace is kept.
+///
+/// Why: a view's covariance decides, direction by direction, how much it weighs in the
+/// product of the two views ([`OrientationCodec::decode`]), and a 3 × 3 covariance from the
+/// 20–50 demonstrations of a library has small eigenvalues that are mostly its own noise. With
+/// the sample covariance the product leant on them: on the nutplates (near-isotropic recording
+/// noise) each view alone beat the product, and contextual ProMP beat the default at 7 of 10
+/// seeds. Shrunk, a spread that is truly anisotropic (a tool tilting about one axis) keeps its
+/// shape and a near-isotropic one becomes isotropic (docs/results.md, issue 21, sixth round).
+fn ledoit_wolf(us: &[Vector3<f64>]) -> Matrix3<f64> {
+    let n = us.len() as f64;
+    let mut s = Matrix3::zeros();
+    for u in us {
+        s += u * u.transpose();
+    }
+    s /= n;
+    let target = Matrix3::identity() * (s.trace() / 3.0);
+    let delta = (s - target).norm_squared();
+    if delta <= 0.0 || !delta.is_finite() {
+        return s;
+    }
+    let b = us
+        .iter()
+        .map(|u| (u * u.transpose() - s).norm_squared())
+        .sum::<f64>()
+        / (n * n);
+    let rho = b.min(delta) / delta;
+    target * rho + s * (1.0 - rho)
 }
 
 /// A predicted orientation per time step, with its tangent-space covariance (at the predicted

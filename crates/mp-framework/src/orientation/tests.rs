@@ -104,6 +104,58 @@ fn the_views_and_their_spreads() {
     assert!(bad.check().is_err());
 }
 
+/// Ledoit–Wolf shrinkage of a view's spread, on cases worked by hand: two orthogonal tangent
+/// vectors of length a give `S = diag(a²/2, a²/2, 0)`, `δ² = a⁴/6`, `b² = min(a⁴/4, δ²) = δ²`,
+/// so `ρ = 1` and the result is `a²/3 · I`; two opposite vectors give `u uᵀ = S` for both,
+/// `b² = 0` and `S` itself; an isotropic `S` is its own target; many samples close to one axis
+/// keep the spread's shape. The trace is always kept.
+#[test]
+fn a_views_spread_is_shrunk_towards_isotropy_by_its_own_noise() {
+    let a = 0.02;
+    let orthogonal = ledoit_wolf(&[Vector3::new(a, 0.0, 0.0), Vector3::new(0.0, a, 0.0)]);
+    let want = Matrix3::identity() * (a * a / 3.0);
+    assert!((orthogonal - want).norm() < 1e-18, "{orthogonal}");
+
+    let opposite = ledoit_wolf(&[Vector3::new(a, 0.0, 0.0), Vector3::new(-a, 0.0, 0.0)]);
+    let want = Matrix3::from_diagonal(&Vector3::new(a * a, 0.0, 0.0));
+    assert!((opposite - want).norm() < 1e-18, "{opposite}");
+
+    let axes = [
+        Vector3::new(a, 0.0, 0.0),
+        Vector3::new(0.0, a, 0.0),
+        Vector3::new(0.0, 0.0, a),
+    ];
+    let iso = ledoit_wolf(&axes.iter().flat_map(|u| [*u, -u]).collect::<Vec<_>>());
+    assert!(
+        (iso - Matrix3::identity() * (a * a / 3.0)).norm() < 1e-18,
+        "{iso}"
+    );
+
+    let mut rng = chacha20::ChaCha8Rng::seed_from_u64(4);
+    let tilted: Vec<Vector3<f64>> = (0..40)
+        .map(|_| {
+            Vector3::new(
+                rng.random_range(-a..a),
+                rng.random_range(-a..a) * 0.05,
+                rng.random_range(-a..a) * 0.05,
+            )
+        })
+        .collect();
+    let mut sample = Matrix3::zeros();
+    for u in &tilted {
+        sample += u * u.transpose();
+    }
+    sample /= tilted.len() as f64;
+    let shrunk = ledoit_wolf(&tilted);
+    assert!((shrunk.trace() - sample.trace()).abs() < 1e-18);
+    // Little shrinkage: the first axis keeps nearly all of the spread.
+    assert!(
+        shrunk[(0, 0)] > 0.95 * sample[(0, 0)],
+        "{shrunk} vs {sample}"
+    );
+    assert!(shrunk[(1, 1)] < 0.1 * shrunk[(0, 0)], "{shrunk}");
+}
+
 #[test]
 fn fusing_on_the_manifold_of_one_or_two_equal_experts() {
     let m = down() * axis_angle([0.0, 1.0, 0.0], 0.4);
