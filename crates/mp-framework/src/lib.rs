@@ -67,7 +67,7 @@ mod tests;
 mod theta;
 pub(crate) mod trend;
 
-pub use blend::{BlendPoints, TaskBlend};
+pub use blend::{BlendPoints, PHASE_BINS, SHAPE_TERMS, TaskBlend};
 pub use data::{Dataset, Demonstration, Dims};
 pub use error::{COMMUNICATION_EXPERT, FrameworkError, Result};
 pub use experts::Expert;

@@ -1020,8 +1020,9 @@ fn competence_at_the_data_and_far_away() {
             assert_eq!(c.nearest[0].dataset, k);
             assert!(c.nearest[0].distance < 1e-9 && c.nearest[0].distance_raw < 1e-9);
             // Not 1: the noise variance. The path residual's weights share the pooled one,
-            // fitted over every entry (0.87 here; 0.9 with their own fits).
-            assert!(c.best_local_reduction > 0.85, "{c:?}");
+            // fitted over every entry (0.83 here since the blend has a shape, 0.87 before;
+            // 0.9 with their own fits).
+            assert!(c.best_local_reduction > 0.8, "{c:?}");
         }
     }
     let far = [40.0, 40.0, 1.0, 0.0];
@@ -1880,13 +1881,118 @@ fn the_task_blend_fades_the_start_offset_over_the_movement() {
     let mut none = p.clone();
     none.task_frame = None;
     assert!(Library::train(&none, &sets).unwrap().blend().is_none());
-    // A crafted file with weights outside [0, 1] is refused.
+    // A crafted file with weights outside [0, 1], or a shape of more terms than a blend has, is
+    // refused.
     let mut v = serde_json::to_value(&lib).unwrap();
     v["blend"]["start"] = serde_json::json!(1.5);
     let e = serde_json::from_value::<Library>(v)
         .unwrap_err()
         .to_string();
     assert!(e.contains("task blend"), "{e}");
+    let mut v = serde_json::to_value(&lib).unwrap();
+    v["blend"]["shape"] = serde_json::json!(vec![0.01; crate::SHAPE_TERMS + 1]);
+    let e = serde_json::from_value::<Library>(v)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("task blend"), "{e}");
+}
+
+/// Demonstrations `x(s) = g(s) + β(s) o + noise` with `o` the task origin and `β` a
+/// minimum-jerk profile (0 at the start, 1 at the end): with thirty of them the blend follows
+/// `β` within 0.02 at every phase, where the linear fade alone is off by up to 0.1.
+#[test]
+fn the_blend_follows_the_task_where_the_demonstrations_do() {
+    let map = crate::TaskFrameMap::new(vec![0, 1], crate::Orientation::None);
+    let beta = |s: f64| s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let points: Vec<crate::BlendPoints> = (0..30)
+        .map(|_| {
+            let o = [rng.random_range(-0.3..0.3), rng.random_range(0.2..0.6)];
+            let wobble = [rng.random_range(-1e-3..1e-3), rng.random_range(-1e-3..1e-3)];
+            let samples = DMatrix::from_fn(80, 3, |r, c| {
+                let s = r as f64 / 79.0;
+                if c == 0 {
+                    return 2.0 * s;
+                }
+                let j = c - 1;
+                let g = [0.1 * (std::f64::consts::PI * s).sin(), 0.05 * s][j];
+                g + beta(s) * o[j] + wobble[j] * (3.0 * std::f64::consts::PI * s).sin()
+            });
+            crate::BlendPoints::of(&Demonstration::new(samples, o.to_vec()), &map, 2).unwrap()
+        })
+        .collect();
+    let blend = crate::TaskBlend::fit_points(&points, 2, (0.0, 2.0)).expect("a blend");
+    assert!(
+        blend.start.abs() < 1e-9 && (blend.end - 1.0).abs() < 1e-9,
+        "{blend:?}"
+    );
+    assert!(!blend.shape.is_empty(), "{blend:?}");
+    blend.check().unwrap();
+    let (mut worst, mut worst_linear) = (0.0f64, 0.0f64);
+    for i in 0..=100 {
+        let s = i as f64 / 100.0;
+        worst = worst.max((blend.weight(2.0 * s) - beta(s)).abs());
+        worst_linear = worst_linear.max((s - beta(s)).abs());
+    }
+    assert!(worst < 0.02, "the blend is off by {worst}");
+    assert!(worst_linear > 0.05, "{worst_linear}");
+}
+
+/// Libraries whose demonstrations' offsets from the linear fade are noise as large as their
+/// origins' spread, nothing that follows the origin: leave-one-out keeps the linear fade,
+/// exactly (no shape), in most libraries of six demonstrations and of thirty.
+#[test]
+fn noise_keeps_the_linear_fade() {
+    let map = crate::TaskFrameMap::new(vec![0, 1], crate::Orientation::None);
+    let library = |n: usize, seed: u64| {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let points: Vec<crate::BlendPoints> = (0..n)
+            .map(|_| {
+                let o = [rng.random_range(0.9..1.1), rng.random_range(-1.1..-0.9)];
+                let bumps: Vec<f64> = (0..4).map(|_| rng.random_range(-0.1..0.1)).collect();
+                let samples = DMatrix::from_fn(60, 3, |r, c| {
+                    let s = r as f64 / 59.0;
+                    if c == 0 {
+                        return s;
+                    }
+                    let noise: f64 = bumps
+                        .iter()
+                        .enumerate()
+                        .map(|(k, a)| a * ((k + c) as f64 * std::f64::consts::PI * s).sin())
+                        .sum();
+                    (1.0 - s) * o[c - 1] + noise
+                });
+                crate::BlendPoints::of(&Demonstration::new(samples, o.to_vec()), &map, 2).unwrap()
+            })
+            .collect();
+        crate::TaskBlend::fit_points(&points, 2, (0.0, 1.0)).expect("a blend")
+    };
+    let mut kept = [0, 0];
+    for (slot, n) in [6, 30].into_iter().enumerate() {
+        for seed in 0..20 {
+            let blend = library(n, seed);
+            if blend.shape.is_empty() {
+                kept[slot] += 1;
+                for i in 0..=10 {
+                    let t = i as f64 / 10.0;
+                    let linear = blend.start + (blend.end - blend.start) * t;
+                    assert_eq!(blend.weight(t).to_bits(), linear.to_bits());
+                }
+            }
+        }
+    }
+    // Measured: 16 and 19 of 20 (the one-standard-error rule; choosing the smallest
+    // leave-one-out error alone keeps it in 12 and 13).
+    assert!(
+        kept[0] >= 14,
+        "six demonstrations: the fade kept in {} of 20",
+        kept[0]
+    );
+    assert!(
+        kept[1] >= 17,
+        "thirty demonstrations: the fade kept in {} of 20",
+        kept[1]
+    );
 }
 
 fn close(a: f64, b: f64, tol: f64) -> bool {
@@ -2029,7 +2135,7 @@ proptest! {
         ox in -5.0..5.0f64,
         oy in -5.0..5.0f64,
     ) {
-        let blend = crate::TaskBlend { start: b0, end: b1, time_range: (0.0, 2.0) };
+        let blend = crate::TaskBlend { start: b0, end: b1, time_range: (0.0, 2.0), shape: Vec::new() };
         prop_assert!(blend.check().is_ok());
         prop_assert!((blend.weight(0.0) - b0).abs() < 1e-15 && (blend.weight(2.0) - b1).abs() < 1e-15);
         let map = crate::TaskFrameMap::new(vec![0, 1], crate::Orientation::None);

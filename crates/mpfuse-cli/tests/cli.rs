@@ -720,18 +720,19 @@ fn bad_model_files_are_model_errors() {
 
     let newer = p(&dir, "newer.mpf");
     let mut n = bytes.clone();
-    n[8] = 9;
+    n[8] = 10;
     std::fs::write(&newer, &n).unwrap();
     fails(
         &["predict", &newer, task[0], task[1]],
         4,
-        "format version 9 is newer",
+        "format version 10 is newer",
     );
     // Libraries of the previous formats (version 1, before task frames and per-entry experts;
     // version 2, before the GMR refit; version 3, before the time windows; version 4, before
     // the library trend; version 5, before the path residual and the task blend; version 6,
-    // before the pooled prior and the duration range; version 7, before the orientation).
-    for v in [1u8, 2, 3, 4, 5, 6, 7] {
+    // before the pooled prior and the duration range; version 7, before the orientation;
+    // version 8, before the blend's shape).
+    for v in [1u8, 2, 3, 4, 5, 6, 7, 8] {
         let older = p(&dir, "older.mpf");
         let mut o = bytes.clone();
         o[8] = v;

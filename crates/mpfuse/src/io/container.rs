@@ -37,11 +37,12 @@ pub const MAGIC: [u8; 8] = *b"MPFUSE\x00M";
 /// parameters hold the path residual and the task blend, and libraries store their basis and
 /// weights. Version 7 (issue 20, third round): the GP settings hold the pooled prior's
 /// width (`GpSettings::pooled_prior_sd`) and the duration model its demonstrated range. Version
-/// 8 (issue 21): libraries store the orientation codec (`OrientationCodec`). Files
-/// older than their kind's
+/// 8 (issue 21): libraries store the orientation codec (`OrientationCodec`). Version 9
+/// (issue 20, fifth round): the task blend has a shape over the movement (`TaskBlend::shape`).
+/// Files older than their kind's
 /// [`PayloadKind::oldest_readable_version`] are refused with [`ModelFileError::OlderVersion`]
 /// (retrain from the manifest).
-pub const FORMAT_VERSION: u16 = 8;
+pub const FORMAT_VERSION: u16 = 9;
 
 /// The oldest container format version this build reads for any payload kind (libraries need
 /// a newer one: [`PayloadKind::oldest_readable_version`]).
@@ -95,7 +96,7 @@ impl PayloadKind {
     /// others.
     pub fn oldest_readable_version(self) -> u16 {
         match self {
-            PayloadKind::Library => 8,
+            PayloadKind::Library => 9,
             PayloadKind::Gmm | PayloadKind::Gp | PayloadKind::TpGmm => OLDEST_READABLE_VERSION,
         }
     }

@@ -26,34 +26,35 @@ impl ModelPayload for LibToy {
     const KIND: PayloadKind = PayloadKind::Library;
 }
 
-/// Libraries written before the orientation codec (version 7), the pooled prior and duration
+/// Libraries written before the blend's shape (version 8), the orientation codec (version 7),
+/// the pooled prior and duration
 /// range (version 6), the path residual
 /// and task blend (version 5), the library trend (version 4), the time windows (version 3) or
 /// the GMR refit (version 2) are refused with a typed error that says to retrain, in binary and
-/// in JSON; version 8 reads.
+/// in JSON; version 9 reads.
 #[test]
-fn libraries_older_than_version_8_are_refused() {
+fn libraries_older_than_version_9_are_refused() {
     let mut bytes = encode(&LibToy(7)).unwrap();
     assert_eq!(decode::<LibToy>(&bytes).unwrap(), LibToy(7));
     let text = to_json(&LibToy(7)).unwrap();
-    assert_eq!(FORMAT_VERSION, 8);
-    for v in [2u16, 3, 4, 5, 6, 7] {
+    assert_eq!(FORMAT_VERSION, 9);
+    for v in [2u16, 3, 4, 5, 6, 7, 8] {
         bytes[8..10].copy_from_slice(&v.to_le_bytes());
         let err = decode::<LibToy>(&bytes).unwrap_err();
         assert_eq!(
             err,
             ModelFileError::OlderVersion {
                 found: v,
-                oldest: 8,
-                supported: 8
+                oldest: 9,
+                supported: 9
             }
         );
         assert!(err.to_string().contains("retrain"), "{err}");
-        let old = text.replace("\"mpfuse_format\": 8", &format!("\"mpfuse_format\": {v}"));
+        let old = text.replace("\"mpfuse_format\": 9", &format!("\"mpfuse_format\": {v}"));
         assert_ne!(old, text);
         assert!(matches!(
             import_json::<LibToy>(&old),
-            Err(ModelFileError::OlderVersion { found, oldest: 8, .. }) if found == v
+            Err(ModelFileError::OlderVersion { found, oldest: 9, .. }) if found == v
         ));
     }
 }
@@ -96,10 +97,10 @@ fn json_round_trip_and_kind_check() {
         import_json::<Other>(&text),
         Err(ModelFileError::WrongKind { .. })
     ));
-    let newer = text.replace("\"mpfuse_format\": 8", "\"mpfuse_format\": 9");
+    let newer = text.replace("\"mpfuse_format\": 9", "\"mpfuse_format\": 10");
     assert!(matches!(
         import_json::<Toy>(&newer),
-        Err(ModelFileError::NewerVersion { found: 9, .. })
+        Err(ModelFileError::NewerVersion { found: 10, .. })
     ));
     assert!(matches!(
         import_json::<Toy>("{"),
@@ -148,8 +149,8 @@ fn newer_and_zero_version() {
     assert_eq!(
         err,
         ModelFileError::NewerVersion {
-            found: 9,
-            supported: 8
+            found: 10,
+            supported: 9
         }
     );
     assert!(err.to_string().contains("newer"));
@@ -162,7 +163,7 @@ fn newer_and_zero_version() {
         ModelFileError::OlderVersion {
             found: 1,
             oldest: 2,
-            supported: 8
+            supported: 9
         }
     );
     assert!(err.to_string().contains("retrain"), "{err}");
