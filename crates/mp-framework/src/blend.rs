@@ -299,6 +299,8 @@ fn fit_shape(points: &[BlendPoints], n_out: usize, start: f64, end: f64) -> Vec<
                 s[3] += o * o;
             }
         }
+        // The origins' spread (Σ Σo²), for the degeneracy test.
+        let spread: f64 = sums.iter().map(|s| s[3]).sum();
         let coefficient = |skip: Option<&BlendPoints>| -> Option<f64> {
             let n = m as f64 - f64::from(u8::from(skip.is_some()));
             let (mut num, mut den) = (0.0, 0.0);
@@ -314,7 +316,7 @@ fn fit_shape(points: &[BlendPoints], n_out: usize, start: f64, end: f64) -> Vec<
                 num += sox - so * sx / n;
                 den += soo - so * so / n;
             }
-            (den > 1e-12 * soo_total(&sums) && den > 0.0 && den.is_finite())
+            (den > 1e-12 * spread && den > 0.0 && den.is_finite())
                 .then(|| (num / den).clamp(0.0, 1.0))
         };
         let Some(all) = coefficient(None) else {
@@ -379,11 +381,6 @@ fn fit_shape(points: &[BlendPoints], n_out: usize, start: f64, end: f64) -> Vec<
         Some(chol) => chol.solve(&r).iter().map(|c| w * c).collect(),
         None => Vec::new(),
     }
-}
-
-/// `Σ Σo²` over the dimensions: the scale of the origins' spread, for the degeneracy test.
-fn soo_total(sums: &[[f64; 4]]) -> f64 {
-    sums.iter().map(|s| s[3]).sum()
 }
 
 /// The task origin of `q` for the blend, if there is one.
