@@ -213,6 +213,12 @@ mod tests {
             worst = worst.max(((got - want) / want).abs());
             x -= 0.013_7;
         }
+        // Densely over two periods of the reduction, where the polynomial's error shows.
+        for i in 0..400_000 {
+            let x = -(i as f64) * 3.5e-6;
+            let want = x.exp();
+            worst = worst.max(((exp_nonpos(x) - want) / want).abs());
+        }
         assert!(worst < 2.0 * f64::EPSILON, "worst relative error {worst:e}");
         assert_eq!(exp_nonpos(0.0), 1.0);
         assert_eq!(exp_nonpos(-800.0), 0.0);
