@@ -93,16 +93,21 @@ fn fast_path_equals_scalar_reference() {
             for n in NS {
                 let rows = random_rows(n, d, 5.0, &mut rng);
                 let what = format!("d={d} k={k} n={n}");
+                // The same operations in the same order on both paths: the same bits.
                 for mode in [Mode::Stats, Mode::LogLik] {
                     let fast = pass_with(Simd::Auto, &p, &rows, mode, false);
                     let slow = pass_with(Simd::Scalar, &p, &rows, mode, false);
-                    assert_stats_close(&fast, &slow, 1e-12, &what);
+                    assert_stats_close(&fast, &slow, 0.0, &what);
                 }
                 let (rf, lf) = responsibilities_with(Simd::Auto, &p, &rows, false);
                 let (rs, ls) = responsibilities_with(Simd::Scalar, &p, &rows, false);
-                assert!(close(lf, ls, 1e-12), "{what}: {lf} vs {ls}");
+                assert_eq!(lf.to_bits(), ls.to_bits(), "{what}: {lf} vs {ls}");
                 for (a, b) in rf.iter().zip(&rs) {
-                    assert!((a - b).abs() <= 1e-12, "{what}: responsibility {a} vs {b}");
+                    assert_eq!(
+                        a.to_bits(),
+                        b.to_bits(),
+                        "{what}: responsibility {a} vs {b}"
+                    );
                 }
                 let naive = naive_ll(&p, &rows);
                 assert!(close(lf, naive, 1e-12), "{what}: ll {lf} vs naive {naive}");
