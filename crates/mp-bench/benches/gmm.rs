@@ -207,8 +207,18 @@ mod estep {
         let ns = best * 1e9 / (passes * n * k) as f64;
         let peak = fma_ops_per_ns();
         let roof = OPS_PER_SAMPLE_COMPONENT / peak;
+        // The kernel and the FMA loop are 4-lane (AVX2); on a CPU with AVX-512 the hardware's
+        // own limit is lower than this roofline.
+        #[cfg(target_arch = "x86_64")]
+        let wider = if std::arch::is_x86_feature_detected!("avx512f") {
+            "; this CPU also has AVX-512, which this 4-lane kernel does not use"
+        } else {
+            ""
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let wider = "";
         eprintln!(
-            "estep k7-d3-n200000-t1: {ns:.2} ns per sample-component per pass (best of 3, {passes} passes; final mean ll {ll:.15e}); roofline {roof:.2} ns = {OPS_PER_SAMPLE_COMPONENT} vector ops / {peak:.1} FMA lane-ops per ns measured on this core ({FLOPS_PER_SAMPLE_COMPONENT} flops / {:.1} GFLOP/s)",
+            "estep k7-d3-n200000-t1: {ns:.2} ns per sample-component per pass (best of 3, {passes} passes; final mean ll {ll:.15e}); AVX2 roofline {roof:.2} ns = {OPS_PER_SAMPLE_COMPONENT} vector ops / {peak:.1} FMA lane-ops per ns measured on this core ({FLOPS_PER_SAMPLE_COMPONENT} flops / {:.1} GFLOP/s){wider}",
             2.0 * peak
         );
         bencher.bench(|| {
