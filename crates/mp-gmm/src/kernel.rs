@@ -19,8 +19,9 @@
 //! M-step sums take `e · (1/s)` without storing the responsibilities. Both
 //! builds perform the same IEEE operations in the same order (the only fused multiply-adds
 //! are explicit `mul_add`s, exactly rounded everywhere), so they agree to the last bit; the
-//! tests check the fast path against the baseline, the fixed-`D` kernels against the generic
-//! one and the log-likelihood against a naive `f64::exp` log-sum-exp, all to 1e-12.
+//! tests check the fast path against the baseline and the fixed-`D` kernels against the
+//! generic one to the bit, and the log-likelihood against a naive `f64::exp` log-sum-exp to
+//! 1e-12.
 //! Measured per EM iteration at N = 200,000, D = 3, K = 7 (mp-bench `gmm` bench, module
 //! `estep`): see the bench's output for ns per sample-component and the roofline beside it.
 
