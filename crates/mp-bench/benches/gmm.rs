@@ -8,8 +8,9 @@
 //! fused E+M passes and the final log-likelihood pass over 200,000 × 3 samples, K = 7, one
 //! thread; the M-steps (K Cholesky factorisations of 3 × 3) are negligible. Before divan's
 //! table it prints the cost per pass in ns per sample-component beside a roofline: the
-//! kernel's operation count per sample-component at D = 3 divided by this core's measured
-//! AVX2 FMA rate (`estep/fma-peak`).
+//! kernel's vector instructions per sample-component at D = 3 (four-lane AVX2 kernel, or the
+//! eight-lane one where pulp dispatches AVX-512) divided by this core's measured vector FMA
+//! rate on the same width (`estep/fma-peak`).
 #![allow(missing_docs)]
 
 #[path = "common/sizes.rs"]
@@ -112,12 +113,17 @@ mod estep {
     use super::*;
     use std::time::Instant;
 
-    /// Vector operations per sample-component of the D = 3 E+M pass, counted from the kernel
-    /// (`mp-gmm/src/kernel.rs`): log-density 20 (3 sub, 3 mul + 3 sub for the forward
-    /// substitution, 3 mul by 1/L_aa, 3 mul + 3 add for the square, 2 for the constant), max 1,
-    /// exp 29 (13 of them FMAs), Σ exp 1, normalisation 1, M-step sums 22 (3 sub, 3 mul, 3 add
-    /// for Σ r v, 6 mul + 6 add for Σ r v vᵀ, 1 add for N_k).
+    /// Vector operations per sample-component of the D = 3 E+M pass of the four-lane (AVX2)
+    /// kernel, counted from the kernel (`mp-gmm/src/kernel.rs`): log-density 20 (3 sub, 3 mul +
+    /// 3 sub for the forward substitution, 3 mul by 1/L_aa, 3 mul + 3 add for the square, 2 for
+    /// the constant), max 1, exp 29 (13 of them FMAs), Σ exp 1, normalisation 1, M-step sums 22
+    /// (3 sub, 3 mul, 3 add for Σ r v, 6 mul + 6 add for Σ r v vᵀ, 1 add for N_k).
     pub const OPS_PER_SAMPLE_COMPONENT: f64 = 74.0;
+    /// The eight-lane (AVX-512) kernel's vector instructions per eight sample-components: the
+    /// same 52 element-wise operations and the M-step's 13 products on eight lanes, but its 10
+    /// sums stay four lanes wide to keep the four-lane kernel's order (each half added
+    /// separately, 20 adds) and take 10 extractions of the upper halves: 52 + 13 + 20 + 10.
+    pub const OPS_PER_8_SAMPLE_COMPONENTS_V4: f64 = 95.0;
     /// The same in flops, an FMA counting 2.
     pub const FLOPS_PER_SAMPLE_COMPONENT: f64 = 87.0;
 
@@ -148,8 +154,9 @@ mod estep {
         }
     }
 
-    /// Measured peak of this core: FMA lane-operations per nanosecond (best of 5).
-    fn fma_ops_per_ns() -> f64 {
+    /// Measured peak of this core: FMA lane-operations per nanosecond (best of 5), and the
+    /// lanes of the vectors the loop ran on (pulp's widest level: 8 with AVX-512).
+    fn fma_ops_per_ns() -> (f64, usize) {
         let iters = 20_000_000;
         let mut best = f64::INFINITY;
         let mut lanes = 1;
@@ -160,7 +167,7 @@ mod estep {
             lanes = l;
             best = best.min(t.elapsed().as_secs_f64());
         }
-        (iters * 12 * lanes) as f64 / (best * 1e9)
+        ((iters * 12 * lanes) as f64 / (best * 1e9), lanes)
     }
 
     /// The trajectory-like data of the EM benches and its true mixture as the start.
@@ -205,21 +212,32 @@ mod estep {
             ll = fit.report().final_log_likelihood;
         }
         let ns = best * 1e9 / (passes * n * k) as f64;
-        let peak = fma_ops_per_ns();
-        let roof = OPS_PER_SAMPLE_COMPONENT / peak;
-        // The kernel and the FMA loop are 4-lane (AVX2); on a CPU with AVX-512 the hardware's
-        // own limit is lower than this roofline.
-        #[cfg(target_arch = "x86_64")]
-        let wider = if std::arch::is_x86_feature_detected!("avx512f") {
-            "; this CPU also has AVX-512, which this 4-lane kernel does not use"
+        let (peak, fma_lanes) = fma_ops_per_ns();
+        // FMA instructions per ns: the issue rate every vector operation is counted at.
+        let rate = peak / fma_lanes as f64;
+        // The kernel runs eight lanes where pulp dispatches AVX-512 (the FMA loop then does
+        // too), else four.
+        let (roof, what) = if fma_lanes >= 8 {
+            (
+                OPS_PER_8_SAMPLE_COMPONENTS_V4 / 8.0 / rate,
+                format!(
+                    "AVX-512 roofline {:.2} ns = {OPS_PER_8_SAMPLE_COMPONENTS_V4} vector instructions per 8 sample-components",
+                    OPS_PER_8_SAMPLE_COMPONENTS_V4 / 8.0 / rate
+                ),
+            )
         } else {
-            ""
+            (
+                OPS_PER_SAMPLE_COMPONENT / 4.0 / rate,
+                format!(
+                    "AVX2 roofline {:.2} ns = {OPS_PER_SAMPLE_COMPONENT} vector instructions per 4 sample-components",
+                    OPS_PER_SAMPLE_COMPONENT / 4.0 / rate
+                ),
+            )
         };
-        #[cfg(not(target_arch = "x86_64"))]
-        let wider = "";
         eprintln!(
-            "estep k7-d3-n200000-t1: {ns:.2} ns per sample-component per pass (best of 3, {passes} passes; final mean ll {ll:.15e}); AVX2 roofline {roof:.2} ns = {OPS_PER_SAMPLE_COMPONENT} vector ops / {peak:.1} FMA lane-ops per ns measured on this core ({FLOPS_PER_SAMPLE_COMPONENT} flops / {:.1} GFLOP/s){wider}",
-            2.0 * peak
+            "estep k7-d3-n200000-t1: {ns:.2} ns per sample-component per pass (best of 3, {passes} passes; final mean ll {ll:.15e}); {what} at {rate:.2} vector FMAs per ns measured on this core ({FLOPS_PER_SAMPLE_COMPONENT} flops per sample-component; peak {:.1} GFLOP/s); {:.0} % of the roofline",
+            2.0 * peak,
+            100.0 * roof / ns
         );
         bencher.bench(|| {
             params

@@ -9,19 +9,21 @@
 //!
 //! Speed: each chunk is transposed to columns (structure of arrays) and every loop runs over
 //! the chunk's samples; `D = 1..4` have fixed-size kernels (const generics), other `D` a
-//! generic one with the same operations. The chunk kernel is compiled twice: for the build's
-//! baseline and, through `pulp`'s run-time CPU detection, for AVX2 + FMA, where the
-//! exponential ([`exp_nonpos`], table-free, ≤ 2 ulp) and the loops vectorise 4-wide. For
-//! fixed `D` the log-densities are computed with the running maximum in one loop, over blocks
-//! of components, and on AVX2 the exponential is written out on 4-lane vectors
-//! ([`exp_nonpos_v3`]) for up to 8 components at a time, their Horner chains interleaved (the
-//! loop was latency-bound: the out-of-order window held ~2 chains of ~30 operations); the
-//! M-step sums take `e · (1/s)` without storing the responsibilities. Both
-//! builds perform the same IEEE operations in the same order (the only fused multiply-adds
-//! are explicit `mul_add`s, exactly rounded everywhere), so they agree to the last bit; the
-//! tests check the fast path against the baseline and the fixed-`D` kernels against the
-//! generic one to the bit, and the log-likelihood against a naive `f64::exp` log-sum-exp to
-//! 1e-12.
+//! generic one with the same operations. The chunk kernel is compiled three times: for the
+//! build's baseline and, through `pulp`'s run-time CPU detection, for AVX2 + FMA (4 lanes) and
+//! for AVX-512 (8 lanes), where the exponential ([`exp_nonpos`], table-free, ≤ 2 ulp) and the
+//! loops vectorise. For fixed `D` the log-densities are computed with the running maximum in
+//! one loop, over blocks of components, and the exponential is written out on vectors
+//! ([`exp_nonpos_v3`], [`exp_nonpos_v4`]) for up to 8 components at a time, their Horner chains
+//! interleaved (the loop was latency-bound: the out-of-order window held ~2 chains of ~30
+//! operations); the M-step sums take `e · (1/s)` without storing the responsibilities. On
+//! AVX-512 the M-step's products are formed 8 lanes wide but every sum keeps its 4 lanes, the
+//! low half of each 8-lane product added before the high half: that is the 4-lane kernel's
+//! order, sample by sample. All three builds perform the same IEEE operations in the same
+//! order (the only fused multiply-adds are explicit `mul_add`s, exactly rounded everywhere),
+//! so they agree to the last bit; the tests check both vector paths against the baseline and
+//! the fixed-`D` kernels against the generic one to the bit, and the log-likelihood against a
+//! naive `f64::exp` log-sum-exp to 1e-12.
 //! Measured per EM iteration at N = 200,000, D = 3, K = 7 (mp-bench `gmm` bench, module
 //! `estep`): see the bench's output for ns per sample-component and the roofline beside it.
 
@@ -161,7 +163,7 @@ const LN_GROUP: usize = 8;
 const MAX_STACK_D: usize = 8;
 
 #[cfg(target_arch = "x86_64")]
-use mp_simd::{ExpV3, exp_nonpos_v3};
+use mp_simd::{ExpV3, ExpV4, exp_nonpos_v3, exp_nonpos_v4};
 
 /// [`exp_block`] on AVX2 + FMA: four samples per vector, the tail through [`exp_nonpos`].
 #[cfg(target_arch = "x86_64")]
@@ -199,6 +201,58 @@ fn exp_block_v3<const B: usize>(
             for (rb, eb) in r4.iter_mut().zip(e) {
                 rb[j] = bytemuck::cast(eb);
                 si = v3.add_f64s(si, eb);
+            }
+            *sv = bytemuck::cast(si);
+        }
+    }
+    for (jj, m) in m_tail.iter().enumerate() {
+        let i = full + jj;
+        let mut si = s[i];
+        for rb in rows.iter_mut() {
+            let e = exp_nonpos(rb[i] - m);
+            rb[i] = e;
+            si += e;
+        }
+        s[i] = si;
+    }
+}
+
+/// [`exp_block`] on AVX-512: eight samples per vector, the tail through [`exp_nonpos`].
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn exp_block_v4<const B: usize>(
+    v4: pulp::x86::V4,
+    k: &ExpV4,
+    lp: &mut [f64],
+    mx: &[f64],
+    s: &mut [f64],
+) {
+    use pulp::Simd;
+    let nr = mx.len();
+    let s = &mut s[..nr];
+    let mut rows = lp.chunks_exact_mut(nr);
+    let mut rows: [&mut [f64]; B] =
+        std::array::from_fn(|_| &mut rows.next().expect("B rows")[..nr]);
+    let (m8, m_tail) = mx.as_chunks::<8>();
+    let full = m8.len() * 8;
+    {
+        let s8 = &mut s.as_chunks_mut::<8>().0[..m8.len()];
+        let mut r8: [&mut [[f64; 8]]; B] = {
+            let mut it = rows.iter_mut();
+            std::array::from_fn(|_| {
+                let r = it.next().expect("B rows");
+                &mut r.as_chunks_mut::<8>().0[..m8.len()]
+            })
+        };
+        for (j, (mv, sv)) in m8.iter().zip(s8.iter_mut()).enumerate() {
+            let m: pulp::f64x8 = bytemuck::cast(*mv);
+            let mut si: pulp::f64x8 = bytemuck::cast(*sv);
+            let x: [pulp::f64x8; B] =
+                std::array::from_fn(|b| v4.sub_f64s(bytemuck::cast(r8[b][j]), m));
+            let e = exp_nonpos_v4::<B>(v4, x, k);
+            for (rb, eb) in r8.iter_mut().zip(e) {
+                rb[j] = bytemuck::cast(eb);
+                si = v4.add_f64s(si, eb);
             }
             *sv = bytemuck::cast(si);
         }
@@ -293,12 +347,16 @@ fn sized(v: &mut Vec<f64>, len: usize) -> &mut [f64] {
 /// are identical to the last bit; [`Simd::Auto`] is only faster. Tested in `kernel::tests`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Simd {
-    /// The widest level the CPU has at run time (AVX2 + FMA on x86-64 via `pulp`, else the
-    /// build's baseline).
+    /// The widest level the CPU has at run time (AVX-512, else AVX2 + FMA on x86-64 via
+    /// `pulp`, else the build's baseline).
     Auto,
     /// The build's baseline instruction set only (SSE2 on x86-64): the reference.
     #[cfg_attr(not(test), allow(dead_code))]
     Scalar,
+    /// AVX2 + FMA even where the CPU has AVX-512 (the four-lane kernel; the baseline without
+    /// AVX2), so that tests on an AVX-512 machine check both vector paths.
+    #[cfg_attr(not(test), allow(dead_code))]
+    Avx2,
 }
 
 /// Components per block of the fixed-`D` log-density loop: each sample's columns and
@@ -551,6 +609,112 @@ fn stats_fixed<const D: usize, S: pulp::Simd>(
     }
 }
 
+/// [`stats_fixed`] on AVX-512, to the same bits: the products are formed eight samples at a
+/// time, and each accumulator stays four lanes wide, adding the low half (samples `8j..8j+4`)
+/// and then the high half (`8j+4..8j+8`), which is the four-lane loop's order exactly. A chunk
+/// whose length is 4 mod 8 ends with one four-lane step, then the scalar remainder.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn stats_fixed_v4<const D: usize>(
+    v4: pulp::x86::V4,
+    e: &[f64],
+    inv_s: &[f64],
+    cols: &[&[f64]; D],
+    mu: &[f64; D],
+    st: &mut ChunkStats,
+    c: usize,
+) {
+    use pulp::Simd;
+    type F4 = pulp::f64x4;
+    type F8 = pulp::f64x8;
+    let v3: pulp::x86::V3 = *v4;
+    let n = e.len();
+    let inv_s = &inv_s[..n];
+    let n8 = n / 8;
+    let n4 = n / 4;
+    let halves = |x: F8| -> [F4; 2] { bytemuck::cast(x) };
+    let load8 = |x: &[f64], j: usize| -> F8 {
+        bytemuck::pod_read_unaligned(bytemuck::cast_slice(&x[8 * j..8 * j + 8]))
+    };
+    let load4 = |x: &[f64], j: usize| -> F4 {
+        bytemuck::pod_read_unaligned(bytemuck::cast_slice(&x[4 * j..4 * j + 4]))
+    };
+    let fold = |v: F4| {
+        let l: [f64; 4] = bytemuck::cast(v);
+        (l[0] + l[1]) + (l[2] + l[3])
+    };
+    let zero = v3.splat_f64x4(0.0);
+    let mus8: [F8; D] = std::array::from_fn(|a| v4.splat_f64x8(mu[a]));
+    let mus4: [F4; D] = std::array::from_fn(|a| v3.splat_f64x4(mu[a]));
+    let mut acc_n = zero;
+    let mut acc1 = [zero; D];
+    let mut acc2 = [[zero; D]; D];
+    for j in 0..n8 {
+        let rv = v4.mul_f64s(load8(e, j), load8(inv_s, j));
+        let mut v = [v4.splat_f64x8(0.0); D];
+        let mut w = [v4.splat_f64x8(0.0); D];
+        for a in 0..D {
+            v[a] = v4.sub_f64s(load8(cols[a], j), mus8[a]);
+            w[a] = v4.mul_f64s(rv, v[a]);
+        }
+        let [r0, r1] = halves(rv);
+        acc_n = v3.add_f64s(v3.add_f64s(acc_n, r0), r1);
+        for a in 0..D {
+            let [w0, w1] = halves(w[a]);
+            acc1[a] = v3.add_f64s(v3.add_f64s(acc1[a], w0), w1);
+        }
+        for a in 0..D {
+            for b in a..D {
+                let [p0, p1] = halves(v4.mul_f64s(w[a], v[b]));
+                acc2[a][b] = v3.add_f64s(v3.add_f64s(acc2[a][b], p0), p1);
+            }
+        }
+    }
+    if n4 > 2 * n8 {
+        // One more block of four (the same operations as the four-lane loop).
+        let j = 2 * n8;
+        let rv = v3.mul_f64s(load4(e, j), load4(inv_s, j));
+        acc_n = v3.add_f64s(acc_n, rv);
+        let mut v = [zero; D];
+        let mut w = [zero; D];
+        for a in 0..D {
+            v[a] = v3.sub_f64s(load4(cols[a], j), mus4[a]);
+            w[a] = v3.mul_f64s(rv, v[a]);
+            acc1[a] = v3.add_f64s(acc1[a], w[a]);
+        }
+        for a in 0..D {
+            for b in a..D {
+                acc2[a][b] = v3.add_f64s(acc2[a][b], v3.mul_f64s(w[a], v[b]));
+            }
+        }
+    }
+    let mut tn = fold(acc_n);
+    let mut t1: [f64; D] = std::array::from_fn(|a| fold(acc1[a]));
+    let mut t2: [[f64; D]; D] = std::array::from_fn(|a| std::array::from_fn(|b| fold(acc2[a][b])));
+    for j in 4 * n4..n {
+        let rj = e[j] * inv_s[j];
+        tn += rj;
+        let v: [f64; D] = std::array::from_fn(|a| cols[a][j] - mu[a]);
+        let w: [f64; D] = std::array::from_fn(|a| rj * v[a]);
+        for a in 0..D {
+            t1[a] += w[a];
+            for b in a..D {
+                t2[a][b] += w[a] * v[b];
+            }
+        }
+    }
+    st.nk[c] += tn;
+    let s1 = &mut st.s1[c * D..(c + 1) * D];
+    let s2 = &mut st.s2[c * D * D..(c + 1) * D * D];
+    for a in 0..D {
+        s1[a] += t1[a];
+        for b in a..D {
+            s2[a * D + b] += t2[a][b];
+        }
+    }
+}
+
 /// Four lanes as four scalars (not an array, so they stay in registers and the compiler packs
 /// each operation into one 4-wide instruction). Lane `l` accumulates samples `4j + l`.
 #[derive(Clone, Copy)]
@@ -602,6 +766,15 @@ fn chunk_pass<const DC: usize, S: pulp::Simd>(
     let d = if DC > 0 { DC } else { p.d };
     let k = p.k;
     let nr = rows.len() / d;
+    // AVX-512 (pulp's `V4`): the exponentials and the M-step sums are written out on 8 lanes.
+    #[cfg(target_arch = "x86_64")]
+    let v4 = if S::F64_LANES == 8 {
+        pulp::x86::V4::try_new()
+    } else {
+        None
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let v4: Option<()> = None;
     let mut st = if mode == Mode::Stats {
         ChunkStats::zeros(d, k)
     } else {
@@ -647,9 +820,21 @@ fn chunk_pass<const DC: usize, S: pulp::Simd>(
         };
         #[cfg(not(target_arch = "x86_64"))]
         let v3: Option<()> = None;
-        match v3 {
+        match (v3, v4) {
             #[cfg(target_arch = "x86_64")]
-            Some(v3) => {
+            (_, Some(v4)) => {
+                let ek = ExpV4::new(v4);
+                let ek = std::hint::black_box(&ek);
+                for_comp_blocks!(k, EXP_BLOCK, |c0, B| exp_block_v4::<B>(
+                    v4,
+                    ek,
+                    &mut lp[c0 * nr..(c0 + B) * nr],
+                    mx,
+                    s
+                ));
+            }
+            #[cfg(target_arch = "x86_64")]
+            (Some(v3), _) => {
                 // The constants in memory, read as full-vector operands.
                 let ek = ExpV3::new(v3);
                 let ek = std::hint::black_box(&ek);
@@ -661,6 +846,7 @@ fn chunk_pass<const DC: usize, S: pulp::Simd>(
                     s
                 ));
             }
+            #[allow(unreachable_patterns)]
             _ => for_comp_blocks!(k, EXP_BLOCK, |c0, B| exp_block::<B>(
                 &mut lp[c0 * nr..(c0 + B) * nr],
                 mx,
@@ -712,7 +898,11 @@ fn chunk_pass<const DC: usize, S: pulp::Simd>(
             let cols: [&[f64]; DC] = std::array::from_fn(|a| &xt[a * nr..(a + 1) * nr]);
             for (c, e) in lp.chunks_exact(nr).enumerate() {
                 let mu: [f64; DC] = std::array::from_fn(|a| p.means[c * DC + a]);
-                stats_fixed::<DC, S>(simd, e, s, &cols, &mu, &mut st, c);
+                match v4 {
+                    #[cfg(target_arch = "x86_64")]
+                    Some(v4) => stats_fixed_v4::<DC>(v4, e, s, &cols, &mu, &mut st, c),
+                    _ => stats_fixed::<DC, S>(simd, e, s, &cols, &mu, &mut st, c),
+                }
             }
         }
         return st;
@@ -821,6 +1011,13 @@ fn chunk_pass_dispatch(
     match simd {
         Simd::Auto => pulp::Arch::new().dispatch(op),
         Simd::Scalar => op.run(pulp::Scalar),
+        #[cfg(target_arch = "x86_64")]
+        Simd::Avx2 => match pulp::x86::V3::try_new() {
+            Some(v3) => pulp::Simd::vectorize(v3, op),
+            None => op.run(pulp::Scalar),
+        },
+        #[cfg(not(target_arch = "x86_64"))]
+        Simd::Avx2 => op.run(pulp::Scalar),
     }
 }
 
@@ -972,7 +1169,7 @@ pub(crate) fn nearest_centres(
     };
     match simd {
         Simd::Auto => pulp::Arch::new().dispatch(op),
-        Simd::Scalar => op.run(),
+        Simd::Scalar | Simd::Avx2 => op.run(),
     }
 }
 

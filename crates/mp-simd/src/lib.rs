@@ -1,14 +1,15 @@
 //! Vectorised elementary functions shared by the numerical crates (issue 23): `exp(x)` for
 //! `x ≤ 0` to 2 ulp, branch- and table-free, as a scalar function ([`exp_nonpos`]), as 4-lane
-//! AVX2 + FMA vectors ([`exp_nonpos_v3`], for kernels already running under pulp's `V3`), and
-//! over a slice with run-time CPU detection ([`exp_nonpos_in_place`]). Every path performs the
-//! same IEEE operations in the same order per value, so all three give the same bits on any
-//! CPU (the fused multiply-adds are exactly rounded in hardware and in software alike).
+//! AVX2 + FMA vectors ([`exp_nonpos_v3`], for kernels already running under pulp's `V3`), as
+//! 8-lane AVX-512 vectors ([`exp_nonpos_v4`], under `V4`), and over a slice with run-time CPU
+//! detection ([`exp_nonpos_in_place`], AVX2). Every path performs the same IEEE operations in
+//! the same order per value, so all of them give the same bits on any CPU (the fused
+//! multiply-adds are exactly rounded in hardware and in software alike).
 //!
 //! Users: mp-gmm's E-step (the log-sum-exp weights) and mp-gp's kernel fill on its large path.
 //!
-//! Not here: positive arguments, other functions, and wider instruction sets (AVX-512 would
-//! also change faer's kernels, see the `pulp` entry of the workspace manifest).
+//! Not here: positive arguments and other functions; the slice function stays on AVX2 (its
+//! user, mp-gp's kernel fill, is a small share of a GP evaluation).
 
 /// [`exp_nonpos`]'s `1/ln 2`.
 pub const EXP_INV_LN2: f64 = std::f64::consts::LOG2_E;
@@ -146,6 +147,79 @@ pub fn exp_nonpos_v3<const N: usize>(
         let scale = v3.add_u64s(v3.shl_const_u64x4::<52>(tb), k.bias);
         let y = v3.mul_f64s(p[i], bytemuck::cast(scale));
         v3.select_f64x4(v3.cmp_lt_f64x4(x[i], k.lo), k.zero, y)
+    })
+}
+
+/// [`exp_nonpos`]'s constants as AVX-512 vectors (see [`ExpV3`]).
+#[cfg(target_arch = "x86_64")]
+pub struct ExpV4 {
+    c: [pulp::f64x8; 14],
+    inv_ln2: pulp::f64x8,
+    ln2_hi: pulp::f64x8,
+    ln2_lo: pulp::f64x8,
+    shifter: pulp::f64x8,
+    lo: pulp::f64x8,
+    zero: pulp::f64x8,
+    /// As [`ExpV3`]'s.
+    bias: pulp::u64x8,
+}
+
+#[cfg(target_arch = "x86_64")]
+impl ExpV4 {
+    /// The constants, splatted on `v4`'s instruction set (inlined into the caller's AVX-512
+    /// code).
+    #[inline(always)]
+    pub fn new(v4: pulp::x86::V4) -> Self {
+        let sp = |x: f64| v4.splat_f64x8(x);
+        ExpV4 {
+            c: std::array::from_fn(|i| sp(EXP_C[i])),
+            inv_ln2: sp(EXP_INV_LN2),
+            ln2_hi: sp(EXP_LN2_HI),
+            ln2_lo: sp(EXP_LN2_LO),
+            shifter: sp(EXP_SHIFTER),
+            lo: sp(-708.0),
+            zero: sp(0.0),
+            bias: v4.splat_u64x8(
+                1023_u64
+                    .wrapping_sub(EXP_SHIFTER.to_bits())
+                    .wrapping_shl(52),
+            ),
+        }
+    }
+}
+
+/// [`exp_nonpos_v3`] on `N` vectors of eight lanes (AVX-512), the same IEEE operations in the
+/// same order per lane, so the same bits as [`exp_nonpos`]. Call it from code already running
+/// under `v4` (inside `V4::vectorize`), where it inlines.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+pub fn exp_nonpos_v4<const N: usize>(
+    v4: pulp::x86::V4,
+    x: [pulp::f64x8; N],
+    k: &ExpV4,
+) -> [pulp::f64x8; N] {
+    use pulp::Simd;
+    let xc: [pulp::f64x8; N] = std::array::from_fn(|i| v4.max_f64s(x[i], k.lo));
+    let t: [pulp::f64x8; N] =
+        std::array::from_fn(|i| v4.add_f64s(v4.mul_f64s(xc[i], k.inv_ln2), k.shifter));
+    let r: [pulp::f64x8; N] = std::array::from_fn(|i| {
+        let n = v4.sub_f64s(t[i], k.shifter);
+        v4.sub_f64s(
+            v4.sub_f64s(xc[i], v4.mul_f64s(n, k.ln2_hi)),
+            v4.mul_f64s(n, k.ln2_lo),
+        )
+    });
+    let mut p = [k.c[13]; N];
+    for c in (0..13).rev() {
+        for i in 0..N {
+            p[i] = v4.mul_add_f64x8(p[i], r[i], k.c[c]);
+        }
+    }
+    std::array::from_fn(|i| {
+        let tb: pulp::u64x8 = bytemuck::cast(t[i]);
+        let scale = v4.add_u64s(v4.shl_const_u64x8::<52>(tb), k.bias);
+        let y = v4.mul_f64s(p[i], bytemuck::cast(scale));
+        v4.select_f64x8(v4.cmp_lt_f64x8(x[i], k.lo), k.zero, y)
     })
 }
 

@@ -1,4 +1,4 @@
-//! The fast passes against the reference: the AVX2 dispatch against the baseline build of the
+//! The fast passes against the reference: the AVX-512 and AVX2 dispatches against the baseline build of the
 //! same code, the fixed-`D` kernels against the generic one, and the log-likelihood against a
 //! naive log-sum-exp with `f64::exp` / `f64::ln`.
 
@@ -78,11 +78,49 @@ fn naive_ll(p: &Packed, rows: &[f64]) -> f64 {
         .sum()
 }
 
+/// The first row with the smallest `max_c ln π_c N(x_i)`, by a strict `<` scan over rows (the
+/// kernel's re-seeding candidate), and that value.
+fn naive_worst(p: &Packed, rows: &[f64]) -> (f64, usize) {
+    let d = p.d;
+    let mut worst = (f64::INFINITY, usize::MAX);
+    for (i, x) in rows.chunks_exact(d).enumerate() {
+        let best = (0..p.k)
+            .map(|c| {
+                let mut y = vec![0.0; d];
+                let m = linalg::whitened_sq(
+                    d,
+                    |a| x[a],
+                    &p.means[c * d..(c + 1) * d],
+                    &p.chol[c * d * d..(c + 1) * d * d],
+                    &p.inv_diag[c * d..(c + 1) * d],
+                    &mut y,
+                );
+                p.log_c[c] - 0.5 * m
+            })
+            .fold(f64::NEG_INFINITY, f64::max);
+        if best < worst.0 {
+            worst = (best, i);
+        }
+    }
+    worst
+}
+
 /// Dimensions with and without a fixed-size kernel, `K = 1` and more, sizes below, at and
 /// above one chunk (and not multiples of the 4 lanes).
 const DIMS: [usize; 7] = [1, 2, 3, 4, 5, 7, 9];
 const KS: [usize; 3] = [1, 3, 7];
-const NS: [usize; 6] = [1, 3, 17, CHUNK_ROWS, CHUNK_ROWS + 1, 3 * CHUNK_ROWS + 77];
+// 12 and 31 end an eight-lane loop with one four-lane block (4 mod 8), 31 then with a scalar
+// remainder; 845 ends its last chunk so too (77 = 9 · 8 + 4 + 1).
+const NS: [usize; 8] = [
+    1,
+    3,
+    12,
+    17,
+    31,
+    CHUNK_ROWS,
+    CHUNK_ROWS + 1,
+    3 * CHUNK_ROWS + 77,
+];
 
 #[test]
 fn fast_path_equals_scalar_reference() {
@@ -94,23 +132,36 @@ fn fast_path_equals_scalar_reference() {
                 let rows = random_rows(n, d, 5.0, &mut rng);
                 let what = format!("d={d} k={k} n={n}");
                 // The same operations in the same order on both paths: the same bits.
-                for mode in [Mode::Stats, Mode::LogLik] {
-                    let fast = pass_with(Simd::Auto, &p, &rows, mode, false);
-                    let slow = pass_with(Simd::Scalar, &p, &rows, mode, false);
-                    assert_stats_close(&fast, &slow, 0.0, &what);
-                }
-                let (rf, lf) = responsibilities_with(Simd::Auto, &p, &rows, false);
-                let (rs, ls) = responsibilities_with(Simd::Scalar, &p, &rows, false);
-                assert_eq!(lf.to_bits(), ls.to_bits(), "{what}: {lf} vs {ls}");
-                for (a, b) in rf.iter().zip(&rs) {
-                    assert_eq!(
-                        a.to_bits(),
-                        b.to_bits(),
-                        "{what}: responsibility {a} vs {b}"
+                // Auto is the widest level (AVX-512 where the CPU has it), Avx2 the four-lane
+                // kernel: both against the baseline.
+                for simd in [Simd::Auto, Simd::Avx2] {
+                    let what = format!("{what} {simd:?}");
+                    for mode in [Mode::Stats, Mode::LogLik] {
+                        let fast = pass_with(simd, &p, &rows, mode, false);
+                        let slow = pass_with(Simd::Scalar, &p, &rows, mode, false);
+                        assert_stats_close(&fast, &slow, 0.0, &what);
+                    }
+                    let (rf, lf) = responsibilities_with(simd, &p, &rows, false);
+                    let (rs, ls) = responsibilities_with(Simd::Scalar, &p, &rows, false);
+                    assert_eq!(lf.to_bits(), ls.to_bits(), "{what}: {lf} vs {ls}");
+                    for (a, b) in rf.iter().zip(&rs) {
+                        assert_eq!(
+                            a.to_bits(),
+                            b.to_bits(),
+                            "{what}: responsibility {a} vs {b}"
+                        );
+                    }
+                    let naive = naive_ll(&p, &rows);
+                    assert!(close(lf, naive, 1e-12), "{what}: ll {lf} vs naive {naive}");
+                    let fast = pass_with(simd, &p, &rows, Mode::Stats, false);
+                    let want = naive_worst(&p, &rows);
+                    assert_eq!(fast.worst.1, want.1, "{what}: worst row");
+                    assert!(
+                        close(fast.worst.0, want.0, 1e-12),
+                        "{what}: worst {:?} vs {want:?}",
+                        fast.worst
                     );
                 }
-                let naive = naive_ll(&p, &rows);
-                assert!(close(lf, naive, 1e-12), "{what}: ll {lf} vs naive {naive}");
             }
         }
     }
@@ -257,6 +308,46 @@ fn avx2_exponential_equals_the_scalar_one_to_the_bit() {
         for (l, xl) in x.iter().enumerate() {
             let want = exp_nonpos(*xl);
             assert_eq!(got[l / 4][l % 4].to_bits(), want.to_bits(), "exp({xl:e})");
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn avx512_exponential_equals_the_scalar_one_to_the_bit() {
+    let Some(v4) = pulp::x86::V4::try_new() else {
+        return;
+    };
+    let k = ExpV4::new(v4);
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let mut xs = vec![
+        0.0,
+        -0.0,
+        -1e-300,
+        -f64::MIN_POSITIVE,
+        -0.5,
+        -708.0,
+        -707.999_999_999,
+        -708.000_000_001,
+        -709.0,
+        -1e300,
+        f64::NEG_INFINITY,
+        f64::NAN,
+        -f64::NAN,
+    ];
+    xs.extend((0..4000).map(|_| -rng.random_range(0.0..720.0_f64)));
+    xs.extend((0..1000).map(|_| -rng.random_range(0.0..1e-3_f64)));
+    while !xs.len().is_multiple_of(16) {
+        xs.push(-1.0);
+    }
+    for x in xs.chunks_exact(16) {
+        let a: pulp::f64x8 = bytemuck::cast(<[f64; 8]>::try_from(&x[..8]).expect("8"));
+        let b: pulp::f64x8 = bytemuck::cast(<[f64; 8]>::try_from(&x[8..]).expect("8"));
+        let got = v4.vectorize(|| exp_nonpos_v4::<2>(v4, [a, b], &k));
+        let got: [[f64; 8]; 2] = [bytemuck::cast(got[0]), bytemuck::cast(got[1])];
+        for (l, xl) in x.iter().enumerate() {
+            let want = exp_nonpos(*xl);
+            assert_eq!(got[l / 8][l % 8].to_bits(), want.to_bits(), "exp({xl:e})");
         }
     }
 }
