@@ -2318,3 +2318,47 @@ fn predicted_durations_stay_within_the_demonstrated_ones() {
     assert_eq!(timing.duration(&scaled([50.0, 0.3])), 1.9);
     assert_eq!(timing.duration(&scaled([-50.0, 0.3])), 1.0);
 }
+
+/// The trend's ridge (issue 20, sixth round): a near-tie within `RIDGE_TIE` of the smallest
+/// leave-one-out error goes to the least regularised ridge, a clear minimum stays where it is,
+/// and the one-standard-error rule (the duration's) still goes to the most regularised ridge
+/// within one standard error.
+#[test]
+fn a_near_tie_of_ridges_goes_to_the_smaller_ridge() {
+    use crate::trend::{RIDGE_TIE, pick_ridge};
+    // A curve flat to within 0.06 % over three ridges, then rising: the first of them.
+    let flat = [0.5793, 0.5792, 0.5790, 0.5950, 0.7360];
+    assert!(flat[0] <= flat[2] * (1.0 + RIDGE_TIE));
+    assert_eq!(pick_ridge(&flat, &[0.04; 5], false), Some(0));
+    // Just outside the margin: the minimum itself.
+    let apart = [0.5790 * (1.0 + 2.0 * RIDGE_TIE), 0.5790, 0.5950];
+    assert_eq!(pick_ridge(&apart, &[0.04; 3], false), Some(1));
+    // A clear minimum in the middle of the grid.
+    let clear = [1.3, 1.1, 0.9, 1.0, 1.4];
+    assert_eq!(pick_ridge(&clear, &[0.05; 5], false), Some(2));
+    // One standard error: the most regularised ridge at or after the minimum within it.
+    let curve = [1.0, 0.95, 0.9, 0.92, 1.5];
+    assert_eq!(pick_ridge(&curve, &[0.05; 5], true), Some(3));
+    assert_eq!(pick_ridge(&[], &[], false), None);
+    // In a fit: an exact linear Θ over 40 demonstrations, whose curve is flat over the small
+    // ridges, keeps the smallest ridge of the grid and its slopes unshrunk.
+    let xs: Vec<DMatrix<f64>> = (0..8)
+        .map(|k| DMatrix::from_fn(5, 2, |i, j| (((k * 5 + i) * (j + 3)) as f64 * 0.61).sin()))
+        .collect();
+    let ys: Vec<DMatrix<f64>> = xs
+        .iter()
+        .map(|x| {
+            DMatrix::from_fn(x.nrows(), 2, |i, e| {
+                let noise = (((i * 31 + e * 17) % 11) as f64 - 5.0) * 1e-3;
+                if e == 0 {
+                    1.0 + 0.8 * x[(i, 0)] - 0.3 * x[(i, 1)] + noise
+                } else {
+                    0.2 * x[(i, 1)] + noise
+                }
+            })
+        })
+        .collect();
+    let t = crate::trend::LibraryTrend::fit(&xs, &ys).expect("40 demos");
+    assert_eq!(t.ridge, Some(crate::trend::RIDGE_GRID[0]), "{t:?}");
+    assert!((t.coef[(1, 0)] - 0.8).abs() < 0.01, "{t:?}");
+}

@@ -32,6 +32,39 @@ pub const RIDGE_GRID: [f64; 12] = [
     f64::INFINITY,
 ];
 
+/// Leave-one-out errors within this relative margin of the smallest count as equal when the
+/// trend's ridge is chosen, and the least regularised of them is taken ([`pick_ridge`]).
+///
+/// On a library whose Θ the task explains well the leave-one-out curve is flat over decades
+/// of the grid (the clustered library of docs/results.md: 0.583 at 1e-4, 0.579 at 1 and at 3,
+/// with a standard error of 0.043), and the exact minimum is decided in the fourth digit.
+/// Every ridge shrinks the slopes, and a prediction for a task frame outside the demonstrated
+/// ones pays for the shrinkage in proportion to its distance, which leave-one-out (always
+/// inside) does not see; so a near-tie goes to the smaller ridge. Measured on every scenario
+/// of the harness at 0.1 %, 0.2 %, 0.3 %, 0.5 % and 1 % (issue 20, sixth round): the smallest
+/// margin moves three libraries' choices and no figure the wrong way; from 0.5 % on, the
+/// nutplates and the clustered library get worse.
+pub const RIDGE_TIE: f64 = 1e-3;
+
+/// The index of the chosen ridge among a grid ordered from the least to the most regularised,
+/// given each ridge's leave-one-out error `mse` and its standard error `se`: with `one_se`,
+/// the most regularised ridge at or after the minimum whose error is within one standard
+/// error of the minimum (Hastie, Tibshirani & Friedman §7.10); without, the least regularised
+/// whose error is within [`RIDGE_TIE`] of the minimum. `None` for an empty grid.
+pub fn pick_ridge(mse: &[f64], se: &[f64], one_se: bool) -> Option<usize> {
+    let (i_min, &min) = mse.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1))?;
+    Some(if one_se {
+        let bound = min + se.get(i_min).copied().unwrap_or(0.0);
+        (i_min..mse.len())
+            .rev()
+            .find(|&i| mse[i] <= bound)
+            .unwrap_or(i_min)
+    } else {
+        let bound = min * (1.0 + RIDGE_TIE);
+        (0..mse.len()).find(|&i| mse[i] <= bound).unwrap_or(i_min)
+    })
+}
+
 /// A linear map `z(Q) = [1, Q] · coef` from the scaled task to the standardised Θ.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LibraryTrend {
@@ -52,7 +85,8 @@ pub struct LibraryTrend {
 impl LibraryTrend {
     /// Fits the trend on the stacked `xs` (scaled tasks, one matrix per dataset) and `ys`
     /// (standardised Θ); `None` with fewer than `d + 3` demonstrations. The ridge with the
-    /// smallest leave-one-out error (averaged over the outputs, which steadies the choice).
+    /// smallest leave-one-out error (averaged over the outputs, which steadies the choice; a
+    /// near-tie within 0.1 %, `RIDGE_TIE`, goes to the smaller ridge).
     pub fn fit(xs: &[DMatrix<f64>], ys: &[DMatrix<f64>]) -> Option<Self> {
         let p = ys.first()?.ncols();
         Self::fit_with(xs, ys, false, p)
@@ -160,15 +194,9 @@ impl LibraryTrend {
             }
             fits.push((lambda, mse, se, coef));
         }
-        let (i_min, min) = fits
-            .iter()
-            .enumerate()
-            .min_by(|a, b| a.1.1.total_cmp(&b.1.1))
-            .map(|(i, f)| (i, if one_se { f.1 + f.2 } else { f.1 }))?;
-        let pick = (i_min..fits.len())
-            .rev()
-            .find(|&i| fits[i].1 <= min)
-            .unwrap_or(i_min);
+        let mse: Vec<f64> = fits.iter().map(|f| f.1).collect();
+        let se: Vec<f64> = fits.iter().map(|f| f.2).collect();
+        let pick = pick_ridge(&mse, &se, one_se)?;
         let (ridge, loo_mse, _, coef) = fits.swap_remove(pick);
         Some(Self {
             coef,
