@@ -165,108 +165,66 @@ const MAX_STACK_D: usize = 8;
 #[cfg(target_arch = "x86_64")]
 use mp_simd::{ExpV3, ExpV4, exp_nonpos_v3, exp_nonpos_v4};
 
-/// [`exp_block`] on AVX2 + FMA: four samples per vector, the tail through [`exp_nonpos`].
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-fn exp_block_v3<const B: usize>(
-    v3: pulp::x86::V3,
-    k: &ExpV3,
-    lp: &mut [f64],
-    mx: &[f64],
-    s: &mut [f64],
-) {
-    use pulp::Simd;
-    let nr = mx.len();
-    let s = &mut s[..nr];
-    let mut rows = lp.chunks_exact_mut(nr);
-    let mut rows: [&mut [f64]; B] =
-        std::array::from_fn(|_| &mut rows.next().expect("B rows")[..nr]);
-    let (m4, m_tail) = mx.as_chunks::<4>();
-    let full = m4.len() * 4;
-    {
-        let s4 = &mut s.as_chunks_mut::<4>().0[..m4.len()];
-        let mut r4: [&mut [[f64; 4]]; B] = {
-            let mut it = rows.iter_mut();
-            std::array::from_fn(|_| {
-                let r = it.next().expect("B rows");
-                &mut r.as_chunks_mut::<4>().0[..m4.len()]
-            })
-        };
-        for (j, (mv, sv)) in m4.iter().zip(s4.iter_mut()).enumerate() {
-            let m: pulp::f64x4 = bytemuck::cast(*mv);
-            let mut si: pulp::f64x4 = bytemuck::cast(*sv);
-            let x: [pulp::f64x4; B] =
-                std::array::from_fn(|b| v3.sub_f64s(bytemuck::cast(r4[b][j]), m));
-            let e = exp_nonpos_v3::<B>(v3, x, k);
-            for (rb, eb) in r4.iter_mut().zip(e) {
-                rb[j] = bytemuck::cast(eb);
-                si = v3.add_f64s(si, eb);
+/// Defines [`exp_block`] on one vector width (`$l` samples per vector, the tail through
+/// [`exp_nonpos`]): the same code for AVX2 and AVX-512.
+macro_rules! exp_block_vectors {
+    ($(#[$doc:meta])* fn $name:ident; $simd:ty, $k:ty, $f:ty, $l:literal, $exp:ident) => {
+        $(#[$doc])*
+        #[cfg(target_arch = "x86_64")]
+        #[inline(always)]
+        fn $name<const B: usize>(simd: $simd, k: &$k, lp: &mut [f64], mx: &[f64], s: &mut [f64]) {
+            use pulp::Simd;
+            let nr = mx.len();
+            let s = &mut s[..nr];
+            let mut rows = lp.chunks_exact_mut(nr);
+            let mut rows: [&mut [f64]; B] =
+                std::array::from_fn(|_| &mut rows.next().expect("B rows")[..nr]);
+            let (mv, m_tail) = mx.as_chunks::<$l>();
+            let full = mv.len() * $l;
+            {
+                let sv = &mut s.as_chunks_mut::<$l>().0[..mv.len()];
+                let mut rv: [&mut [[f64; $l]]; B] = {
+                    let mut it = rows.iter_mut();
+                    std::array::from_fn(|_| {
+                        let r = it.next().expect("B rows");
+                        &mut r.as_chunks_mut::<$l>().0[..mv.len()]
+                    })
+                };
+                for (j, (m, sj)) in mv.iter().zip(sv.iter_mut()).enumerate() {
+                    let m: $f = bytemuck::cast(*m);
+                    let mut si: $f = bytemuck::cast(*sj);
+                    let x: [$f; B] =
+                        std::array::from_fn(|b| simd.sub_f64s(bytemuck::cast(rv[b][j]), m));
+                    let e = $exp::<B>(simd, x, k);
+                    for (rb, eb) in rv.iter_mut().zip(e) {
+                        rb[j] = bytemuck::cast(eb);
+                        si = simd.add_f64s(si, eb);
+                    }
+                    *sj = bytemuck::cast(si);
+                }
             }
-            *sv = bytemuck::cast(si);
+            for (jj, m) in m_tail.iter().enumerate() {
+                let i = full + jj;
+                let mut si = s[i];
+                for rb in rows.iter_mut() {
+                    let e = exp_nonpos(rb[i] - m);
+                    rb[i] = e;
+                    si += e;
+                }
+                s[i] = si;
+            }
         }
-    }
-    for (jj, m) in m_tail.iter().enumerate() {
-        let i = full + jj;
-        let mut si = s[i];
-        for rb in rows.iter_mut() {
-            let e = exp_nonpos(rb[i] - m);
-            rb[i] = e;
-            si += e;
-        }
-        s[i] = si;
-    }
+    };
 }
 
-/// [`exp_block`] on AVX-512: eight samples per vector, the tail through [`exp_nonpos`].
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-fn exp_block_v4<const B: usize>(
-    v4: pulp::x86::V4,
-    k: &ExpV4,
-    lp: &mut [f64],
-    mx: &[f64],
-    s: &mut [f64],
-) {
-    use pulp::Simd;
-    let nr = mx.len();
-    let s = &mut s[..nr];
-    let mut rows = lp.chunks_exact_mut(nr);
-    let mut rows: [&mut [f64]; B] =
-        std::array::from_fn(|_| &mut rows.next().expect("B rows")[..nr]);
-    let (m8, m_tail) = mx.as_chunks::<8>();
-    let full = m8.len() * 8;
-    {
-        let s8 = &mut s.as_chunks_mut::<8>().0[..m8.len()];
-        let mut r8: [&mut [[f64; 8]]; B] = {
-            let mut it = rows.iter_mut();
-            std::array::from_fn(|_| {
-                let r = it.next().expect("B rows");
-                &mut r.as_chunks_mut::<8>().0[..m8.len()]
-            })
-        };
-        for (j, (mv, sv)) in m8.iter().zip(s8.iter_mut()).enumerate() {
-            let m: pulp::f64x8 = bytemuck::cast(*mv);
-            let mut si: pulp::f64x8 = bytemuck::cast(*sv);
-            let x: [pulp::f64x8; B] =
-                std::array::from_fn(|b| v4.sub_f64s(bytemuck::cast(r8[b][j]), m));
-            let e = exp_nonpos_v4::<B>(v4, x, k);
-            for (rb, eb) in r8.iter_mut().zip(e) {
-                rb[j] = bytemuck::cast(eb);
-                si = v4.add_f64s(si, eb);
-            }
-            *sv = bytemuck::cast(si);
-        }
-    }
-    for (jj, m) in m_tail.iter().enumerate() {
-        let i = full + jj;
-        let mut si = s[i];
-        for rb in rows.iter_mut() {
-            let e = exp_nonpos(rb[i] - m);
-            rb[i] = e;
-            si += e;
-        }
-        s[i] = si;
-    }
+exp_block_vectors! {
+    /// [`exp_block`] on AVX2 + FMA: four samples per vector.
+    fn exp_block_v3; pulp::x86::V3, ExpV3, pulp::f64x4, 4, exp_nonpos_v3
+}
+
+exp_block_vectors! {
+    /// [`exp_block`] on AVX-512: eight samples per vector.
+    fn exp_block_v4; pulp::x86::V4, ExpV4, pulp::f64x8, 8, exp_nonpos_v4
 }
 
 /// Sum of a slice with four interleaved accumulators (fixed order: deterministic, and it
@@ -524,11 +482,11 @@ fn stats_fixed<const D: usize, S: pulp::Simd>(
     c: usize,
 ) {
     let inv_s = &inv_s[..e.len()];
-    let (r4, r_tail) = e.as_chunks::<4>();
+    let r4 = e.as_chunks::<4>().0;
     let i4 = &inv_s.as_chunks::<4>().0[..r4.len()];
     let full = r4.len() * 4;
     let c4: [&[[f64; 4]]; D] = std::array::from_fn(|a| &cols[a].as_chunks::<4>().0[..r4.len()]);
-    let (mut tn, mut t1, mut t2) = if S::F64_LANES == 4 {
+    let folded = if S::F64_LANES == 4 {
         // One hardware vector per four lanes (AVX2): the same operations as below.
         // Plain 32-byte moves (the sizes match in this branch; pulp's partial loads are
         // masked and slower).
@@ -585,28 +543,7 @@ fn stats_fixed<const D: usize, S: pulp::Simd>(
         let t2: [[f64; D]; D] = std::array::from_fn(|a| std::array::from_fn(|b| acc2[a][b].fold()));
         (acc_n.fold(), t1, t2)
     };
-    for (jj, ej) in r_tail.iter().enumerate() {
-        let j = full + jj;
-        let rj = ej * inv_s[j];
-        tn += rj;
-        let v: [f64; D] = std::array::from_fn(|a| cols[a][j] - mu[a]);
-        let w: [f64; D] = std::array::from_fn(|a| rj * v[a]);
-        for a in 0..D {
-            t1[a] += w[a];
-            for b in a..D {
-                t2[a][b] += w[a] * v[b];
-            }
-        }
-    }
-    st.nk[c] += tn;
-    let s1 = &mut st.s1[c * D..(c + 1) * D];
-    let s2 = &mut st.s2[c * D * D..(c + 1) * D * D];
-    for a in 0..D {
-        s1[a] += t1[a];
-        for b in a..D {
-            s2[a * D + b] += t2[a][b];
-        }
-    }
+    finish_stats::<D>(folded, full, e, inv_s, cols, mu, st, c);
 }
 
 /// [`stats_fixed`] on AVX-512, to the same bits: the products are formed eight samples at a
@@ -689,10 +626,29 @@ fn stats_fixed_v4<const D: usize>(
             }
         }
     }
-    let mut tn = fold(acc_n);
-    let mut t1: [f64; D] = std::array::from_fn(|a| fold(acc1[a]));
-    let mut t2: [[f64; D]; D] = std::array::from_fn(|a| std::array::from_fn(|b| fold(acc2[a][b])));
-    for j in 4 * n4..n {
+    let folded = (
+        fold(acc_n),
+        std::array::from_fn(|a| fold(acc1[a])),
+        std::array::from_fn(|a| std::array::from_fn(|b| fold(acc2[a][b]))),
+    );
+    finish_stats::<D>(folded, 4 * n4, e, inv_s, cols, mu, st, c);
+}
+
+/// The end of [`stats_fixed`] and [`stats_fixed_v4`]: the folded lane sums `(N, s1, s2)`, then
+/// the samples from `from` on one by one in order, added into component `c` of `st`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn finish_stats<const D: usize>(
+    (mut tn, mut t1, mut t2): (f64, [f64; D], [[f64; D]; D]),
+    from: usize,
+    e: &[f64],
+    inv_s: &[f64],
+    cols: &[&[f64]; D],
+    mu: &[f64; D],
+    st: &mut ChunkStats,
+    c: usize,
+) {
+    for j in from..e.len() {
         let rj = e[j] * inv_s[j];
         tn += rj;
         let v: [f64; D] = std::array::from_fn(|a| cols[a][j] - mu[a]);
@@ -766,15 +722,15 @@ fn chunk_pass<const DC: usize, S: pulp::Simd>(
     let d = if DC > 0 { DC } else { p.d };
     let k = p.k;
     let nr = rows.len() / d;
-    // AVX-512 (pulp's `V4`): the exponentials and the M-step sums are written out on 8 lanes.
+    // The exponentials (and on AVX-512 the M-step sums) are written out on vectors of the
+    // dispatched width: 4 lanes under pulp's `V3`, 8 under `V4`.
     #[cfg(target_arch = "x86_64")]
-    let v4 = if S::F64_LANES == 8 {
-        pulp::x86::V4::try_new()
-    } else {
-        None
-    };
+    let (v3, v4) = (
+        (S::F64_LANES == 4).then(pulp::x86::V3::try_new).flatten(),
+        (S::F64_LANES == 8).then(pulp::x86::V4::try_new).flatten(),
+    );
     #[cfg(not(target_arch = "x86_64"))]
-    let v4: Option<()> = None;
+    let (v3, v4): (Option<()>, Option<()>) = (None, None);
     let mut st = if mode == Mode::Stats {
         ChunkStats::zeros(d, k)
     } else {
@@ -812,14 +768,6 @@ fn chunk_pass<const DC: usize, S: pulp::Simd>(
             &mut lp[c0 * nr..(c0 + B) * nr],
             mx
         ));
-        #[cfg(target_arch = "x86_64")]
-        let v3 = if S::F64_LANES == 4 {
-            pulp::x86::V3::try_new()
-        } else {
-            None
-        };
-        #[cfg(not(target_arch = "x86_64"))]
-        let v3: Option<()> = None;
         match (v3, v4) {
             #[cfg(target_arch = "x86_64")]
             (_, Some(v4)) => {

@@ -73,154 +73,110 @@ pub fn exp_nonpos(x: f64) -> f64 {
     if x < -708.0 { 0.0 } else { y }
 }
 
-/// [`exp_nonpos`]'s constants as AVX2 vectors, read from memory by the vector loop (full
-/// 4-lane operands folded into the arithmetic, instead of a broadcast per use).
-#[cfg(target_arch = "x86_64")]
-pub struct ExpV3 {
-    c: [pulp::f64x4; 14],
-    inv_ln2: pulp::f64x4,
-    ln2_hi: pulp::f64x4,
-    ln2_lo: pulp::f64x4,
-    shifter: pulp::f64x4,
-    lo: pulp::f64x4,
-    zero: pulp::f64x4,
-    /// `(1023 − bits(SHIFTER)) << 52` (wrapping): `2^n` has the bits `(bits(t) << 52) + bias`.
-    bias: pulp::u64x4,
-}
-
-#[cfg(target_arch = "x86_64")]
-impl ExpV3 {
-    /// The constants, splatted on `v3`'s instruction set (inlined, so that it is compiled with
-    /// the caller's AVX2 code).
-    #[inline(always)]
-    pub fn new(v3: pulp::x86::V3) -> Self {
-        let sp = |x: f64| v3.splat_f64x4(x);
-        ExpV3 {
-            c: std::array::from_fn(|i| sp(EXP_C[i])),
-            inv_ln2: sp(EXP_INV_LN2),
-            ln2_hi: sp(EXP_LN2_HI),
-            ln2_lo: sp(EXP_LN2_LO),
-            shifter: sp(EXP_SHIFTER),
-            lo: sp(-708.0),
-            zero: sp(0.0),
-            bias: v3.splat_u64x4(
-                1023_u64
-                    .wrapping_sub(EXP_SHIFTER.to_bits())
-                    .wrapping_shl(52),
-            ),
+/// Defines the constants struct and the `N`-vector exponential of one vector width: the same
+/// code for AVX2 (`f64x4`) and AVX-512 (`f64x8`), so that both perform [`exp_nonpos`]'s IEEE
+/// operations in its order, lane by lane.
+macro_rules! exp_vectors {
+    (
+        $(#[$sdoc:meta])* struct $k:ident;
+        $(#[$fdoc:meta])* fn $name:ident;
+        simd $simd:ty, $f:ty, $u:ty,
+        $splat_f:ident, $splat_u:ident, $fma:ident, $shl:ident, $select:ident, $lt:ident
+    ) => {
+        $(#[$sdoc])*
+        #[cfg(target_arch = "x86_64")]
+        pub struct $k {
+            c: [$f; 14],
+            inv_ln2: $f,
+            ln2_hi: $f,
+            ln2_lo: $f,
+            shifter: $f,
+            lo: $f,
+            zero: $f,
+            /// `(1023 − bits(SHIFTER)) << 52` (wrapping): `2^n` has the bits
+            /// `(bits(t) << 52) + bias`.
+            bias: $u,
         }
-    }
-}
 
-/// [`exp_nonpos`] on `N` vectors of four lanes, the same IEEE operations in the same order
-/// per lane; the `N` evaluations are interleaved step by step, so that the out-of-order
-/// window holds `N` independent Horner chains (one chain is ~85 cycles of latency). Call it
-/// from code already running under `v3` (inside `V3::vectorize`), where it inlines.
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-pub fn exp_nonpos_v3<const N: usize>(
-    v3: pulp::x86::V3,
-    x: [pulp::f64x4; N],
-    k: &ExpV3,
-) -> [pulp::f64x4; N] {
-    use pulp::Simd;
-    // max(x, −708) with maxpd's rule (the second operand if either is NaN): −708 for NaN,
-    // as f64::max.
-    let xc: [pulp::f64x4; N] = std::array::from_fn(|i| v3.max_f64s(x[i], k.lo));
-    let t: [pulp::f64x4; N] =
-        std::array::from_fn(|i| v3.add_f64s(v3.mul_f64s(xc[i], k.inv_ln2), k.shifter));
-    let r: [pulp::f64x4; N] = std::array::from_fn(|i| {
-        let n = v3.sub_f64s(t[i], k.shifter);
-        v3.sub_f64s(
-            v3.sub_f64s(xc[i], v3.mul_f64s(n, k.ln2_hi)),
-            v3.mul_f64s(n, k.ln2_lo),
-        )
-    });
-    let mut p = [k.c[13]; N];
-    for c in (0..13).rev() {
-        for i in 0..N {
-            p[i] = v3.mul_add_f64s(p[i], r[i], k.c[c]);
+        #[cfg(target_arch = "x86_64")]
+        impl $k {
+            /// The constants, splatted on `simd`'s instruction set (inlined, so that it is
+            /// compiled with the caller's vector code).
+            #[inline(always)]
+            pub fn new(simd: $simd) -> Self {
+                let sp = |x: f64| simd.$splat_f(x);
+                $k {
+                    c: std::array::from_fn(|i| sp(EXP_C[i])),
+                    inv_ln2: sp(EXP_INV_LN2),
+                    ln2_hi: sp(EXP_LN2_HI),
+                    ln2_lo: sp(EXP_LN2_LO),
+                    shifter: sp(EXP_SHIFTER),
+                    lo: sp(-708.0),
+                    zero: sp(0.0),
+                    bias: simd.$splat_u(
+                        1023_u64
+                            .wrapping_sub(EXP_SHIFTER.to_bits())
+                            .wrapping_shl(52),
+                    ),
+                }
+            }
         }
-    }
-    std::array::from_fn(|i| {
-        let tb: pulp::u64x4 = bytemuck::cast(t[i]);
-        let scale = v3.add_u64s(v3.shl_const_u64x4::<52>(tb), k.bias);
-        let y = v3.mul_f64s(p[i], bytemuck::cast(scale));
-        v3.select_f64x4(v3.cmp_lt_f64x4(x[i], k.lo), k.zero, y)
-    })
-}
 
-/// [`exp_nonpos`]'s constants as AVX-512 vectors (see [`ExpV3`]).
-#[cfg(target_arch = "x86_64")]
-pub struct ExpV4 {
-    c: [pulp::f64x8; 14],
-    inv_ln2: pulp::f64x8,
-    ln2_hi: pulp::f64x8,
-    ln2_lo: pulp::f64x8,
-    shifter: pulp::f64x8,
-    lo: pulp::f64x8,
-    zero: pulp::f64x8,
-    /// As [`ExpV3`]'s.
-    bias: pulp::u64x8,
-}
-
-#[cfg(target_arch = "x86_64")]
-impl ExpV4 {
-    /// The constants, splatted on `v4`'s instruction set (inlined into the caller's AVX-512
-    /// code).
-    #[inline(always)]
-    pub fn new(v4: pulp::x86::V4) -> Self {
-        let sp = |x: f64| v4.splat_f64x8(x);
-        ExpV4 {
-            c: std::array::from_fn(|i| sp(EXP_C[i])),
-            inv_ln2: sp(EXP_INV_LN2),
-            ln2_hi: sp(EXP_LN2_HI),
-            ln2_lo: sp(EXP_LN2_LO),
-            shifter: sp(EXP_SHIFTER),
-            lo: sp(-708.0),
-            zero: sp(0.0),
-            bias: v4.splat_u64x8(
-                1023_u64
-                    .wrapping_sub(EXP_SHIFTER.to_bits())
-                    .wrapping_shl(52),
-            ),
+        $(#[$fdoc])*
+        #[cfg(target_arch = "x86_64")]
+        #[inline(always)]
+        pub fn $name<const N: usize>(simd: $simd, x: [$f; N], k: &$k) -> [$f; N] {
+            use pulp::Simd;
+            // max(x, −708) with maxpd's rule (the second operand if either is NaN): −708 for
+            // NaN, as f64::max.
+            let xc: [$f; N] = std::array::from_fn(|i| simd.max_f64s(x[i], k.lo));
+            let t: [$f; N] =
+                std::array::from_fn(|i| simd.add_f64s(simd.mul_f64s(xc[i], k.inv_ln2), k.shifter));
+            let r: [$f; N] = std::array::from_fn(|i| {
+                let n = simd.sub_f64s(t[i], k.shifter);
+                simd.sub_f64s(
+                    simd.sub_f64s(xc[i], simd.mul_f64s(n, k.ln2_hi)),
+                    simd.mul_f64s(n, k.ln2_lo),
+                )
+            });
+            let mut p = [k.c[13]; N];
+            for c in (0..13).rev() {
+                for i in 0..N {
+                    p[i] = simd.$fma(p[i], r[i], k.c[c]);
+                }
+            }
+            std::array::from_fn(|i| {
+                let tb: $u = bytemuck::cast(t[i]);
+                let scale = simd.add_u64s(simd.$shl::<52>(tb), k.bias);
+                let y = simd.mul_f64s(p[i], bytemuck::cast(scale));
+                simd.$select(simd.$lt(x[i], k.lo), k.zero, y)
+            })
         }
-    }
+    };
 }
 
-/// [`exp_nonpos_v3`] on `N` vectors of eight lanes (AVX-512), the same IEEE operations in the
-/// same order per lane, so the same bits as [`exp_nonpos`]. Call it from code already running
-/// under `v4` (inside `V4::vectorize`), where it inlines.
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-pub fn exp_nonpos_v4<const N: usize>(
-    v4: pulp::x86::V4,
-    x: [pulp::f64x8; N],
-    k: &ExpV4,
-) -> [pulp::f64x8; N] {
-    use pulp::Simd;
-    let xc: [pulp::f64x8; N] = std::array::from_fn(|i| v4.max_f64s(x[i], k.lo));
-    let t: [pulp::f64x8; N] =
-        std::array::from_fn(|i| v4.add_f64s(v4.mul_f64s(xc[i], k.inv_ln2), k.shifter));
-    let r: [pulp::f64x8; N] = std::array::from_fn(|i| {
-        let n = v4.sub_f64s(t[i], k.shifter);
-        v4.sub_f64s(
-            v4.sub_f64s(xc[i], v4.mul_f64s(n, k.ln2_hi)),
-            v4.mul_f64s(n, k.ln2_lo),
-        )
-    });
-    let mut p = [k.c[13]; N];
-    for c in (0..13).rev() {
-        for i in 0..N {
-            p[i] = v4.mul_add_f64x8(p[i], r[i], k.c[c]);
-        }
-    }
-    std::array::from_fn(|i| {
-        let tb: pulp::u64x8 = bytemuck::cast(t[i]);
-        let scale = v4.add_u64s(v4.shl_const_u64x8::<52>(tb), k.bias);
-        let y = v4.mul_f64s(p[i], bytemuck::cast(scale));
-        v4.select_f64x8(v4.cmp_lt_f64x8(x[i], k.lo), k.zero, y)
-    })
+exp_vectors! {
+    /// [`exp_nonpos`]'s constants as AVX2 vectors, read from memory by the vector loop (full
+    /// 4-lane operands folded into the arithmetic, instead of a broadcast per use).
+    struct ExpV3;
+    /// [`exp_nonpos`] on `N` vectors of four lanes, the same IEEE operations in the same order
+    /// per lane; the `N` evaluations are interleaved step by step, so that the out-of-order
+    /// window holds `N` independent Horner chains (one chain is ~85 cycles of latency). Call it
+    /// from code already running under `v3` (inside `V3::vectorize`), where it inlines.
+    fn exp_nonpos_v3;
+    simd pulp::x86::V3, pulp::f64x4, pulp::u64x4,
+    splat_f64x4, splat_u64x4, mul_add_f64s, shl_const_u64x4, select_f64x4, cmp_lt_f64x4
+}
+
+exp_vectors! {
+    /// [`exp_nonpos`]'s constants as AVX-512 vectors (see [`ExpV3`]).
+    struct ExpV4;
+    /// [`exp_nonpos_v3`] on `N` vectors of eight lanes (AVX-512), the same IEEE operations in
+    /// the same order per lane, so the same bits as [`exp_nonpos`]. Call it from code already
+    /// running under `v4` (inside `V4::vectorize`), where it inlines.
+    fn exp_nonpos_v4;
+    simd pulp::x86::V4, pulp::f64x8, pulp::u64x8,
+    splat_f64x8, splat_u64x8, mul_add_f64x8, shl_const_u64x8, select_f64x8, cmp_lt_f64x8
 }
 
 /// Vectors per step of [`exp_nonpos_in_place`]'s AVX2 loop (16 values: four Horner chains).

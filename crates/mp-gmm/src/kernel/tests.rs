@@ -54,49 +54,39 @@ fn assert_stats_close(a: &ChunkStats, b: &ChunkStats, tol: f64, what: &str) {
     }
 }
 
+/// `ln π_c N(x; μ_c, Σ_c)` for every component, by the definitions.
+fn log_weighted_densities(p: &Packed, x: &[f64]) -> Vec<f64> {
+    let d = p.d;
+    (0..p.k)
+        .map(|c| {
+            let mut y = vec![0.0; d];
+            let m = linalg::whitened_sq(
+                d,
+                |a| x[a],
+                &p.means[c * d..(c + 1) * d],
+                &p.chol[c * d * d..(c + 1) * d * d],
+                &p.inv_diag[c * d..(c + 1) * d],
+                &mut y,
+            );
+            p.log_c[c] - 0.5 * m
+        })
+        .collect()
+}
+
 /// Σ_i ln Σ_c π_c N(x_i; μ_c, Σ_c) with the standard library's `exp` and `ln`.
 fn naive_ll(p: &Packed, rows: &[f64]) -> f64 {
-    let d = p.d;
-    rows.chunks_exact(d)
-        .map(|x| {
-            let v: Vec<f64> = (0..p.k)
-                .map(|c| {
-                    let mut y = vec![0.0; d];
-                    let m = linalg::whitened_sq(
-                        d,
-                        |a| x[a],
-                        &p.means[c * d..(c + 1) * d],
-                        &p.chol[c * d * d..(c + 1) * d * d],
-                        &p.inv_diag[c * d..(c + 1) * d],
-                        &mut y,
-                    );
-                    p.log_c[c] - 0.5 * m
-                })
-                .collect();
-            linalg::log_sum_exp(&v)
-        })
+    rows.chunks_exact(p.d)
+        .map(|x| linalg::log_sum_exp(&log_weighted_densities(p, x)))
         .sum()
 }
 
 /// The first row with the smallest `max_c ln π_c N(x_i)`, by a strict `<` scan over rows (the
 /// kernel's re-seeding candidate), and that value.
 fn naive_worst(p: &Packed, rows: &[f64]) -> (f64, usize) {
-    let d = p.d;
     let mut worst = (f64::INFINITY, usize::MAX);
-    for (i, x) in rows.chunks_exact(d).enumerate() {
-        let best = (0..p.k)
-            .map(|c| {
-                let mut y = vec![0.0; d];
-                let m = linalg::whitened_sq(
-                    d,
-                    |a| x[a],
-                    &p.means[c * d..(c + 1) * d],
-                    &p.chol[c * d * d..(c + 1) * d * d],
-                    &p.inv_diag[c * d..(c + 1) * d],
-                    &mut y,
-                );
-                p.log_c[c] - 0.5 * m
-            })
+    for (i, x) in rows.chunks_exact(p.d).enumerate() {
+        let best = log_weighted_densities(p, x)
+            .into_iter()
             .fold(f64::NEG_INFINITY, f64::max);
         if best < worst.0 {
             worst = (best, i);
@@ -272,14 +262,10 @@ fn nearest_centres_match_a_row_by_row_scan() {
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[test]
-fn avx2_exponential_equals_the_scalar_one_to_the_bit() {
-    let Some(v3) = pulp::x86::V3::try_new() else {
-        return;
-    };
-    let k = ExpV3::new(v3);
-    let mut rng = ChaCha8Rng::seed_from_u64(3);
+/// Arguments for the vector exponentials: the special values, 4,000 over the whole range,
+/// 1,000 near 0, padded with −1 to a multiple of `multiple`.
+fn exp_arguments(seed: u64, multiple: usize) -> Vec<f64> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut xs = vec![
         0.0,
         -0.0,
@@ -297,18 +283,32 @@ fn avx2_exponential_equals_the_scalar_one_to_the_bit() {
     ];
     xs.extend((0..4000).map(|_| -rng.random_range(0.0..720.0_f64)));
     xs.extend((0..1000).map(|_| -rng.random_range(0.0..1e-3_f64)));
-    while !xs.len().is_multiple_of(8) {
+    while !xs.len().is_multiple_of(multiple) {
         xs.push(-1.0);
     }
-    for x in xs.chunks_exact(8) {
-        let a: pulp::f64x4 = bytemuck::cast([x[0], x[1], x[2], x[3]]);
-        let b: pulp::f64x4 = bytemuck::cast([x[4], x[5], x[6], x[7]]);
+    xs
+}
+
+/// `got[l]` against `exp_nonpos(x[l])`, to the bit.
+fn assert_exp_bits(x: &[f64], got: &[f64]) {
+    for (xl, g) in x.iter().zip(got) {
+        assert_eq!(g.to_bits(), exp_nonpos(*xl).to_bits(), "exp({xl:e})");
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn avx2_exponential_equals_the_scalar_one_to_the_bit() {
+    let Some(v3) = pulp::x86::V3::try_new() else {
+        return;
+    };
+    let k = ExpV3::new(v3);
+    for x in exp_arguments(3, 8).chunks_exact(8) {
+        let a: pulp::f64x4 = bytemuck::cast(<[f64; 4]>::try_from(&x[..4]).expect("4"));
+        let b: pulp::f64x4 = bytemuck::cast(<[f64; 4]>::try_from(&x[4..]).expect("4"));
         let got = v3.vectorize(|| exp_nonpos_v3::<2>(v3, [a, b], &k));
-        let got: [[f64; 4]; 2] = [bytemuck::cast(got[0]), bytemuck::cast(got[1])];
-        for (l, xl) in x.iter().enumerate() {
-            let want = exp_nonpos(*xl);
-            assert_eq!(got[l / 4][l % 4].to_bits(), want.to_bits(), "exp({xl:e})");
-        }
+        let got: [f64; 8] = bytemuck::cast(got);
+        assert_exp_bits(x, &got);
     }
 }
 
@@ -319,35 +319,11 @@ fn avx512_exponential_equals_the_scalar_one_to_the_bit() {
         return;
     };
     let k = ExpV4::new(v4);
-    let mut rng = ChaCha8Rng::seed_from_u64(4);
-    let mut xs = vec![
-        0.0,
-        -0.0,
-        -1e-300,
-        -f64::MIN_POSITIVE,
-        -0.5,
-        -708.0,
-        -707.999_999_999,
-        -708.000_000_001,
-        -709.0,
-        -1e300,
-        f64::NEG_INFINITY,
-        f64::NAN,
-        -f64::NAN,
-    ];
-    xs.extend((0..4000).map(|_| -rng.random_range(0.0..720.0_f64)));
-    xs.extend((0..1000).map(|_| -rng.random_range(0.0..1e-3_f64)));
-    while !xs.len().is_multiple_of(16) {
-        xs.push(-1.0);
-    }
-    for x in xs.chunks_exact(16) {
+    for x in exp_arguments(4, 16).chunks_exact(16) {
         let a: pulp::f64x8 = bytemuck::cast(<[f64; 8]>::try_from(&x[..8]).expect("8"));
         let b: pulp::f64x8 = bytemuck::cast(<[f64; 8]>::try_from(&x[8..]).expect("8"));
         let got = v4.vectorize(|| exp_nonpos_v4::<2>(v4, [a, b], &k));
-        let got: [[f64; 8]; 2] = [bytemuck::cast(got[0]), bytemuck::cast(got[1])];
-        for (l, xl) in x.iter().enumerate() {
-            let want = exp_nonpos(*xl);
-            assert_eq!(got[l / 8][l % 8].to_bits(), want.to_bits(), "exp({xl:e})");
-        }
+        let got: [f64; 16] = bytemuck::cast(got);
+        assert_exp_bits(x, &got);
     }
 }
